@@ -1,0 +1,128 @@
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <sphflume/simulation.hpp>
+
+#include <string>
+
+namespace py = pybind11;
+using sphflume::Index;
+using sphflume::Real;
+using sphflume::Simulation;
+
+namespace {
+
+using RealArray = py::array_t<Real, py::array::c_style | py::array::forcecast>;
+using IntArray = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
+
+std::vector<Real> take(const py::object& obj, py::ssize_t n, py::ssize_t comps, const char* name) {
+  RealArray a = RealArray::ensure(obj);
+  if (!a) throw py::value_error(std::string(name) + " must be an array of numbers");
+  const bool ok = comps == 1 ? (a.ndim() == 1 && a.shape(0) == n)
+                             : (a.ndim() == 2 && a.shape(0) == n && a.shape(1) == comps);
+  if (!ok) {
+    throw py::value_error(std::string(name) + " must have shape (" + std::to_string(n) +
+                          (comps == 1 ? ",)" : ", " + std::to_string(comps) + ")"));
+  }
+  return std::vector<Real>(a.data(), a.data() + n * comps);
+}
+
+py::array field_view(Simulation& sim, const std::string& name, py::handle owner) {
+  auto& f = sim.particles().fields;
+  const auto n = static_cast<py::ssize_t>(sim.particles().size());
+  if (!f.has(name)) {
+    std::string names;
+    for (const auto& r : f.real_fields()) names += " " + r.name;
+    for (const auto& r : f.int_fields()) names += " " + r.name;
+    throw py::value_error("no field '" + name + "'; fields:" + names);
+  }
+  for (auto& r : f.real_fields()) {
+    if (r.name != name) continue;
+    if (r.components == 1) return py::array_t<Real>({n}, {sizeof(Real)}, r.data.data(), owner);
+    const auto c = static_cast<py::ssize_t>(r.components);
+    return py::array_t<Real>({n, c}, {static_cast<py::ssize_t>(sizeof(Real)) * c,
+                                      static_cast<py::ssize_t>(sizeof(Real))},
+                             r.data.data(), owner);
+  }
+  auto& i = f.integer(name);
+  return py::array_t<std::int64_t>({n}, {sizeof(std::int64_t)}, i.data.data(), owner);
+}
+
+}  // namespace
+
+void register_simulation(py::module_& m) {
+  py::class_<Simulation>(m, "Simulation", "C++ simulation; use sphflume.Simulation.")
+      .def(py::init([](const sphflume::Config& cfg, const py::object& position,
+                       const py::object& velocity, const py::object& density,
+                       const py::object& mass, const py::object& kind,
+                       const py::object& wall_velocity) {
+             RealArray pos = RealArray::ensure(position);
+             if (!pos || pos.ndim() != 2 || pos.shape(1) != 2)
+               throw py::value_error("position must be an (N, 2) array");
+             const py::ssize_t n = pos.shape(0);
+             sphflume::ParticleInit init;
+             init.position = take(position, n, 2, "position");
+             init.velocity = take(velocity, n, 2, "velocity");
+             init.density = take(density, n, 1, "density");
+             init.mass = take(mass, n, 1, "mass");
+             IntArray k = IntArray::ensure(kind);
+             if (!k || k.ndim() != 1 || k.shape(0) != n)
+               throw py::value_error("kind must have shape (" + std::to_string(n) + ",)");
+             init.kind.assign(k.data(), k.data() + n);
+             if (!wall_velocity.is_none())
+               init.wall_velocity = take(wall_velocity, n, 2, "wall_velocity");
+             return new Simulation(cfg, init);
+           }),
+           py::arg("config"), py::arg("position"), py::arg("velocity"), py::arg("density"),
+           py::arg("mass"), py::arg("kind"), py::arg("wall_velocity") = py::none())
+      .def("step", [](Simulation& s, Index n) {
+             if (n < 0) throw py::value_error("number of steps must be >= 0");
+             py::gil_scoped_release release;
+             for (Index i = 0; i < n; ++i) s.step();
+           }, py::arg("n") = 1)
+      .def("advance", [](Simulation& s, Real until, Index max_steps) {
+             py::gil_scoped_release release;
+             return s.advance(until, max_steps);
+           }, py::arg("until"), py::arg("max_steps") = -1,
+           "Step until time >= until (or max_steps steps); returns the steps taken.")
+      .def("evaluate_rates_now", &Simulation::evaluate_rates_now,
+           py::call_guard<py::gil_scoped_release>())
+      .def("field", [](py::object self, const std::string& name) {
+             return field_view(self.cast<Simulation&>(), name, self);
+           }, py::arg("name"), "Zero-copy NumPy view of a particle field.")
+      .def("field_names", [](Simulation& s) {
+             std::vector<std::string> out;
+             for (const auto& r : s.particles().fields.real_fields()) out.push_back(r.name);
+             for (const auto& r : s.particles().fields.int_fields()) out.push_back(r.name);
+             return out;
+           })
+      .def("field_info", [](Simulation& s) {
+             py::dict d;
+             for (const auto& r : s.particles().fields.real_fields())
+               d[py::str(r.name)] = py::make_tuple(r.components, r.units, r.output);
+             for (const auto& r : s.particles().fields.int_fields())
+               d[py::str(r.name)] = py::make_tuple(1, r.units, r.output);
+             return d;
+           })
+      .def_property_readonly("time", &Simulation::time)
+      .def_property_readonly("dt", &Simulation::dt)
+      .def_property_readonly("initial_dt", &Simulation::initial_dt)
+      .def_property_readonly("step_count", &Simulation::step_count)
+      .def_property_readonly("size", [](Simulation& s) { return s.particles().size(); })
+      .def("set_clock", &Simulation::set_clock, py::arg("time"), py::arg("steps"), py::arg("dt0"))
+      .def("stable_dt", &Simulation::stable_dt)
+      .def("stage_names", &Simulation::stage_names)
+      .def("combination", &Simulation::combination)
+      .def("reset_counters", &Simulation::reset_counters)
+      .def("counters", [](Simulation& s) {
+             py::dict d;
+             for (const auto& [name, c] : s.counters().all()) {
+               py::dict e;
+               e["calls"] = c.calls;
+               e["pairs"] = c.pairs;
+               e["seconds"] = c.seconds;
+               d[py::str(name)] = e;
+             }
+             return d;
+           });
+}

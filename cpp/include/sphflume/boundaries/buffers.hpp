@@ -1,0 +1,56 @@
+// Inflow/outflow buffers with periodic recycling (physics.md §6.4; paper §2.3.1).
+//
+// The flume [x_min, x_max) is inflow buffer | internal fluid | outflow buffer, each buffer
+// `width` wide (3 dp = 2h by default). Fluid particles in a buffer get u = (U_buf, 0) and the
+// hydrostatic state p = rho0 |g_y| (y_s - y), rho = rho0 (1 + p/B)^(1/gamma), y_s = bed_y + H
+// (p clipped at 0 above the surface). A particle leaving past x_max re-enters at x - L (and one
+// drifting back past x_min at x + L), y unchanged, so the particle count and mass are constant.
+// The neighbour search is not periodic in this mode: the outflow's kernel support does not
+// reach across the seam.
+#pragma once
+
+#include <sphflume/core/particles.hpp>
+#include <sphflume/physics/equation_of_state.hpp>
+
+#include <algorithm>
+
+namespace sphflume::boundaries {
+
+struct Buffers {
+  Real x_min = 0, x_max = 0, width = 0, velocity = 0;
+  Real surface_y = 0, g_y = 9.81;
+  physics::Tait eos;
+
+  bool in_buffer(Real x) const { return x < x_min + width || x >= x_max - width; }
+
+  void apply(const ParticleView& v) const {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel for schedule(static)
+#endif
+    for (Index i = 0; i < v.n; ++i) {
+      if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
+      if (!in_buffer(v.pos[2 * i])) continue;
+      v.vel[2 * i] = velocity;
+      v.vel[2 * i + 1] = 0;
+      const Real p = std::max(Real(0), eos.rho0 * g_y * (surface_y - v.pos[2 * i + 1]));
+      v.p[i] = p;
+      v.rho[i] = eos.density(p);
+    }
+  }
+};
+
+// Wraps fluid x into [x_min, x_max): periodic flume or buffer recycling.
+inline void wrap_x(Real x_min, Real x_max, const ParticleView& v) {
+  const Real L = x_max - x_min;
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel for schedule(static)
+#endif
+  for (Index i = 0; i < v.n; ++i) {
+    if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
+    Real& x = v.pos[2 * i];
+    if (x >= x_max) x -= L;
+    else if (x < x_min) x += L;
+  }
+}
+
+}  // namespace sphflume::boundaries

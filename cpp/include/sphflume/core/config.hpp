@@ -1,0 +1,95 @@
+// The resolved set of effects and constants of one simulation.
+//
+// Every option is a word in the case file; the enums below are their C++ names. validate()
+// refuses inconsistent or non-physical values with std::invalid_argument (a ValueError in
+// Python) whose message names the key, the value and what is allowed.
+#pragma once
+
+#include <sphflume/core/real.hpp>
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace sphflume {
+
+enum class KernelKind { wendland_c2, cubic_spline };
+enum class DiffusionKind { none, molteni, fourtakas };
+enum class ViscosityKind { none, laminar, artificial };
+enum class TurbulenceKind { none, smagorinsky, mixing_length, gotoh };
+enum class PressureForm { over_rho_squared, over_rho_product };
+enum class WallPressureKind { dbc, adami };
+enum class NoSlipKind { prescribed, adami };
+enum class IntegratorKind { predictor_corrector, symplectic };
+
+struct Config {
+  // Kernel
+  KernelKind kernel = KernelKind::wendland_c2;
+  Real h = 0;        // smoothing length [m]; support radius is 2h
+  Real dp = 0;       // initial particle spacing [m] (for SPS filter width and checks)
+  // Fluid and equation of state (physics.md §4.3)
+  Real rho0 = 1000;  // kg/m^3
+  Real c0 = 0;       // reference sound speed [m/s]
+  Real gamma = 7;
+  Real nu0 = 1e-6;   // kinematic viscosity [m^2/s]
+  std::array<Real, 2> gravity{0, -9.81};  // body force per unit mass [m/s^2]
+  // Effects
+  DiffusionKind diffusion = DiffusionKind::fourtakas;
+  Real delta = 0.1;
+  ViscosityKind viscosity = ViscosityKind::laminar;
+  Real alpha = 0.01;  // Monaghan artificial viscosity coefficient
+  TurbulenceKind turbulence = TurbulenceKind::none;
+  Real cs = 0.12;     // Smagorinsky constant
+  Real ci = 0.0066;   // Yoshizawa isotropic constant
+  Real sps_dl = 0;    // SPS filter width [m]; 0 means dp
+  Real kappa = 0.41;
+  Real coles_pi = 0;  // wake strength in the mixing length
+  Real depth = 0;     // flow depth H [m] (mixing length, buffers)
+  Real bed_y = 0;     // y of the numerical bed (top of the bed particles' reach) [m]
+  Real log_offset = 0;  // Delta y: reference bed lies this far below bed_y [m]
+  PressureForm pressure_form = PressureForm::over_rho_product;
+  // Walls
+  WallPressureKind wall_pressure = WallPressureKind::dbc;
+  NoSlipKind no_slip = NoSlipKind::prescribed;
+  bool clamp_wall_density = true;  // DBC: wall density never below rho0
+  bool wall_force = false;  // record each fluid particle's acceleration due to walls
+  // Time integration (physics.md §9)
+  IntegratorKind integrator = IntegratorKind::symplectic;
+  Real cfl = 0.2;
+  Real fixed_dt = 0;  // > 0: constant step instead of Monaghan & Kos
+  Real eta2_factor = 0.01;  // eta^2 = eta2_factor h^2
+  // Domain
+  bool periodic_x = false;
+  Real x_min = 0, x_max = 0;  // periodic period, or the flume's recycling extent with buffers
+  // Inflow/outflow buffers (physics.md §6.4)
+  bool buffers = false;
+  Real buffer_width = 0;     // [m]
+  Real buffer_velocity = 0;  // U_buf [m/s]
+
+  void validate() const;  // throws std::invalid_argument
+  Real sps_filter() const { return sps_dl > 0 ? sps_dl : dp; }
+  Real eta2() const { return eta2_factor * h * h; }
+  Real tait_b() const { return c0 * c0 * rho0 / gamma; }
+  Real support() const { return 2 * h; }
+};
+
+// Names of enum values as they appear in case files.
+const char* to_string(KernelKind);
+const char* to_string(DiffusionKind);
+const char* to_string(ViscosityKind);
+const char* to_string(TurbulenceKind);
+const char* to_string(PressureForm);
+const char* to_string(WallPressureKind);
+const char* to_string(NoSlipKind);
+const char* to_string(IntegratorKind);
+// Parsers; they throw std::invalid_argument listing the allowed words.
+void from_string(const std::string& key, const std::string& word, KernelKind&);
+void from_string(const std::string& key, const std::string& word, DiffusionKind&);
+void from_string(const std::string& key, const std::string& word, ViscosityKind&);
+void from_string(const std::string& key, const std::string& word, TurbulenceKind&);
+void from_string(const std::string& key, const std::string& word, PressureForm&);
+void from_string(const std::string& key, const std::string& word, WallPressureKind&);
+void from_string(const std::string& key, const std::string& word, NoSlipKind&);
+void from_string(const std::string& key, const std::string& word, IntegratorKind&);
+
+}  // namespace sphflume

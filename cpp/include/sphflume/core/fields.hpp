@@ -1,0 +1,66 @@
+// Structure-of-arrays field registry.
+//
+// Every per-particle quantity is a named field (name, units, components, output flag).
+// Vector fields are stored N x components row-major, so that NumPy sees a zero-copy (N, 2)
+// view. Sorting permutes every registered field at once; it permutes in place through a
+// scratch buffer so that the storage of a field never moves, and views handed to Python stay
+// valid for the lifetime of the simulation.
+#pragma once
+
+#include <sphflume/core/real.hpp>
+
+#include <string>
+#include <vector>
+
+namespace sphflume {
+
+struct RealField {
+  std::string name;
+  std::string units;
+  int components = 1;
+  bool output = true;
+  std::vector<Real> data;
+};
+
+struct IntField {
+  std::string name;
+  std::string units;
+  bool output = true;
+  std::vector<std::int64_t> data;
+};
+
+class FieldRegistry {
+ public:
+  // Adds a field (or returns the existing one of the same name and shape).
+  RealField& add_real(const std::string& name, int components, const std::string& units,
+                      bool output);
+  IntField& add_int(const std::string& name, const std::string& units, bool output);
+
+  bool has(const std::string& name) const;
+  RealField& real(const std::string& name);
+  const RealField& real(const std::string& name) const;
+  IntField& integer(const std::string& name);
+  const IntField& integer(const std::string& name) const;
+
+  std::vector<RealField>& real_fields() { return reals_; }
+  const std::vector<RealField>& real_fields() const { return reals_; }
+  std::vector<IntField>& int_fields() { return ints_; }
+  const std::vector<IntField>& int_fields() const { return ints_; }
+
+  Index size() const { return size_; }
+  // Only before the first view is handed out: resizing may move storage.
+  void resize(Index n);
+  // new[i] = old[order[i]] for every field.
+  void permute(const std::vector<Index>& order);
+
+ private:
+  Index size_ = 0;
+  // std::vector<RealField> would move its elements' buffers on growth of the outer vector,
+  // but moving a std::vector keeps its heap buffer, so data pointers stay valid.
+  std::vector<RealField> reals_;
+  std::vector<IntField> ints_;
+  std::vector<Real> scratch_real_;
+  std::vector<std::int64_t> scratch_int_;
+};
+
+}  // namespace sphflume

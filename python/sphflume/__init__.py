@@ -1,0 +1,27 @@
+"""sphflume: 2D weakly compressible SPH for turbulent open-channel flow over rough beds.
+
+The C++ engine (``sphflume._core``) does the neighbour search, the pair sums and the time
+integration; this package builds scenes and flumes, runs cases and extracts profiles.
+"""
+
+from __future__ import annotations
+
+from sphflume._core import __version__ as _core_version
+from sphflume.scenes import Scene, poiseuille_channel, still_tank
+from sphflume.simulation import Simulation, make_config
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Scene",
+    "Simulation",
+    "__version__",
+    "make_config",
+    "poiseuille_channel",
+    "still_tank",
+]
+
+if _core_version not in (__version__, "unknown"):  # pragma: no cover - broken install
+    raise ImportError(
+        f"sphflume {__version__} found its C++ engine at version {_core_version}; reinstall"
+    )

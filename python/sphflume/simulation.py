@@ -1,0 +1,180 @@
+"""The public simulation object: a façade over the C++ engine.
+
+Fields are zero-copy NumPy views of the engine's arrays; writing into them changes the state.
+The engine reorders particles every step (cell sort), so follow a particle by its ``id``.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from sphflume import _core
+
+#: State fields that fully determine the future of a run (besides the clock).
+STATE_FIELDS = ("position", "velocity", "density", "pressure", "mass", "wall_velocity", "kind", "id")
+
+
+def make_config(params: Mapping[str, Any]) -> _core.Config:
+    """Build and validate an engine configuration from a mapping of key -> value.
+
+    Unknown keys, wrong types and out-of-range values raise ``ValueError`` naming the key.
+    """
+    if not isinstance(params, Mapping):
+        raise ValueError(f"parameters must be a mapping of key -> value, got {type(params).__name__}")
+    cfg = _core.Config()
+    keys = _core.Config.keys()
+    for key, value in params.items():
+        if key not in keys:
+            close = difflib.get_close_matches(str(key), keys, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise ValueError(f"unknown parameter '{key}'{hint}; allowed: {', '.join(sorted(keys))}")
+        if key == "gravity":
+            try:
+                value = [float(g) for g in value]
+            except (TypeError, ValueError):
+                raise ValueError(f"gravity must be two numbers (gx, gy), got {value!r}") from None
+        elif isinstance(value, np.generic):
+            value = value.item()
+        try:
+            setattr(cfg, key, value)
+        except TypeError as err:
+            raise ValueError(f"{key} = {value!r}: {err}") from None
+    cfg.validate()
+    _core.Config.combination(cfg)  # a supported pair loop exists (raises ValueError)
+    return cfg
+
+
+def config_dict(cfg: _core.Config) -> dict[str, Any]:
+    """All keys of a configuration with their resolved values."""
+    return {k: getattr(cfg, k) for k in _core.Config.keys()}
+
+
+class Simulation:
+    """A 2D WCSPH simulation.
+
+    Build it from particle arrays and a parameter mapping, or from a scene with
+    :meth:`from_scene`. ``kind`` is 0 for fluid and 1 for wall particles; ``wall_velocity``
+    is the velocity wall particles show to the shear terms (the rough bed's ghost velocity).
+    """
+
+    def __init__(
+        self,
+        params: Mapping[str, Any],
+        position: Any,
+        velocity: Any,
+        density: Any,
+        mass: Any,
+        kind: Any,
+        wall_velocity: Any = None,
+        *,
+        threads: int | None = None,
+    ) -> None:
+        self.config = make_config(params)
+        if threads is not None:
+            _core.set_num_threads(int(threads))
+        arrays = {"position": position, "velocity": velocity, "density": density, "mass": mass}
+        for name, arr in arrays.items():
+            a = np.asarray(arr)
+            if not np.issubdtype(a.dtype, np.number):
+                raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
+        self._sim = _core.Simulation(
+            self.config, position, velocity, density, mass, np.asarray(kind, dtype=np.int64),
+            wall_velocity,
+        )
+        # The engine runs the pair loop lazily; evaluate once so pressure and rates exist.
+        self._sim.evaluate_rates_now()
+
+    @classmethod
+    def from_scene(cls, scene: Any, *, threads: int | None = None, **overrides: Any) -> Simulation:
+        params = dict(scene.params)
+        params.update(overrides)
+        return cls(
+            params, scene.position, scene.velocity, scene.density, scene.mass, scene.kind,
+            scene.wall_velocity, threads=threads,
+        )
+
+    # -- running -------------------------------------------------------------------------
+    def advance(self, until: float, max_steps: int | None = None) -> int:
+        """Step until the simulated time reaches ``until`` [s]; the GIL is released."""
+        until = float(until)
+        if not np.isfinite(until):
+            raise ValueError(f"until must be a finite time, got {until}")
+        return int(self._sim.advance(until, -1 if max_steps is None else int(max_steps)))
+
+    def step(self, n: int = 1) -> None:
+        self._sim.step(int(n))
+
+    # -- state ---------------------------------------------------------------------------
+    def field(self, name: str) -> np.ndarray:
+        """Zero-copy view of a particle field (valid as long as this simulation lives)."""
+        return self._sim.field(name)
+
+    @property
+    def field_names(self) -> list[str]:
+        return list(self._sim.field_names())
+
+    @property
+    def time(self) -> float:
+        return float(self._sim.time)
+
+    @property
+    def dt(self) -> float:
+        return float(self._sim.dt)
+
+    @property
+    def step_count(self) -> int:
+        return int(self._sim.step_count)
+
+    @property
+    def size(self) -> int:
+        return int(self._sim.size)
+
+    @property
+    def is_fluid(self) -> np.ndarray:
+        return self.field("kind") == 0
+
+    def get_state(self) -> dict[str, Any]:
+        """A copy of everything needed to continue the run bit for bit."""
+        state: dict[str, Any] = {name: self.field(name).copy() for name in STATE_FIELDS}
+        state["time"] = self.time
+        state["step_count"] = self.step_count
+        state["initial_dt"] = float(self._sim.initial_dt)
+        return state
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Write a state from :meth:`get_state` back (same particle count)."""
+        for name in STATE_FIELDS:
+            if name not in state:
+                raise ValueError(f"state lacks field '{name}'")
+            view = self.field(name)
+            value = np.asarray(state[name])
+            if value.shape != view.shape:
+                raise ValueError(f"state field '{name}' has shape {value.shape}, expected {view.shape}")
+            view[...] = value
+        self._sim.set_clock(float(state["time"]), int(state["step_count"]), float(state["initial_dt"]))
+        self._sim.evaluate_rates_now()
+
+    # -- introspection -------------------------------------------------------------------
+    @property
+    def stages(self) -> list[str]:
+        """The per-step stages the case resolved to, in execution order."""
+        return list(self._sim.stage_names())
+
+    @property
+    def combination(self) -> str:
+        """The precompiled pair loop in use: kernel/diffusion/viscosity/pressure_form."""
+        return str(self._sim.combination())
+
+    def counters(self) -> dict[str, dict[str, float]]:
+        """Per stage and per pair term: calls, pair evaluations and seconds."""
+        return dict(self._sim.counters())
+
+    def reset_counters(self) -> None:
+        self._sim.reset_counters()
+
+    def params(self) -> dict[str, Any]:
+        return config_dict(self.config)
