@@ -1,0 +1,384 @@
+#!/usr/bin/env python3
+"""Run the bench_step suite and write benchmarks/results/bench_step.{jsonl,md}.
+
+Tables:
+  (a) scaling: 1e4, 1e5, 1e6 particles x 1 and 2 threads, default effects
+      (symplectic, Wendland C2 h = 1.5 dp, laminar viscosity, Fourtakas delta = 0.1, DBC);
+  (b) effect cost at 1e5 particles, 2 threads: the full set (laminar + mixing-length SPS +
+      Fourtakas + DBC), each effect switched off (or replaced) in turn, and Molteni instead
+      of Fourtakas;
+  (c) the DualSPHysics-comparable case: 14,000 particles, 2 threads, symplectic, Wendland
+      h = 1.414 dp, laminar + SPS (Smagorinsky), Molteni delta = 0.1, DBC.
+
+Usage:
+  python3 benchmarks/run_bench_step.py [--exe PATH] [--build-dir DIR] [--results-dir DIR]
+                                       [--quick]
+
+Without --exe the script configures and builds the `bench_step` target in build/bench.
+Standard library only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DUALSPH_REFERENCE = 1.51e6  # DualSPHysics 5.4 on this machine, particle-steps/s
+
+# Timing parameters per size: (steps per timed block, warm-up steps, repeats).
+SIZES = {
+    10_000: (100, 10, 5),
+    100_000: (20, 3, 5),
+    1_000_000: (3, 1, 3),
+}
+DUALSPH_TIMING = (150, 20, 5)
+
+DEFAULT_EFFECTS = {
+    "integrator": "symplectic",
+    "diffusion": "fourtakas",
+    "viscosity": "laminar",
+    "turbulence": "none",
+    "wall-pressure": "dbc",
+    "no-slip": "prescribed",
+}
+FULL_EFFECTS = dict(DEFAULT_EFFECTS, turbulence="mixing_length")
+
+# (label, overrides of FULL_EFFECTS, kind) - kind "off" removes an effect, "alt" replaces one.
+EFFECT_ROWS = [
+    ("full set (laminar + mixing-length SPS + Fourtakas + DBC)", {}, "full"),
+    ("density diffusion off (diffusion none)", {"diffusion": "none"}, "off"),
+    ("viscosity off (viscosity none, turbulence none)",
+     {"viscosity": "none", "turbulence": "none"}, "off"),
+    ("SPS turbulence off (turbulence none)", {"turbulence": "none"}, "off"),
+    ("wall pressure Adami instead of DBC", {"wall-pressure": "adami"}, "alt"),
+    ("no-slip Adami instead of prescribed", {"no-slip": "adami"}, "alt"),
+    ("Molteni instead of Fourtakas", {"diffusion": "molteni"}, "alt"),
+]
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def build(build_dir: Path) -> Path:
+    cmake = shutil.which("cmake")
+    if cmake is None:
+        sys.exit("run_bench_step: cmake not found; pass --exe")
+    gen = ["-G", "Ninja"] if shutil.which("ninja") else []
+    log(f"configuring {build_dir}")
+    subprocess.run([cmake, "-S", str(ROOT), "-B", str(build_dir), *gen,
+                    "-DSPHFLUME_BUILD_TESTS=OFF", "-DSPHFLUME_BUILD_BENCHMARKS=ON"],
+                   check=True, stdout=subprocess.DEVNULL)
+    log("building bench_step")
+    subprocess.run([cmake, "--build", str(build_dir), "--target", "bench_step"], check=True,
+                   stdout=subprocess.DEVNULL)
+    exe = build_dir / "bench_step"
+    if not exe.exists():
+        sys.exit(f"run_bench_step: {exe} was not produced")
+    return exe
+
+
+def loadavg() -> float | None:
+    try:
+        return float(Path("/proc/loadavg").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def cpu_ticks() -> tuple[int, int] | None:
+    """(busy, total) jiffies of all CPUs from /proc/stat."""
+    try:
+        f = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    except (OSError, ValueError, IndexError):
+        return None
+    idle = f[3] + (f[4] if len(f) > 4 else 0)
+    total = sum(f[:8])
+    return total - idle, total
+
+
+def busy_fraction(seconds: float) -> float | None:
+    """Fraction of all CPUs busy over the next `seconds` (we are idle meanwhile)."""
+    a = cpu_ticks()
+    time.sleep(seconds)
+    b = cpu_ticks()
+    if a is None or b is None or b[1] == a[1]:
+        return None
+    return (b[0] - a[0]) / (b[1] - a[1])
+
+
+class QuietWaiter:
+    """Waits before a run until the other jobs on the shared machine leave the CPUs mostly
+    idle, within a per-run and a total time budget."""
+
+    def __init__(self, threshold: float, per_run: float, total: float) -> None:
+        self.threshold, self.per_run, self.budget = threshold, per_run, total
+        self.waited = 0.0
+
+    def wait(self) -> float | None:
+        t0 = time.monotonic()
+        frac = busy_fraction(0.5)
+        while (frac is not None and frac > self.threshold
+               and time.monotonic() - t0 < self.per_run
+               and self.waited + time.monotonic() - t0 < self.budget):
+            time.sleep(1.5)
+            frac = busy_fraction(0.5)
+        self.waited += time.monotonic() - t0
+        return frac
+
+
+WAITER = QuietWaiter(0.25, 0.0, 0.0)  # replaced in main()
+RETRY_BACKGROUND = 0.25  # re-run once when other jobs used more than this share of the CPUs
+
+
+def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
+            timing: tuple[int, int, int], effects: dict[str, str],
+            h_over_dp: float = 1.5, delta: float = 0.1) -> dict:
+    steps, warmup, repeats = timing
+    cmd = [str(exe), "--particles", str(particles), "--threads", str(threads),
+           "--steps", str(steps), "--warmup", str(warmup), "--repeats", str(repeats),
+           "--h-over-dp", repr(h_over_dp), "--delta", repr(delta)]
+    for key, value in effects.items():
+        cmd += [f"--{key}", value]
+    best: dict | None = None
+    for attempt in range(2):
+        rec = _run_cmd(cmd)
+        rec["suite"] = suite
+        rec["label"] = label
+        rec["attempt"] = attempt + 1
+        bg = rec.get("background_cpu_fraction")
+        log(f"  {suite:8s} {label:55s} N={rec['particles']:>8d} T={rec['threads']} "
+            f"{rec['particle_steps_per_second'] / 1e6:7.3f} M particle-steps/s "
+            f"({rec['ns_per_particle_step']:.0f} ns) [{rec['run_wall_seconds']:.1f} s, "
+            f"background CPU {'?' if bg is None else f'{100 * bg:.0f}%'}]")
+        if best is None or (bg is not None and best.get("background_cpu_fraction") is not None
+                            and bg < best["background_cpu_fraction"]):
+            best = rec
+        if bg is None or bg <= RETRY_BACKGROUND:
+            break
+        if attempt == 0:
+            log("    busy machine: running it again")
+    assert best is not None
+    return best
+
+
+def _run_cmd(cmd: list[str]) -> dict:
+    idle_before = WAITER.wait()
+    load = loadavg()
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    c0 = cpu_ticks()
+    t0 = time.monotonic()
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    wall = time.monotonic() - t0
+    c1 = cpu_ticks()
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    background = None
+    if c0 is not None and c1 is not None and c1[1] > c0[1]:
+        tick = os.sysconf("SC_CLK_TCK")
+        ours = (ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime) * tick
+        background = max(0.0, ((c1[0] - c0[0]) - ours) / (c1[1] - c0[1]))
+    if proc.returncode != 0:
+        log(proc.stderr)
+        raise RuntimeError(f"bench_step failed ({proc.returncode}): {' '.join(cmd)}")
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    if len(lines) != 1:
+        raise RuntimeError(f"expected one JSON line, got {len(lines)}: {proc.stdout!r}")
+    rec = json.loads(lines[0])
+    rec["loadavg_1min_before"] = load
+    rec["busy_cpu_fraction_before"] = None if idle_before is None else round(idle_before, 3)
+    # Share of all CPUs used by other jobs during the run (system busy time minus ours).
+    rec["background_cpu_fraction"] = None if background is None else round(background, 3)
+    rec["run_wall_seconds"] = round(wall, 3)
+    return rec
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+def nproc() -> str:
+    exe = shutil.which("nproc")
+    if exe:
+        try:
+            return subprocess.run([exe], capture_output=True, text=True,
+                                  check=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            pass
+    return str(len(os.sched_getaffinity(0)))
+
+
+def top_stages(rec: dict, k: int = 3) -> str:
+    fr = rec.get("stage_seconds_fraction", {})
+    best = sorted(fr.items(), key=lambda kv: -kv[1])[:k]
+    return ", ".join(f"{name} {100 * f:.1f}%" for name, f in best)
+
+
+def bg(rec: dict) -> str:
+    b = rec.get("background_cpu_fraction")
+    return "?" if b is None else f"{100 * b:.0f} %"
+
+
+def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: dict,
+             total_seconds: float) -> str:
+    out: list[str] = []
+    now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
+    out.append("# bench_step results\n")
+    out.append(f"- date: {now}")
+    out.append(f"- machine: `nproc` = {nproc()}, CPU: {cpu_model()}")
+    out.append("- the machine is shared and noisy: every figure is the median of R timed "
+               "blocks (R in the JSON lines, `repeats`), each block several full steps; "
+               "run-to-run differences of 10-20 % are normal. Before each run the script "
+               "waits (briefly) for other jobs to leave the CPUs idle, measures the share of "
+               "the CPUs other jobs used during the run (`bg CPU`, "
+               "`background_cpu_fraction` in bench_step.jsonl) and re-runs once when it "
+               "exceeds 25 %, keeping the quieter run. Two-thread figures with a high bg CPU "
+               "are unreliable: every OpenMP region then waits for a descheduled thread")
+    out.append("- scene: periodic free-surface channel, fluid depth H = 25 dp on 3 layers of "
+               "wall particles, dp = 0.004 m, slope s = 0.002, hydrostatic density, "
+               "c0 = 10 sqrt(gH), small 1/7-power initial velocity; the length sets N")
+    out.append("- a step = `Simulation::step()`: neighbour search + sort, 2 force evaluations "
+               "(symplectic), integrator, periodic wrap; double precision")
+    out.append(f"- whole suite: {total_seconds:.0f} s\n")
+
+    out.append("## (a) Scaling (symplectic, Wendland h = 1.5 dp, laminar, Fourtakas "
+               "δ = 0.1, DBC)\n")
+    out.append("| particles | threads | neighbours/particle | ns per particle-step | "
+               "M particle-steps/s | speed-up vs 1 thread | bg CPU | largest stages |")
+    out.append("|---:|---:|---:|---:|---:|---:|---:|---|")
+    one = {r["particles"]: r for r in scaling if r["threads"] == 1}
+    for r in scaling:
+        base = one.get(r["particles"])
+        sp = (base["median_seconds_per_step"] / r["median_seconds_per_step"]) if base else None
+        out.append(f"| {r['particles']:,} | {r['threads']} | "
+                   f"{r['neighbours_per_particle']:.1f} | {r['ns_per_particle_step']:.0f} | "
+                   f"{r['particle_steps_per_second'] / 1e6:.3f} | "
+                   f"{'' if sp is None else f'{sp:.2f}'} | {bg(r)} | {top_stages(r)} |")
+    out.append("")
+
+    out.append("## (b) Effect cost (1e5 particles, 2 threads, symplectic, Wendland h = 1.5 dp)\n")
+    out.append("Relative cost = time per step / time per step of the full set. "
+               "For a switched-off effect, 1 − relative cost is that effect's share of the "
+               "full step; for a replacement it is the extra (or saved) cost of the "
+               "alternative.\n")
+    out.append("| effect | combination | M particle-steps/s | relative cost | "
+               "Δ step time vs full | bg CPU | largest stages |")
+    out.append("|---|---|---:|---:|---:|---:|---|")
+    full = next(r for _, kind, r in effects if kind == "full")
+    tf = full["median_seconds_per_step"]
+    for label, _kind, r in effects:
+        rel = r["median_seconds_per_step"] / tf
+        out.append(f"| {label} | `{r['combination']}` | "
+                   f"{r['particle_steps_per_second'] / 1e6:.3f} | {rel:.2f} | "
+                   f"{100 * (rel - 1):+.0f} % | {bg(r)} | {top_stages(r)} |")
+    out.append("")
+
+    out.append("## (c) DualSPHysics-comparable configuration\n")
+    ratio = dual["particle_steps_per_second"] / DUALSPH_REFERENCE
+    out.append(f"{dual['particles']:,} particles, {dual['threads']} threads, symplectic, "
+               f"Wendland h = {dual['h_over_dp']:.3f} dp, laminar + SPS (Smagorinsky), "
+               f"Molteni δ = {dual['effects']['delta']}, DBC: "
+               f"**{dual['particle_steps_per_second'] / 1e6:.3f} M particle-steps/s** "
+               f"({dual['ns_per_particle_step']:.0f} ns per particle-step, "
+               f"{dual['neighbours_per_particle']:.1f} neighbours/particle) vs DualSPHysics 5.4 "
+               f"on this machine 1.51 M particle-steps/s: ratio {ratio:.2f} "
+               f"({'faster' if ratio >= 1 else 'slower'}). "
+               f"(bg CPU {bg(dual)}). "
+               "DualSPHysics computes in single precision, sphflume in double.\n")
+
+    out.append("## Stage fractions of the step time\n")
+    out.append("| run | " + " | ".join(STAGE_COLUMNS) + " |")
+    out.append("|---|" + "---:|" * len(STAGE_COLUMNS))
+    rows = [(f"scaling {r['particles']:,} × {r['threads']}", r) for r in scaling]
+    rows += [(f"effects: {label}", r) for label, _k, r in effects]
+    rows += [("DualSPHysics-comparable", dual)]
+    for name, r in rows:
+        fr = r.get("stage_seconds_fraction", {})
+        cells = [f"{100 * fr[s]:.1f}" if s in fr else "–" for s in STAGE_COLUMNS]
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    out.append("\n(percent of the timed wall time; `other` is time outside the timed stages)\n")
+    return "\n".join(out) + "\n"
+
+
+STAGE_COLUMNS = ["neighbour_search", "equation_of_state", "wall_adami", "sps_strain_rate",
+                 "pair_forces", "time_step", "predictor", "corrector", "periodic_wrap", "other"]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--exe", type=Path, help="bench_step executable (default: build it)")
+    ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "bench")
+    ap.add_argument("--results-dir", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke test: 1 repeat of few steps (results not representative)")
+    ap.add_argument("--max-wait", type=float, default=20.0,
+                    help="seconds to wait per run for other jobs to leave the CPUs idle")
+    ap.add_argument("--max-total-wait", type=float, default=150.0,
+                    help="total budget of such waits [s]")
+    args = ap.parse_args()
+    global WAITER
+    WAITER = QuietWaiter(0.25, args.max_wait, args.max_total_wait)
+
+    t_start = time.monotonic()
+    exe = args.exe.resolve() if args.exe else build(args.build_dir)
+    if not exe.exists():
+        sys.exit(f"run_bench_step: {exe} does not exist")
+
+    def timing(t: tuple[int, int, int]) -> tuple[int, int, int]:
+        return (max(1, t[0] // 10), min(t[1], 1), 1) if args.quick else t
+
+    records: list[dict] = []
+    log("(a) scaling")
+    scaling = []
+    for n, t in SIZES.items():
+        for threads in (1, 2):
+            r = run_one(exe, "scaling", "default effects", n, threads, timing(t),
+                        DEFAULT_EFFECTS)
+            scaling.append(r)
+            records.append(r)
+
+    log("(b) effect cost")
+    effects = []
+    for label, over, kind in EFFECT_ROWS:
+        r = run_one(exe, "effects", label, 100_000, 2, timing(SIZES[100_000]),
+                    dict(FULL_EFFECTS, **over))
+        effects.append((label, kind, r))
+        records.append(r)
+
+    log("(c) DualSPHysics-comparable")
+    dual = run_one(exe, "dualsph", "DualSPHysics-comparable", 14_000, 2, timing(DUALSPH_TIMING),
+                   dict(DEFAULT_EFFECTS, diffusion="molteni", turbulence="smagorinsky"),
+                   h_over_dp=1.414, delta=0.1)
+    records.append(dual)
+
+    total = time.monotonic() - t_start
+    args.results_dir.mkdir(parents=True, exist_ok=True)
+    jsonl = args.results_dir / "bench_step.jsonl"
+    md = args.results_dir / "bench_step.md"
+    jsonl.write_text("".join(json.dumps(r) + "\n" for r in records))
+    md.write_text(markdown(scaling, effects, dual, total))
+    log(f"wrote {jsonl} and {md} (suite {total:.0f} s)")
+    ratio = dual["particle_steps_per_second"] / DUALSPH_REFERENCE
+    log(f"DualSPHysics-comparable: {dual['particle_steps_per_second'] / 1e6:.3f} M "
+        f"particle-steps/s, {ratio:.2f} x DualSPHysics 5.4 (1.51 M)")
+    med = statistics.median(r["ns_per_particle_step"] for r in scaling if r["threads"] == 1)
+    log(f"median single-thread cost over sizes: {med:.0f} ns per particle-step")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# One command for the whole test suite: install what is missing, build and run the C++ unit
+# tests (doctest through CTest), then pytest without the slow-marked runs.
+# Extra arguments go to pytest (e.g. `-m slow` for the long physics runs).
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$here/scripts/setup.sh"
+cd "$here"
+export PATH="$here/.venv/bin:$PATH"
+echo "test: building the C++ unit tests"
+cmake -S . -B build/cpp -G Ninja -DCMAKE_BUILD_TYPE=Release -DSPHFLUME_BUILD_TESTS=ON \
+  -DSPHFLUME_BUILD_BENCHMARKS=ON -DSPHFLUME_WERROR=ON >/dev/null
+cmake --build build/cpp -j 2
+ctest --test-dir build/cpp --output-on-failure
+echo "test: pytest"
+if [ $# -eq 0 ]; then set -- -m "not slow"; fi
+python -m pytest "$@"

@@ -1,0 +1,279 @@
+// CellGrid neighbour search against brute force, the sort permutation, the periodic minimum
+// image, and the SPH gradient of a linear field (physics.md §1, §5.1) computed through the grid.
+#include <doctest/doctest.h>
+
+#include <sphflume/kernels/cubic_spline.hpp>
+#include <sphflume/kernels/wendland_c2.hpp>
+#include <sphflume/neighbours/cell_grid.hpp>
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <stdexcept>
+#include <utility>
+#include <vector>
+
+using sphflume::CellGrid;
+using sphflume::GridSpec;
+using sphflume::Index;
+using sphflume::Real;
+using sphflume::Vec2;
+
+namespace {
+
+// A few hundred points: uniform background, a tight cluster (many per cell), a line of
+// points exactly on cell boundaries, and near-duplicates.
+std::vector<Real> random_points(std::uint32_t seed, Real x_lo, Real x_hi, Real y_lo, Real y_hi,
+                                Real cell) {
+  std::mt19937_64 gen(seed);
+  std::uniform_real_distribution<Real> ux(x_lo, x_hi), uy(y_lo, y_hi), un(-1, 1);
+  std::vector<Real> p;
+  for (int i = 0; i < 250; ++i) {
+    p.push_back(ux(gen));
+    p.push_back(uy(gen));
+  }
+  const Real cx = x_lo + 0.7 * (x_hi - x_lo), cy = y_lo + 0.4 * (y_hi - y_lo);
+  for (int i = 0; i < 120; ++i) {  // cluster of radius 0.8 cell
+    p.push_back(cx + 0.8 * cell * un(gen));
+    p.push_back(cy + 0.8 * cell * un(gen));
+  }
+  for (int i = 0; i < 20; ++i) {  // on cell edges of the first point's lattice (non-periodic)
+    p.push_back(x_lo + std::fmod((i % 5) * cell, x_hi - x_lo));
+    p.push_back(y_lo + (i / 5) * cell);
+  }
+  for (int i = 0; i < 10; ++i) {  // pairs 1e-9 cell apart
+    const Real x = ux(gen), y = uy(gen);
+    p.push_back(x);
+    p.push_back(y);
+    p.push_back(std::min(x + 1e-9 * cell, x_hi - 1e-12));
+    p.push_back(y);
+  }
+  // Points near both ends of x so that the periodic seam has pairs across it.
+  for (int i = 0; i < 15; ++i) {
+    p.push_back(x_lo + 0.3 * cell * std::abs(un(gen)));
+    p.push_back(uy(gen));
+    p.push_back(x_hi - 0.3 * cell * std::abs(un(gen)) - 1e-12);
+    p.push_back(uy(gen));
+  }
+  return p;
+}
+
+std::vector<Real> permuted(const std::vector<Real>& pos, const std::vector<Index>& order) {
+  std::vector<Real> out(pos.size());
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    out[2 * i] = pos[2 * static_cast<std::size_t>(order[i])];
+    out[2 * i + 1] = pos[2 * static_cast<std::size_t>(order[i]) + 1];
+  }
+  return out;
+}
+
+void check_permutation(const std::vector<Index>& order, std::size_t n) {
+  REQUIRE(order.size() == n);
+  std::vector<int> seen(n, 0);
+  for (Index o : order) {
+    REQUIRE(o >= 0);
+    REQUIRE(static_cast<std::size_t>(o) < n);
+    ++seen[static_cast<std::size_t>(o)];
+  }
+  CHECK(std::all_of(seen.begin(), seen.end(), [](int s) { return s == 1; }));
+}
+
+// Compares grid neighbours (in original indices) with brute force for every particle.
+void compare_with_brute_force(const GridSpec& spec, const std::vector<Real>& pos0, Real radius) {
+  const std::size_t n = pos0.size() / 2;
+  CellGrid grid(spec);
+  std::vector<Index> order;
+  grid.build(pos0.data(), static_cast<Index>(n), order);
+  check_permutation(order, n);
+  const std::vector<Real> pos = permuted(pos0, order);
+
+  // After the sort the cells are non-decreasing and cell_start indexes them.
+  const auto& start = grid.cell_start();
+  REQUIRE(start.size() == static_cast<std::size_t>(grid.nx() * grid.ny() + 1));
+  CHECK(start.front() == 0);
+  CHECK(start.back() == static_cast<Index>(n));
+  bool sorted = true, in_range = true;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Index c = grid.cell_of(static_cast<Index>(i));
+    if (i > 0 && c < grid.cell_of(static_cast<Index>(i - 1))) sorted = false;
+    if (!(start[static_cast<std::size_t>(c)] <= static_cast<Index>(i) &&
+          static_cast<Index>(i) < start[static_cast<std::size_t>(c) + 1]))
+      in_range = false;
+  }
+  CHECK(sorted);
+  CHECK(in_range);
+  // Stable sort: within a cell the original order is kept.
+  bool stable = true;
+  for (std::size_t i = 1; i < n; ++i)
+    if (grid.cell_of(static_cast<Index>(i)) == grid.cell_of(static_cast<Index>(i - 1)) &&
+        order[i] < order[i - 1])
+      stable = false;
+  CHECK(stable);
+
+  const Real L = spec.x_max - spec.x_min;
+  std::size_t mismatches = 0, total_pairs = 0, bad_vectors = 0;
+  for (std::size_t a = 0; a < n; ++a) {
+    std::vector<Index> got;
+    grid.for_each_neighbour(pos.data(), static_cast<Index>(a), radius,
+                            [&](Index b, const Vec2& r_ab, Real r2) {
+                              got.push_back(order[static_cast<std::size_t>(b)]);
+                              // The callback's vector is the minimum-image r_a - r_b.
+                              Real dx = pos[2 * a] - pos[2 * static_cast<std::size_t>(b)];
+                              const Real dy = pos[2 * a + 1] - pos[2 * static_cast<std::size_t>(b) + 1];
+                              if (spec.periodic_x) dx -= L * std::round(dx / L);
+                              if (std::abs(r_ab[0] - dx) > 1e-12 * L ||
+                                  std::abs(r_ab[1] - dy) > 1e-15 ||
+                                  std::abs(r2 - r_ab.squaredNorm()) > 1e-15 * radius * radius)
+                                ++bad_vectors;
+                            });
+    std::sort(got.begin(), got.end());
+    // Brute force in the original order, independent minimum image (round instead of the
+    // engine's branches).
+    const std::size_t a0 = static_cast<std::size_t>(order[a]);
+    std::vector<Index> want;
+    for (std::size_t b = 0; b < n; ++b) {
+      if (b == a0) continue;
+      Real dx = pos0[2 * a0] - pos0[2 * b];
+      const Real dy = pos0[2 * a0 + 1] - pos0[2 * b + 1];
+      if (spec.periodic_x) dx -= L * std::round(dx / L);
+      if (dx * dx + dy * dy < radius * radius) want.push_back(static_cast<Index>(b));
+    }
+    total_pairs += want.size();
+    if (got != want) ++mismatches;
+  }
+  CHECK(mismatches == 0);
+  CHECK(bad_vectors == 0);
+  // The test must exercise real neighbour lists (a few per particle at least, more in the
+  // cluster), otherwise "equal" would be vacuous.
+  CHECK(total_pairs > 4 * n);
+}
+
+}  // namespace
+
+TEST_CASE("neighbours: CellGrid equals brute force, non-periodic") {
+  const Real cell = 0.03;  // 2h for h = 0.015
+  const std::vector<Real> pos = random_points(12345, -0.1, 0.35, 0.02, 0.25, cell);
+  GridSpec spec;
+  spec.cell_min = cell;
+  compare_with_brute_force(spec, pos, cell);        // radius = cell (as the engine uses it)
+  compare_with_brute_force(spec, pos, 0.63 * cell);  // any smaller radius also works
+}
+
+TEST_CASE("neighbours: CellGrid equals brute force, periodic in x (minimum image)") {
+  const Real cell = 0.03;
+  for (Real L : {0.45, 0.0905, 0.09}) {  // many cells, and the minimum of 3 cells
+    GridSpec spec;
+    spec.cell_min = cell;
+    spec.periodic_x = true;
+    spec.x_min = -0.1;
+    spec.x_max = -0.1 + L;
+    const std::vector<Real> pos = random_points(777, spec.x_min, spec.x_max, 0.0, 0.2, cell);
+    CAPTURE(L);
+    compare_with_brute_force(spec, pos, cell);
+    compare_with_brute_force(spec, pos, 0.8 * cell);
+  }
+}
+
+TEST_CASE("neighbours: a periodic range shorter than 3 supports throws std::invalid_argument") {
+  GridSpec spec;
+  spec.cell_min = 0.03;
+  spec.periodic_x = true;
+  spec.x_min = 0;
+  spec.x_max = 0.0899;  // 2.997 supports
+  CHECK_THROWS_AS(CellGrid{spec}, std::invalid_argument);
+  spec.x_max = 0.05;
+  CHECK_THROWS_AS(CellGrid{spec}, std::invalid_argument);
+  spec.x_max = 0.0;  // empty range
+  CHECK_THROWS_AS(CellGrid{spec}, std::invalid_argument);
+  spec.x_max = 0.0901;  // just over 3 supports: accepted
+  CHECK_NOTHROW(CellGrid{spec});
+  GridSpec bad;
+  bad.cell_min = 0;
+  CHECK_THROWS_AS(CellGrid{bad}, std::invalid_argument);
+}
+
+namespace {
+
+// M_ij = sum_b V_b (r_b - r_a)_i dW_ab/dx_{a,j} and G_j = sum_b V_b (f_b - f_a) dW_ab/dx_{a,j}
+// for f = c + g . r, through the engine's grid.
+template <class K>
+void gradient_sums(const K& k, const std::vector<Real>& pos, const CellGrid& grid, Index a,
+                   Real vol, const Vec2& g, Eigen::Matrix2d& m, Vec2& grad) {
+  m.setZero();
+  grad.setZero();
+  const Real c = 3.25;
+  auto f = [&](Index i) { return c + g[0] * pos[2 * i] + g[1] * pos[2 * i + 1]; };
+  grid.for_each_neighbour(pos.data(), a, k.support, [&](Index b, const Vec2& r_ab, Real r2) {
+    const Vec2 grad_w = k.fac(std::sqrt(r2)) * r_ab;  // grad_a W_ab
+    const Vec2 r_ba = -r_ab;
+    m += vol * r_ba * grad_w.transpose();
+    grad += vol * (f(b) - f(a)) * grad_w;
+  });
+}
+
+}  // namespace
+
+TEST_CASE_TEMPLATE("neighbours: SPH gradient of a linear field on a lattice (first-order form)", K,
+                   sphflume::kernels::WendlandC2, sphflume::kernels::CubicSpline) {
+  // What is true: sum_b V_b (f_b - f_a) grad_a W_ab = M^T grad f exactly (algebra), with
+  // M_ij = sum_b V_b (r_b - r_a)_i dW/dx_j. On a regular lattice interior M = m I by symmetry,
+  // m = 1 + (lattice quadrature error): m - 1 = -2.6e-3 (Wendland, h = 1.5 dp), -3.6e-2
+  // (Wendland, 1.2 dp), +6.7e-3 (cubic, 1.5 dp), -9.2e-3 (cubic, 1.2 dp). So the plain form is
+  // not exact: it is off by (m - 1) grad f. The renormalised gradient M^-T G is exact to
+  // rounding on any particle set (here also on a perturbed lattice).
+  const Real dp = 0.01;
+  const bool wendland = std::is_same_v<K, sphflume::kernels::WendlandC2>;
+  const Vec2 g(0.7, -2.3);
+  for (Real hf : {1.5, 1.2}) {
+    const K k(hf * dp);
+    const Real m_expected = wendland ? (hf == 1.5 ? 0.997399268443895 : 0.963849799009984)
+                                     : (hf == 1.5 ? 1.006724514752872 : 0.9907930613688712);
+    for (Real jitter : {0.0, 0.2}) {
+      std::mt19937_64 gen(99);
+      std::uniform_real_distribution<Real> u(-1, 1);
+      const int nx = 17, ny = 15;
+      std::vector<Real> pos0;
+      for (int j = 0; j < ny; ++j)
+        for (int i = 0; i < nx; ++i) {
+          pos0.push_back(0.123 + i * dp + jitter * dp * u(gen));
+          pos0.push_back(-0.05 + j * dp + jitter * dp * u(gen));
+        }
+      GridSpec spec;
+      spec.cell_min = k.support;
+      CellGrid grid(spec);
+      std::vector<Index> order;
+      grid.build(pos0.data(), static_cast<Index>(pos0.size() / 2), order);
+      const std::vector<Real> pos = permuted(pos0, order);
+      int interior = 0;
+      for (Index a = 0; a < static_cast<Index>(order.size()); ++a) {
+        const Index a0 = order[static_cast<std::size_t>(a)];
+        const int i = static_cast<int>(a0 % nx), j = static_cast<int>(a0 / nx);
+        const int margin = static_cast<int>(std::ceil(k.support / dp)) + 1;
+        if (i < margin || i >= nx - margin || j < margin || j >= ny - margin) continue;
+        ++interior;
+        Eigen::Matrix2d m;
+        Vec2 grad;
+        gradient_sums(k, pos, grid, a, dp * dp, g, m, grad);
+        CAPTURE(hf);
+        CAPTURE(jitter);
+        // Renormalised gradient: exact up to rounding (cond(M) ~ 1, sums of ~30 terms).
+        const Vec2 corrected = m.transpose().fullPivLu().solve(grad);
+        CHECK((corrected - g).norm() <= 1e-11 * g.norm());
+        if (jitter == 0.0) {
+          // Lattice interior: M = m I, off-diagonals cancel by reflection symmetry.
+          CHECK(std::abs(m(0, 1)) <= 1e-12);
+          CHECK(std::abs(m(1, 0)) <= 1e-12);
+          CHECK(std::abs(m(0, 0) - m(1, 1)) <= 1e-12);
+          CHECK(std::abs(m(0, 0) - m_expected) <= 1e-12);  // independent Python evaluation
+          // Hence the plain first-order form gives m grad f, i.e. grad f to |m - 1|.
+          CHECK((grad - m_expected * g).norm() <= 1e-11 * g.norm());
+          CHECK((grad - g).norm() <= (std::abs(m_expected - 1) + 1e-11) * g.norm());
+          if (hf == 1.5) CHECK((grad - g).norm() <= 7e-3 * g.norm());
+        }
+      }
+      CHECK(interior >= 9);
+    }
+  }
+}

@@ -1,0 +1,112 @@
+"""The Python façade: effects actually switched off, zero-copy fields, state, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sphflume
+from sphflume import _core
+
+
+def _tank(**overrides: object) -> sphflume.Simulation:
+    scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
+    return sphflume.Simulation.from_scene(scene, **overrides)
+
+
+def test_effects_not_named_are_not_run() -> None:
+    sim = _tank(diffusion="none", viscosity="none")
+    sim.reset_counters()
+    sim.step(3)
+    c = sim.counters()
+    assert c["pair_forces"]["calls"] == 6  # two rates evaluations per step
+    assert c["continuity"]["pairs"] > 0
+    for term in ("density_diffusion", "laminar_viscosity", "artificial_viscosity", "sps_stress"):
+        assert term not in c
+    assert "sps_strain_rate" not in sim.stages
+    assert sim.combination == "wendland_c2/none/none/over_rho_product"
+    # With the effects named, their pair evaluations are counted and equal the pair count.
+    sim2 = _tank(diffusion="molteni", viscosity="laminar", turbulence="smagorinsky")
+    sim2.reset_counters()
+    sim2.step(1)
+    c2 = sim2.counters()
+    assert c2["density_diffusion"]["pairs"] == c2["continuity"]["pairs"] > 0
+    assert c2["sps_stress"]["pairs"] == c2["continuity"]["pairs"]
+    assert c2["sps_strain_rate"]["calls"] == 2
+    assert "sps_strain_rate" in sim2.stages
+
+
+def test_fields_are_zero_copy_views() -> None:
+    sim = _tank()
+    v = sim.field("velocity")
+    assert v.shape == (sim.size, 2) and v.dtype == np.float64
+    assert not v.flags.owndata
+    v[:, 0] = 0.125
+    assert np.all(sim.field("velocity")[:, 0] == 0.125)
+    assert sim.field("kind").dtype == np.int64
+
+
+def test_state_round_trip_continues_bitwise() -> None:
+    a = _tank()
+    a.step(5)
+    state = a.get_state()
+    a.step(5)
+    b = _tank()
+    b.set_state(state)
+    b.step(5)
+    assert b.step_count == a.step_count == 10
+    assert b.time == a.time
+    for name in ("position", "velocity", "density"):
+        assert np.array_equal(a.field(name), b.field(name)), name
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"kernal": "wendland_c2"}, "unknown parameter 'kernal'.*did you mean 'kernel'"),
+        ({"kernel": "gaussian"}, "kernel = 'gaussian' is not allowed"),
+        ({"cfl": 1.5}, "cfl = 1.5 is not allowed"),
+        ({"cfl": "fast"}, "cfl must be a number"),
+        ({"c0": float("nan")}, "c0 = nan is not allowed"),
+        ({"h": -1.0}, "h = -1 is not allowed"),
+        ({"periodic_x": 1}, "periodic_x must be true or false"),
+        ({"gravity": [1.0]}, "gravity must have 2 components"),
+        ({"viscosity": "artificial", "turbulence": "smagorinsky"}, "unsupported effect combination"),
+        ({"periodic_x": True, "x_min": 0.0, "x_max": 0.01}, "shorter than 3 kernel supports"),
+    ],
+)
+def test_bad_parameters_raise_value_error(overrides: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _tank(**overrides)
+
+
+def test_bad_arrays_raise_value_error() -> None:
+    scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
+    n = len(scene.kind)
+    with pytest.raises(ValueError, match=r"velocity must have shape \(%d, 2\)" % n):
+        sphflume.Simulation(scene.params, scene.position, scene.velocity[:-1], scene.density,
+                            scene.mass, scene.kind)
+    bad_kind = scene.kind.copy()
+    bad_kind[0] = 7
+    with pytest.raises(ValueError, match="kind must be 0"):
+        sphflume.Simulation(scene.params, scene.position, scene.velocity, scene.density,
+                            scene.mass, bad_kind)
+    bad_rho = scene.density.copy()
+    bad_rho[3] = -1.0
+    with pytest.raises(ValueError, match="density must be positive"):
+        sphflume.Simulation(scene.params, scene.position, scene.velocity, scene.density * 0 + bad_rho,
+                            scene.mass, scene.kind)
+    with pytest.raises(ValueError, match="no field 'vorticity'"):
+        sphflume.Simulation.from_scene(scene).field("vorticity")
+    with pytest.raises(ValueError, match="until must be a finite time"):
+        sphflume.Simulation.from_scene(scene).advance(float("inf"))
+    with pytest.raises(ValueError, match="depth = -1"):
+        sphflume.still_tank(depth=-1.0)
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        _core.set_num_threads(0)
+
+
+def test_supported_combinations_listed() -> None:
+    combos = _core.supported_combinations()
+    assert len(combos) == 48  # 2 kernels x 3 diffusions x 4 viscosity policies x 2 forms
+    assert "wendland_c2/fourtakas/laminar_sps/over_rho_product" in combos
