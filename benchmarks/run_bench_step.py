@@ -137,7 +137,10 @@ class QuietWaiter:
 
 
 WAITER = QuietWaiter(0.25, 0.0, 0.0)  # replaced in main()
-RETRY_BACKGROUND = 0.25  # re-run once when other jobs used more than this share of the CPUs
+RETRY_BACKGROUND = 0.25  # re-run when other jobs used more than this share of the CPUs
+MAX_ATTEMPTS = 3
+RETRY_DEADLINE = 480.0  # no re-runs once the suite has taken this long [s]
+SUITE_START = time.monotonic()
 
 
 def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
@@ -150,7 +153,7 @@ def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
     for key, value in effects.items():
         cmd += [f"--{key}", value]
     best: dict | None = None
-    for attempt in range(2):
+    for attempt in range(MAX_ATTEMPTS):
         rec = _run_cmd(cmd)
         rec["suite"] = suite
         rec["label"] = label
@@ -165,7 +168,10 @@ def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
             best = rec
         if bg is None or bg <= RETRY_BACKGROUND:
             break
-        if attempt == 0:
+        if time.monotonic() - SUITE_START > RETRY_DEADLINE:
+            log("    busy machine, but the suite is out of time for re-runs")
+            break
+        if attempt + 1 < MAX_ATTEMPTS:
             log("    busy machine: running it again")
     assert best is not None
     return best
@@ -245,8 +251,8 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: di
                "run-to-run differences of 10-20 % are normal. Before each run the script "
                "waits (briefly) for other jobs to leave the CPUs idle, measures the share of "
                "the CPUs other jobs used during the run (`bg CPU`, "
-               "`background_cpu_fraction` in bench_step.jsonl) and re-runs once when it "
-               "exceeds 25 %, keeping the quieter run. Two-thread figures with a high bg CPU "
+               "`background_cpu_fraction` in bench_step.jsonl) and re-runs it (up to 3 "
+               "attempts) when it exceeds 25 %, keeping the quietest run. Two-thread figures with a high bg CPU "
                "are unreliable: every OpenMP region then waits for a descheduled thread")
     out.append("- scene: periodic free-surface channel, fluid depth H = 25 dp on 3 layers of "
                "wall particles, dp = 0.004 m, slope s = 0.002, hydrostatic density, "
@@ -325,15 +331,16 @@ def main() -> int:
     ap.add_argument("--results-dir", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--quick", action="store_true",
                     help="smoke test: 1 repeat of few steps (results not representative)")
-    ap.add_argument("--max-wait", type=float, default=20.0,
+    ap.add_argument("--max-wait", type=float, default=45.0,
                     help="seconds to wait per run for other jobs to leave the CPUs idle")
-    ap.add_argument("--max-total-wait", type=float, default=150.0,
+    ap.add_argument("--max-total-wait", type=float, default=240.0,
                     help="total budget of such waits [s]")
     args = ap.parse_args()
     global WAITER
     WAITER = QuietWaiter(0.25, args.max_wait, args.max_total_wait)
 
-    t_start = time.monotonic()
+    global SUITE_START
+    SUITE_START = t_start = time.monotonic()
     exe = args.exe.resolve() if args.exe else build(args.build_dir)
     if not exe.exists():
         sys.exit(f"run_bench_step: {exe} does not exist")

@@ -90,6 +90,7 @@ def _assemble(
     fluid_velocity: np.ndarray | None = None,
     wall_velocity: np.ndarray | None = None,
     meta: dict[str, Any] | None = None,
+    fluid_volume: float | None = None,
 ) -> Scene:
     n_f, n_w = len(fluid), len(walls)
     position = np.vstack([fluid, walls])
@@ -105,7 +106,10 @@ def _assemble(
     # m = rho0 dp^2 with a hydrostatic initial density (DualSPHysics' choice) leaves the volumes
     # inconsistent with the spacing; measured on the still tank (40 rows, c0 = 10 sqrt(gH)) it
     # raised the settled bed-row pressure error from 1.1 % to 2.4 %.
-    mass = density * dp * dp
+    volume = np.full(n_f + n_w, dp * dp)
+    if fluid_volume is not None:
+        volume[:n_f] = fluid_volume
+    mass = density * volume
     return Scene(name, params, position, velocity, density, mass, kind, wvel, meta or {})
 
 

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <type_traits>
 
 using sphflume::Real;
 using sphflume::kernels::CubicSpline;

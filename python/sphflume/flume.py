@@ -1,0 +1,154 @@
+"""The sloping open-channel flume over a rough bed (physics.md §6–§7, §11; paper §2.3).
+
+Coordinates are aligned with the bed: x streamwise, y bed-normal, gravity
+(g sinθ, −g cosθ) with tanθ = s. The numerical bed (top of the bed particles' reach) is y = 0;
+``wall_layers`` rows of bed particles lie below it at spacing dp, and all of them carry the
+streamwise ghost velocity u_g in the shear terms (laminar and SPS) while the continuity
+equation sees their true velocity 0.
+
+The fluid fills 0 < y < H on a lattice of dp streamwise and H/round(H/dp) bed-normal, so that
+the initial depth is exactly H for any dp (H = 50 mm, dp = 4 mm gives 13 rows of 3.85 mm).
+
+Modes:
+* ``periodic``: fully periodic in x, driven by gravity alone, a few H long, no buffers.
+* ``buffers``: the paper's flume, inflow and outflow buffers 3 dp wide where the velocity is
+  forced to U_buf and the state to hydrostatic; particles leaving the outflow re-enter at the
+  inflow. The bed extends one kernel support beyond both ends.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sphflume import theory
+from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
+
+MODES = ("periodic", "buffers")
+INITIAL = ("log_law", "uniform", "rest")
+
+
+@dataclass(frozen=True)
+class FlumeDerived:
+    """Quantities derived from the case, printed by ``sphflume check`` and ``run``."""
+
+    u_star: float
+    re_star: float
+    regime: str
+    B: float
+    U_mean: float
+    u_surface: float
+    froude: float
+    c0: float
+    h: float
+    dy: float
+    rows: int
+    columns: int
+    log_offset: float
+
+    def lines(self) -> list[str]:
+        return [
+            f"u* = sqrt(g H s) = {self.u_star:.5f} m/s",
+            f"Re* = u* ks / nu = {self.re_star:.1f} ({self.regime}), B = {self.B:.3f}",
+            f"log-law depth mean U = {self.U_mean:.4f} m/s, u(H) = {self.u_surface:.4f} m/s, "
+            f"Fr = {self.froude:.2f}",
+            f"c0 = {self.c0:.3f} m/s, h = {self.h * 1e3:.3f} mm, "
+            f"lattice {self.columns} x {self.rows} (dy = {self.dy * 1e3:.3f} mm)",
+            f"log-law offset (reference bed below the numerical bed) = {self.log_offset * 1e3:.3f} mm",
+        ]
+
+
+def derive(H: float, s: float, ks: float, dp: float, length: float, *, h_over_dp: float = 1.5,
+           c0: float | None = None, offset: bool = True, g: float = theory.GRAVITY,
+           nu: float = theory.NU) -> FlumeDerived:
+    u_star = theory.friction_velocity(H, s, g=g)
+    re_star = theory.roughness_reynolds(H, s, ks, nu=nu, g=g)
+    U = theory.depth_mean_velocity(H, s, ks, g=g, nu=nu)
+    u_surf = float(theory.log_law(H, H, s, ks, g=g, nu=nu))
+    # physics.md §4.3: c0 = 10 max(1.3 u_surface, sqrt(g H)).
+    c0_auto = 10.0 * max(1.3 * u_surf, math.sqrt(g * H))
+    rows = max(1, round(H / dp))
+    return FlumeDerived(
+        u_star=u_star, re_star=re_star, regime=theory.regime(re_star),
+        B=float(theory.log_law_constant(re_star)), U_mean=U, u_surface=u_surf,
+        froude=U / math.sqrt(g * H), c0=c0_auto if c0 is None else c0, h=h_over_dp * dp,
+        dy=H / rows, rows=rows, columns=max(1, round(length / dp)),
+        log_offset=theory.OFFSET_FRACTION * ks if offset else 0.0,
+    )
+
+
+def build_flume(
+    H: float,
+    s: float,
+    ks: float,
+    dp: float,
+    *,
+    mode: str = "periodic",
+    length_H: float = 4.0,
+    wall_layers: int = 3,
+    ghost_velocity: float = 0.0,
+    initial: str = "log_law",
+    buffer_velocity: float | None = None,
+    buffer_width_dp: float = 3.0,
+    h_over_dp: float = 1.5,
+    c0: float | None = None,
+    offset: bool = True,
+    g: float = theory.GRAVITY,
+    nu: float = theory.NU,
+    **params: Any,
+) -> Scene:
+    """Particles and engine parameters of a flume; ``params`` override engine keys."""
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r} is not allowed; choose one of {', '.join(MODES)}")
+    if initial not in INITIAL:
+        raise ValueError(f"initial = {initial!r} is not allowed; choose one of {', '.join(INITIAL)}")
+    length = length_H * H
+    d = derive(H, s, ks, dp, length, h_over_dp=h_over_dp, c0=c0, offset=offset, g=g, nu=nu)
+    theta = math.atan(s)
+    gx, gy = g * math.sin(theta), g * math.cos(theta)
+    xs = (np.arange(d.columns) + 0.5) * dp
+    ys = (np.arange(d.rows) + 0.5) * d.dy
+    X, Y = np.meshgrid(xs, ys)
+    fluid = np.column_stack([X.ravel(), Y.ravel()])
+    extra = 0 if mode == "periodic" else int(math.ceil(2 * h_over_dp))  # bed beyond the ends
+    wx = (np.arange(-extra, d.columns + extra) + 0.5) * dp
+    wy = -(np.arange(wall_layers) + 0.5) * dp
+    WX, WY = np.meshgrid(wx, wy)
+    walls = np.column_stack([WX.ravel(), WY.ravel()])
+
+    if initial == "log_law":
+        u0 = np.maximum(theory.log_law(fluid[:, 1], H, s, ks, g=g, nu=nu), 0.0)
+    elif initial == "uniform":
+        u0 = np.full(len(fluid), d.U_mean)
+    else:
+        u0 = np.zeros(len(fluid))
+    fluid_velocity = np.column_stack([u0, np.zeros_like(u0)])
+    wall_velocity = np.column_stack([np.full(len(walls), ghost_velocity), np.zeros(len(walls))])
+    rho_f = hydrostatic_density(H - fluid[:, 1], d.c0, gy)
+    rho_w = hydrostatic_density(H - walls[:, 1], d.c0, gy)
+
+    p: dict[str, Any] = {
+        "h": d.h, "dp": dp, "c0": d.c0, "gravity": [gx, -gy], "nu0": nu,
+        "diffusion": "fourtakas", "viscosity": "laminar", "turbulence": "mixing_length",
+        "depth": H, "bed_y": 0.0, "log_offset": d.log_offset, "wall_pressure": "dbc",
+        "no_slip": "prescribed", "integrator": "symplectic", "x_min": 0.0, "x_max": length,
+    }
+    if mode == "periodic":
+        p["periodic_x"] = True
+    else:
+        p.update(buffers=True, buffer_width=buffer_width_dp * dp,
+                 buffer_velocity=d.U_mean if buffer_velocity is None else buffer_velocity)
+    p.update(params)
+    meta = {
+        "H": H, "s": s, "ks": ks, "dp": dp, "mode": mode, "length": length,
+        "ghost_velocity": ghost_velocity, "wall_layers": wall_layers, "g": g, "nu": nu,
+        "rho0": RHO0, "derived": d,
+    }
+    if mode == "buffers":
+        meta["buffer_velocity"] = p["buffer_velocity"]
+    return _assemble(f"flume_{mode}", p, fluid, walls, rho_f, rho_w, dp,
+                     fluid_velocity=fluid_velocity, wall_velocity=wall_velocity, meta=meta,
+                     fluid_volume=dp * d.dy)

@@ -1,0 +1,107 @@
+"""One HDF5 file per run.
+
+Layout::
+
+    /                      attrs: sphflume_version, case_toml, params_json, created
+    /frames/NNNNNN/<field>  particle fields of frame N, attrs: time, step
+    /probes/time            probe sample times [s]
+    /probes/<name>          one row per sample (e.g. gauges, depth_mean_u)
+    /profiles/<name>        averaged vertical profiles and their theory
+    /results                attrs: scalar results (errors by zone, depth, ...)
+
+The file is flushed after every frame and probe block, and the XDMF sidecar is rewritten
+after every frame, so both stay readable if the run dies.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from sphflume.output.xdmf import write_xdmf
+
+FRAME_FIELDS = ("position", "velocity", "density", "pressure", "kind", "id")
+
+
+class RunWriter:
+    def __init__(self, path: str | Path, *, case_toml: str, params: dict[str, Any],
+                 version: str, mode: str = "w") -> None:
+        self.path = Path(path)
+        self.xdmf_path = self.path.with_suffix(".xdmf")
+        self.file = h5py.File(self.path, mode)
+        if mode == "w":
+            self.file.attrs["sphflume_version"] = version
+            self.file.attrs["case_toml"] = case_toml
+            self.file.attrs["params_json"] = json.dumps(params, default=str)
+            self.file.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        self.frames: list[tuple[str, float, int, list[tuple[str, int]]]] = []
+        if "frames" in self.file:
+            for name in sorted(self.file["frames"]):
+                g = self.file["frames"][name]
+                n = g["position"].shape[0]
+                fl = [(k, g[k].shape[1] if g[k].ndim == 2 else 1) for k in g]
+                self.frames.append((g.name, float(g.attrs["time"]), n, fl))
+        self.file.flush()
+
+    def write_frame(self, time_s: float, step: int, fields: dict[str, np.ndarray]) -> None:
+        frames = self.file.require_group("frames")
+        name = f"{len(frames):06d}"
+        g = frames.create_group(name)
+        g.attrs["time"] = time_s
+        g.attrs["step"] = step
+        info = []
+        for key, arr in fields.items():
+            g.create_dataset(key, data=arr, compression="gzip", compression_opts=1)
+            info.append((key, arr.shape[1] if arr.ndim == 2 else 1))
+        self.file.flush()
+        self.frames.append((g.name, time_s, len(fields["position"]), info))
+        write_xdmf(self.xdmf_path, self.path.name, self.frames)
+
+    def append_probes(self, time_s: float, values: dict[str, np.ndarray | float]) -> None:
+        g = self.file.require_group("probes")
+        for key, val in {"time": time_s, **values}.items():
+            row = np.atleast_1d(np.asarray(val, dtype=float))
+            if key not in g:
+                g.create_dataset(key, shape=(0, *row.shape), maxshape=(None, *row.shape),
+                                 dtype="f8", chunks=(256, *row.shape))
+            ds = g[key]
+            ds.resize(ds.shape[0] + 1, axis=0)
+            ds[-1] = row
+        self.file.flush()
+
+    def set_attrs(self, group: str, attrs: dict[str, Any]) -> None:
+        g = self.file.require_group(group)
+        for k, v in attrs.items():
+            g.attrs[k] = v
+        self.file.flush()
+
+    def write_arrays(self, group: str, arrays: dict[str, np.ndarray]) -> None:
+        g = self.file.require_group(group)
+        for k, v in arrays.items():
+            if k in g:
+                del g[k]
+            g.create_dataset(k, data=np.asarray(v))
+        self.file.flush()
+
+    def close(self) -> None:
+        if self.file.id.valid:
+            self.file.close()
+
+
+def read_run(path: str | Path) -> dict[str, Any]:
+    """Everything but the particle frames, as plain numpy arrays and dicts."""
+    out: dict[str, Any] = {}
+    with h5py.File(path, "r") as f:
+        out["attrs"] = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        out["params"] = json.loads(out["attrs"].get("params_json", "{}"))
+        for group in ("probes", "profiles"):
+            out[group] = {k: f[group][k][()] for k in f[group]} if group in f else {}
+        out["results"] = dict(f["results"].attrs) if "results" in f else {}
+        out["calibration"] = dict(f["calibration"].attrs) if "calibration" in f else {}
+        out["frame_times"] = [float(f["frames"][k].attrs["time"]) for k in sorted(f["frames"])] if "frames" in f else []
+    return out

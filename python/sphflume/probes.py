@@ -1,0 +1,195 @@
+"""Probes: water-level gauges, time- and space-averaged vertical profiles, shear stresses,
+mixing length, profile error by zone and the convergence of the running mean.
+
+All probes work on plain arrays (positions, velocities, ...) so they can be tested on
+synthetic particle fields with a known answer; :func:`snapshot` takes those arrays from a
+simulation. Heights are measured from the numerical bed y = 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sphflume import theory
+
+
+def wendland_c2(r: np.ndarray, h: float) -> np.ndarray:
+    """2D Wendland C2 kernel, alpha = 7/(4 pi h^2), support 2h (physics.md §2)."""
+    q = np.asarray(r, dtype=float) / h
+    t = np.clip(1.0 - q / 2.0, 0.0, None)
+    return 7.0 / (4.0 * np.pi * h * h) * t**4 * (2.0 * q + 1.0)
+
+
+def free_surface_elevation(
+    position: np.ndarray, mass: np.ndarray, x_gauges: Sequence[float], h: float, rho0: float,
+    *, threshold: float = 0.5, resolution: float | None = None, period: float | None = None,
+) -> np.ndarray:
+    """Free-surface elevation at each gauge x by a kernel mass threshold.
+
+    Along the vertical through the gauge, the kernel-summed density sum_b m_b W(|r - r_b|, h)
+    is evaluated every ``resolution`` (default h/8); the elevation is the highest point where
+    it is at least ``threshold`` rho0 (linear interpolation between samples). With a full
+    kernel below and none above, the half-mass point of a flat surface is the surface itself.
+    ``period`` makes x periodic. NaN where no fluid is found.
+    """
+    pos = np.asarray(position, dtype=float)
+    m = np.asarray(mass, dtype=float)
+    res = h / 8.0 if resolution is None else resolution
+    pts = pos.copy()
+    if period is not None:
+        pts = np.vstack([pts, pts + [period, 0.0], pts - [period, 0.0]])
+        m = np.concatenate([m, m, m])
+    tree = cKDTree(pts)
+    y_lo, y_hi = pos[:, 1].min() - 2 * h, pos[:, 1].max() + 2 * h
+    ys = np.arange(y_lo, y_hi + res, res)
+    out = np.full(len(x_gauges), np.nan)
+    for gi, xg in enumerate(x_gauges):
+        probe = np.column_stack([np.full_like(ys, float(xg)), ys])
+        rho = np.zeros(len(ys))
+        for i, nb in enumerate(tree.query_ball_point(probe, 2 * h)):
+            if nb:
+                d = np.hypot(*(pts[nb] - probe[i]).T)
+                rho[i] = np.sum(m[nb] * wendland_c2(d, h))
+        above = rho >= threshold * rho0
+        if not above.any():
+            continue
+        k = int(np.nonzero(above)[0].max())
+        if k + 1 < len(ys):
+            r0, r1 = rho[k], rho[k + 1]
+            frac = (r0 - threshold * rho0) / (r0 - r1) if r0 != r1 else 0.0
+            out[gi] = ys[k] + frac * res
+        else:
+            out[gi] = ys[k]
+    return out
+
+
+@dataclass
+class ProfileAccumulator:
+    """Time- and space-averaged vertical profiles in bins of height.
+
+    Each sample adds, per bin and over particles in the x-window, the counts and sums of u, v,
+    u², v², uv and of the modelled SPS shear stress tau_xy/rho. Averages are ensemble means
+    over all particle samples in a bin; the resolved Reynolds stress is
+    -<u'v'> = -(<uv> - <u><v>).
+    """
+
+    y_edges: np.ndarray
+    x_window: tuple[float, float] | None = None
+    count: np.ndarray = field(init=False)
+    sums: dict[str, np.ndarray] = field(init=False)
+    samples: int = 0
+    times: list[float] = field(default_factory=list)
+
+    KEYS = ("u", "v", "uu", "vv", "uv", "tau_sps")
+
+    def __post_init__(self) -> None:
+        self.y_edges = np.asarray(self.y_edges, dtype=float)
+        nb = len(self.y_edges) - 1
+        if nb < 1 or np.any(np.diff(self.y_edges) <= 0):
+            raise ValueError("y_edges must be increasing with at least 2 edges")
+        self.count = np.zeros(nb)
+        self.sums = {k: np.zeros(nb) for k in self.KEYS}
+
+    @property
+    def y(self) -> np.ndarray:
+        return 0.5 * (self.y_edges[1:] + self.y_edges[:-1])
+
+    def add(self, position: np.ndarray, velocity: np.ndarray, tau_sps_xy: np.ndarray | None = None,
+            time: float | None = None) -> None:
+        x, y = position[:, 0], position[:, 1]
+        sel = np.ones(len(x), dtype=bool)
+        if self.x_window is not None:
+            sel &= (x >= self.x_window[0]) & (x < self.x_window[1])
+        idx = np.searchsorted(self.y_edges, y[sel], side="right") - 1
+        ok = (idx >= 0) & (idx < len(self.count))
+        idx = idx[ok]
+        u = velocity[sel, 0][ok]
+        v = velocity[sel, 1][ok]
+        nb = len(self.count)
+        self.count += np.bincount(idx, minlength=nb)
+        vals = {"u": u, "v": v, "uu": u * u, "vv": v * v, "uv": u * v}
+        vals["tau_sps"] = np.zeros_like(u) if tau_sps_xy is None else tau_sps_xy[sel][ok]
+        for k, arr in vals.items():
+            self.sums[k] += np.bincount(idx, weights=arr, minlength=nb)
+        self.samples += 1
+        if time is not None:
+            self.times.append(float(time))
+
+    def mean(self, key: str) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.count > 0, self.sums[key] / np.maximum(self.count, 1), np.nan)
+
+    def profiles(self, nu: float = theory.NU) -> dict[str, np.ndarray]:
+        """u, v, resolved -<u'v'>, modelled SPS, viscous nu du/dy and their sum [m²/s²]."""
+        u, v = self.mean("u"), self.mean("v")
+        resolved = -(self.mean("uv") - u * v)
+        dudy = np.gradient(u, self.y) if len(u) > 1 else np.zeros_like(u)
+        viscous = nu * dudy
+        sps = self.mean("tau_sps")
+        total = resolved + sps + viscous
+        turbulent = np.clip(resolved + sps, 0.0, None)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lm = np.where(np.abs(dudy) > 0, np.sqrt(turbulent) / np.abs(dudy), np.nan)
+        return {
+            "y": self.y, "count": self.count.copy(), "u": u, "v": v,
+            "u_rms": np.sqrt(np.clip(self.mean("uu") - u * u, 0, None)),
+            "v_rms": np.sqrt(np.clip(self.mean("vv") - v * v, 0, None)),
+            "tau_resolved": resolved, "tau_sps": sps, "tau_viscous": viscous,
+            "tau_total": total, "dudy": dudy, "mixing_length": lm,
+        }
+
+    # checkpoint support
+    def state(self) -> dict[str, Any]:
+        return {"count": self.count.copy(), **{f"sum_{k}": v.copy() for k, v in self.sums.items()},
+                "samples": self.samples, "times": np.asarray(self.times)}
+
+    def load_state(self, st: dict[str, Any]) -> None:
+        self.count = np.asarray(st["count"], dtype=float).copy()
+        for k in self.KEYS:
+            self.sums[k] = np.asarray(st[f"sum_{k}"], dtype=float).copy()
+        self.samples = int(st["samples"])
+        self.times = [float(t) for t in np.asarray(st["times"]).ravel()]
+
+
+def running_mean_rsd(series: Sequence[float], window: int) -> np.ndarray:
+    """Relative standard deviation of the running mean over the trailing ``window`` samples
+    (paper Fig. 6b): rsd_k = std(M_{k-w+1..k}) / |M_k|, M_k = mean(series[:k+1])."""
+    s = np.asarray(series, dtype=float)
+    if window < 2:
+        raise ValueError("window must be >= 2 samples")
+    run = np.cumsum(s) / np.arange(1, len(s) + 1)
+    out = np.full(len(s), np.nan)
+    for k in range(window - 1, len(s)):
+        w = run[k - window + 1 : k + 1]
+        out[k] = np.std(w) / abs(run[k]) if run[k] != 0 else np.nan
+    return out
+
+
+def profile_errors(y: np.ndarray, u: np.ndarray, H: float, s: float, ks: float, *,
+                   offset: bool = False, wake: float = 0.0) -> dict[str, float]:
+    """Mean relative error of u(y) against the log law, by the paper's zones."""
+    ok = (y > 0) & (y <= H) & np.isfinite(u)
+    u_th = np.full_like(u, np.nan)
+    u_th[ok] = theory.log_law(y[ok], H, s, ks, offset=offset, wake=wake)
+    sel = ok & (u_th > 0)
+    return theory.mean_relative_error_by_zone(y[sel], u[sel], u_th[sel], H)
+
+
+def snapshot(sim: Any) -> dict[str, np.ndarray]:
+    """Fluid-particle arrays of a simulation for the probes (copies)."""
+    f = sim.is_fluid
+    out = {
+        "position": sim.field("position")[f].copy(),
+        "velocity": sim.field("velocity")[f].copy(),
+        "mass": sim.field("mass")[f].copy(),
+        "density": sim.field("density")[f].copy(),
+    }
+    if "sps_stress" in sim.field_names:
+        # The engine stores tau/rho^2; the profile wants tau_xy/rho.
+        out["tau_sps_xy"] = sim.field("sps_stress")[f][:, 1] * out["density"]
+    return out

@@ -1,0 +1,164 @@
+// Determinism across OpenMP thread counts (design.md §4): gather-only pair loops with a static
+// schedule must give bitwise identical states for 1 and 2 threads.
+#include <doctest/doctest.h>
+
+#include <sphflume/simulation.hpp>
+
+#if defined(SPHFLUME_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+using sphflume::Config;
+using sphflume::Real;
+
+namespace {
+
+constexpr Real kDp = 0.005;
+
+// Perturbed random fluid block (40 x 46 = 1840) in a tank: 3 bed layers and 3 layers of side
+// walls (for the non-periodic case); ~2000 particles.
+sphflume::ParticleInit make_block(bool periodic, std::uint32_t seed) {
+  std::mt19937_64 gen(seed);
+  std::uniform_real_distribution<Real> u(-1, 1);
+  sphflume::ParticleInit init;
+  auto add = [&](Real x, Real y, bool wall) {
+    init.position.push_back(x);
+    init.position.push_back(y);
+    init.velocity.push_back(wall ? 0 : 0.1 * u(gen));
+    init.velocity.push_back(wall ? 0 : 0.1 * u(gen));
+    init.density.push_back(1000 + 3 * u(gen));
+    init.mass.push_back(1000 * kDp * kDp);
+    init.wall_velocity.push_back(wall ? -0.025 : 0);
+    init.wall_velocity.push_back(0);
+    init.kind.push_back(wall ? 1 : 0);
+  };
+  const int nx = 40, ny = 46;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i)
+      add((i + 0.5) * kDp + 0.1 * kDp * u(gen), (j + 0.5) * kDp + 0.1 * kDp * u(gen), false);
+  const int side = periodic ? 0 : 3;
+  for (int k = 0; k < 3; ++k)
+    for (int i = -side; i < nx + side; ++i) add((i + 0.5) * kDp, -(k + 0.5) * kDp, true);
+  for (int k = 0; k < side; ++k)
+    for (int j = 0; j < ny + 5; ++j) {
+      add(-(k + 0.5) * kDp, (j + 0.5) * kDp, true);
+      add((nx + k + 0.5) * kDp, (j + 0.5) * kDp, true);
+    }
+  return init;
+}
+
+Config make_config(bool periodic, sphflume::IntegratorKind integrator) {
+  Config c;
+  c.dp = kDp;
+  c.h = 1.5 * kDp;
+  c.c0 = 10;
+  c.integrator = integrator;
+  c.periodic_x = periodic;
+  c.x_min = 0;
+  c.x_max = 40 * kDp;
+  if (periodic) {
+    // Open-channel-like: laminar + mixing-length SPS, Fourtakas, DBC bed with ghost velocity.
+    c.gravity = {0.04, -9.81};
+    c.diffusion = sphflume::DiffusionKind::fourtakas;
+    c.viscosity = sphflume::ViscosityKind::laminar;
+    c.turbulence = sphflume::TurbulenceKind::mixing_length;
+    c.depth = 46 * kDp;
+    c.wall_force = true;
+  } else {
+    // Tank: artificial viscosity, Molteni, Adami walls, cubic spline.
+    c.kernel = sphflume::KernelKind::cubic_spline;
+    c.diffusion = sphflume::DiffusionKind::molteni;
+    c.viscosity = sphflume::ViscosityKind::artificial;
+    c.pressure_form = sphflume::PressureForm::over_rho_squared;
+    c.wall_pressure = sphflume::WallPressureKind::adami;
+    c.no_slip = sphflume::NoSlipKind::adami;
+  }
+  return c;
+}
+
+void set_threads(int n) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+  omp_set_num_threads(n);
+#else
+  (void)n;
+#endif
+}
+
+bool bitwise_equal(const std::vector<Real>& a, const std::vector<Real>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Real)) == 0;
+}
+
+}  // namespace
+
+TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identical") {
+#if !defined(SPHFLUME_HAVE_OPENMP)
+  MESSAGE("built without OpenMP: the two runs are both serial");
+#endif
+  for (bool periodic : {true, false}) {
+    for (auto integ : {sphflume::IntegratorKind::symplectic,
+                       sphflume::IntegratorKind::predictor_corrector}) {
+      const Config cfg = make_config(periodic, integ);
+      const sphflume::ParticleInit init = make_block(periodic, 4242);
+      CAPTURE(periodic);
+      const std::string integrator = sphflume::to_string(integ);
+      CAPTURE(integrator);
+      CHECK(init.kind.size() >= 1800);
+
+      set_threads(1);
+#if defined(SPHFLUME_HAVE_OPENMP)
+      CHECK(omp_get_max_threads() == 1);
+#endif
+      sphflume::Simulation one(cfg, init);
+      one.advance(1e9, 20);
+
+      set_threads(2);
+#if defined(SPHFLUME_HAVE_OPENMP)
+      CHECK(omp_get_max_threads() == 2);
+#endif
+      sphflume::Simulation two(cfg, init);
+      two.advance(1e9, 20);
+      set_threads(1);
+
+      CHECK(one.step_count() == 20);
+      CHECK(two.step_count() == 20);
+      CHECK(one.time() > 0);
+      const Real t1 = one.time(), t2 = two.time();
+      CHECK(std::memcmp(&t1, &t2, sizeof(Real)) == 0);
+      CHECK(one.time() == two.time());
+      const auto& f1 = one.particles().fields;
+      const auto& f2 = two.particles().fields;
+      for (const char* name : {"position", "velocity", "density", "pressure", "acceleration",
+                               "density_rate"}) {
+        CAPTURE(name);
+        CHECK(bitwise_equal(f1.real(name).data, f2.real(name).data));
+      }
+      CHECK(f1.integer("id").data == f2.integer("id").data);
+      // Every registered field, whatever the configuration added (SPS, shear velocity, ...).
+      REQUIRE(f1.real_fields().size() == f2.real_fields().size());
+      for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
+        CAPTURE(f1.real_fields()[k].name);
+        CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
+      }
+      // The runs did something: particles moved, and the state is finite.
+      const auto& pos = f1.real("position").data;
+      const auto& id = f1.integer("id").data;
+      Real moved = 0;
+      bool finite = true;
+      for (std::size_t i = 0; i < id.size(); ++i) {
+        const auto o = static_cast<std::size_t>(id[i]);
+        for (int k = 0; k < 2; ++k) {
+          moved = std::max(moved, std::abs(pos[2 * i + k] - init.position[2 * o + k]));
+          finite = finite && std::isfinite(pos[2 * i + k]);
+        }
+      }
+      CHECK(finite);
+      CHECK(moved > 1e-6);
+    }
+  }
+}
