@@ -138,8 +138,8 @@ class QuietWaiter:
 
 WAITER = QuietWaiter(0.25, 0.0, 0.0)  # replaced in main()
 RETRY_BACKGROUND = 0.25  # re-run when other jobs used more than this share of the CPUs
-MAX_ATTEMPTS = 3
-RETRY_DEADLINE = 480.0  # no re-runs once the suite has taken this long [s]
+MAX_ATTEMPTS = 2
+RETRY_DEADLINE = 330.0  # no re-runs once the suite has taken this long [s]
 SUITE_START = time.monotonic()
 
 
@@ -251,8 +251,8 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: di
                "run-to-run differences of 10-20 % are normal. Before each run the script "
                "waits (briefly) for other jobs to leave the CPUs idle, measures the share of "
                "the CPUs other jobs used during the run (`bg CPU`, "
-               "`background_cpu_fraction` in bench_step.jsonl) and re-runs it (up to 3 "
-               "attempts) when it exceeds 25 %, keeping the quietest run. Two-thread figures with a high bg CPU "
+               "`background_cpu_fraction` in bench_step.jsonl) and re-runs it once "
+               "when it exceeds 25 % (time permitting), keeping the quieter run. Two-thread figures with a high bg CPU "
                "are unreliable: every OpenMP region then waits for a descheduled thread")
     out.append("- scene: periodic free-surface channel, fluid depth H = 25 dp on 3 layers of "
                "wall particles, dp = 0.004 m, slope s = 0.002, hydrostatic density, "
@@ -331,9 +331,9 @@ def main() -> int:
     ap.add_argument("--results-dir", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--quick", action="store_true",
                     help="smoke test: 1 repeat of few steps (results not representative)")
-    ap.add_argument("--max-wait", type=float, default=45.0,
+    ap.add_argument("--max-wait", type=float, default=20.0,
                     help="seconds to wait per run for other jobs to leave the CPUs idle")
-    ap.add_argument("--max-total-wait", type=float, default=240.0,
+    ap.add_argument("--max-total-wait", type=float, default=90.0,
                     help="total budget of such waits [s]")
     args = ap.parse_args()
     global WAITER

@@ -39,6 +39,20 @@ void real_property(py::class_<Config>& c, std::vector<std::string>& keys, const 
       });
 }
 
+void index_property(py::class_<Config>& c, std::vector<std::string>& keys, const char* name,
+                    sphflume::Index Config::*member) {
+  keys.emplace_back(name);
+  c.def_property(
+      name, [member](const Config& self) { return self.*member; },
+      [member, name](Config& self, py::object value) {
+        if (py::isinstance<py::bool_>(value) || !py::isinstance<py::int_>(value) ||
+            value.cast<long long>() < 0)
+          throw py::value_error(std::string(name) + " must be an integer >= 0, got " +
+                                std::string(py::str(py::repr(value))));
+        self.*member = value.cast<sphflume::Index>();
+      });
+}
+
 void bool_property(py::class_<Config>& c, std::vector<std::string>& keys, const char* name,
                    bool Config::*member) {
   keys.emplace_back(name);
@@ -95,6 +109,7 @@ void register_config(py::module_& m) {
   real_property(c, keys, "cfl", &Config::cfl);
   real_property(c, keys, "fixed_dt", &Config::fixed_dt);
   real_property(c, keys, "eta2_factor", &Config::eta2_factor);
+  index_property(c, keys, "min_parallel_particles", &Config::min_parallel_particles);
   bool_property(c, keys, "periodic_x", &Config::periodic_x);
   real_property(c, keys, "x_min", &Config::x_min);
   real_property(c, keys, "x_max", &Config::x_max);

@@ -53,7 +53,8 @@ template <class K, class D, class V, class P>
 RatesResult rates(const Config& c, const ParticleView& v, const CellGrid& grid) {
   PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<V>(c), P{},
                           Vec2(c.gravity[0], c.gravity[1]), c.eta2(),
-                          c.wall_pressure == WallPressureKind::dbc};
+                          c.wall_pressure == WallPressureKind::dbc,
+                          v.n >= c.min_parallel_particles};
   return compute_rates(t, v, grid);
 }
 
@@ -61,7 +62,8 @@ template <class K>
 Index sps(const Config& c, const ParticleView& v, const CellGrid& grid) {
   const turbulence::EddyViscosity eddy(c);
   const Real dl = c.sps_filter();
-  return compute_sps_stress(make_kernel<K>(c), eddy, c.ci * dl * dl, v, grid);
+  return compute_sps_stress(make_kernel<K>(c), eddy, c.ci * dl * dl, v, grid,
+                            v.n >= c.min_parallel_particles);
 }
 
 using Key = std::tuple<std::string, std::string, std::string, std::string>;

@@ -22,11 +22,16 @@ void check_length(const std::vector<Real>& v, std::size_t expected, const char* 
 
 }  // namespace
 
+namespace {
+const Config& validated(const Config& c) {
+  c.validate();  // before the grid, so that errors name the case key
+  return c;
+}
+}  // namespace
+
 Simulation::Simulation(const Config& config, const ParticleInit& init)
-    : cfg_(config),
-      grid_(GridSpec{2 * config.h > 0 ? 2 * config.h : 1, config.periodic_x, config.x_min,
-                     config.x_max}) {
-  cfg_.validate();
+    : cfg_(validated(config)),
+      grid_(GridSpec{2 * config.h, config.periodic_x, config.x_min, config.x_max}) {
   rates_fn_ = pipeline::find_rates(cfg_);
   sps_fn_ = pipeline::find_sps(cfg_);
 
@@ -110,6 +115,7 @@ integrators::StateArrays Simulation::state_arrays() {
   s.wall_density = cfg_.wall_pressure == WallPressureKind::dbc;
   s.clamp_wall_density = s.wall_density && cfg_.clamp_wall_density;
   s.rho0 = cfg_.rho0;
+  s.parallel = parallel();
   return s;
 }
 
@@ -127,8 +133,9 @@ void Simulation::build_stages() {
   const bool dbc = cfg_.wall_pressure == WallPressureKind::dbc;
   rates_.push_back(Stage{"equation_of_state", [this, eos, dbc] {
                            ParticleView v = parts_.view();
+                           const bool parallel = v.n >= cfg_.min_parallel_particles;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel)
 #endif
                            for (Index i = 0; i < v.n; ++i) {
                              if (v.kind[i] == 0 || dbc) v.p[i] = eos.pressure(v.rho[i]);
@@ -142,9 +149,9 @@ void Simulation::build_stages() {
                              const ParticleView v = parts_.view();
                              if (cfg_.kernel == KernelKind::wendland_c2)
                                return boundaries::adami_walls(kernels::WendlandC2(cfg_.h), eos, g,
-                                                              adami_p, adami_u, v, grid_);
+                                                              adami_p, adami_u, v, grid_, parallel());
                              return boundaries::adami_walls(kernels::CubicSpline(cfg_.h), eos, g,
-                                                            adami_p, adami_u, v, grid_);
+                                                            adami_p, adami_u, v, grid_, parallel());
                            }});
   }
   if (sps_fn_ != nullptr) {
@@ -199,13 +206,16 @@ void Simulation::build_stages() {
     buf.g_y = std::abs(cfg_.gravity[1]);
     buf.eos = eos;
     after_update_.push_back(Stage{"buffers", [this, buf] {
-                                    buf.apply(parts_.view());
+                                    buf.apply(parts_.view(), parallel());
                                     return Index(0);
                                   }});
   }
+  // Pressure consistent with the new density for output and probes (the pair loop itself
+  // recomputes it at the start of the next step).
+  end_of_step_.push_back(rates_.front());
   if (cfg_.periodic_x || cfg_.buffers) {
     end_of_step_.push_back(Stage{cfg_.buffers ? "buffer_recycling" : "periodic_wrap", [this] {
-                                   boundaries::wrap_x(cfg_.x_min, cfg_.x_max, parts_.view());
+                                   boundaries::wrap_x(cfg_.x_min, cfg_.x_max, parts_.view(), parallel());
                                    return Index(0);
                                  }});
   }
@@ -213,8 +223,9 @@ void Simulation::build_stages() {
 
 std::vector<std::string> Simulation::stage_names() const {
   std::vector<std::string> out;
-  for (const auto* list : {&search_, &rates_, &time_step_, &predictor_, &after_update_,
-                           &corrector_, &end_of_step_})
+  // The order step() runs them in (the rates list runs twice).
+  for (const auto* list : {&search_, &rates_, &time_step_, &predictor_, &after_update_, &rates_,
+                           &corrector_, &after_update_, &end_of_step_})
     for (const auto& s : *list) out.push_back(s.name);
   return out;
 }

@@ -66,6 +66,52 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return runner.run_command(args)
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from sphflume import case as case_mod
+    from sphflume.runner import DEFAULT_CASE_OVERRIDES, describe, gauge_positions, scene_from_case, x_window
+    from sphflume.simulation import Simulation
+
+    overrides = (DEFAULT_CASE_OVERRIDES if args.case is None else []) + list(args.set)
+    case = case_mod.load(args.case, overrides)
+    scene = scene_from_case(case)
+    sim = Simulation.from_scene(scene)
+    print("\n".join(describe(case, scene, sim)))
+    H = case["flow"]["H"]
+    xw = x_window(case)
+    print(f"  profile x-window: {xw[0] / H:.1f}-{xw[1] / H:.1f} H; gauges at "
+          + ", ".join(f"{x / H:.1f} H" for x in gauge_positions(case)))
+    r = case["run"]
+    print(f"  run: {r['end_time']} s, averaging after {r['spinup']} s, initial dt = "
+          f"{sim.dt if sim.dt > 0 else sim._sim.stable_dt():.3e} s "
+          f"(about {r['end_time'] / sim._sim.stable_dt():.0f} steps)")
+    return EXIT_OK
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sphflume import case as case_mod
+
+    text = case_mod.template()
+    if args.path in (None, "-"):
+        print(text)
+        return EXIT_OK
+    path = Path(args.path)
+    if path.exists() and not args.force:
+        raise ValueError(f"{path} exists; use --force to overwrite")
+    path.write_text(text)
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from sphflume.plots import plot_run
+
+    for p in plot_run(args.run, args.out):
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sphflume", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"sphflume {__version__}")
@@ -81,6 +127,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--time", type=float, help="simulated end time [s] (overrides run.end_time)")
     r.add_argument("--threads", type=int, help="OpenMP threads (default: all)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
+    c = sub.add_parser("check", help="derived quantities, particle counts, effects, warnings")
+    c.add_argument("case", nargs="?", help="TOML case file or paper-style name")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    i = sub.add_parser("init", help="write a commented template case file")
+    i.add_argument("path", nargs="?", help="file to write (default: print)")
+    i.add_argument("--force", action="store_true", help="overwrite an existing file")
+    pl = sub.add_parser("plot", help="PNG figures of a run (profiles, stresses, gauges)")
+    pl.add_argument("run", help="run folder or its run.h5")
+    pl.add_argument("--out", help="folder for the PNG files (default: beside the run)")
     return p
 
 
@@ -92,7 +147,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_info(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "check":
+            return _cmd_check(args)
+        if args.command == "init":
+            return _cmd_init(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
     except ValueError as err:
+        print(f"sphflume: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as err:
         print(f"sphflume: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -55,6 +55,7 @@ sphflume::ParticleInit make_block(bool periodic, std::uint32_t seed) {
 
 Config make_config(bool periodic, sphflume::IntegratorKind integrator) {
   Config c;
+  c.min_parallel_particles = 0;  // always threaded: this test is about threads
   c.dp = kDp;
   c.h = 1.5 * kDp;
   c.c0 = 10;

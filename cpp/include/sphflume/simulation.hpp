@@ -55,6 +55,7 @@ class Simulation {
   void build_stages();
   void run_list(const std::vector<pipeline::Stage>& list);
   integrators::StateArrays state_arrays();
+  bool parallel() const { return parts_.size() >= cfg_.min_parallel_particles; }
 
   Config cfg_;
   Particles parts_;

@@ -23,9 +23,9 @@ struct Buffers {
 
   bool in_buffer(Real x) const { return x < x_min + width || x >= x_max - width; }
 
-  void apply(const ParticleView& v) const {
+  void apply(const ParticleView& v, bool parallel) const {
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel)
 #endif
     for (Index i = 0; i < v.n; ++i) {
       if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
@@ -40,10 +40,10 @@ struct Buffers {
 };
 
 // Wraps fluid x into [x_min, x_max): periodic flume or buffer recycling.
-inline void wrap_x(Real x_min, Real x_max, const ParticleView& v) {
+inline void wrap_x(Real x_min, Real x_max, const ParticleView& v, bool parallel) {
   const Real L = x_max - x_min;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel)
 #endif
   for (Index i = 0; i < v.n; ++i) {
     if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;

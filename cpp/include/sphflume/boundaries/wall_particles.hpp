@@ -17,10 +17,10 @@ namespace sphflume::boundaries {
 
 template <class K>
 Index adami_walls(const K& kernel, const physics::Tait& eos, const Vec2& g, bool pressure,
-                  bool no_slip, const ParticleView& v, const CellGrid& grid) {
+                  bool no_slip, const ParticleView& v, const CellGrid& grid, bool parallel) {
   Index pairs = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(+ : pairs)
+#pragma omp parallel for schedule(static) reduction(+ : pairs) if (parallel)
 #endif
   for (Index w = 0; w < v.n; ++w) {
     if (v.kind[w] == static_cast<std::int64_t>(Kind::fluid)) continue;

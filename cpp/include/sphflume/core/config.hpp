@@ -58,6 +58,12 @@ struct Config {
   Real cfl = 0.2;
   Real fixed_dt = 0;  // > 0: constant step instead of Monaghan & Kos
   Real eta2_factor = 0.01;  // eta^2 = eta2_factor h^2
+  // Loops run on all OpenMP threads only from this many particles on. Below it a step is a few
+  // hundred microseconds and each of its ~10 barriers can wait a whole scheduler slice when
+  // another process holds a core: measured on this 2-core machine under load, a 375-particle
+  // flume ran 16x slower on 2 threads than on 1. Results do not depend on it (gather-only
+  // loops, static schedule).
+  Index min_parallel_particles = 5000;
   // Domain
   bool periodic_x = false;
   Real x_min = 0, x_max = 0;  // periodic period, or the flume's recycling extent with buffers

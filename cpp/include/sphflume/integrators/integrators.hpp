@@ -29,13 +29,14 @@ struct StateArrays {
   bool wall_density = false;           // integrate wall density (DBC)
   bool clamp_wall_density = false;     // DBC: wall density >= rho0
   Real rho0 = 1000;
+  bool parallel = true;                // run the loops on all OpenMP threads
 };
 
 inline bool moves(const StateArrays& s, Index i) { return s.kind == nullptr || s.kind[i] == 0; }
 
 inline void save_state(const StateArrays& s) {
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (s.parallel)
 #endif
   for (Index i = 0; i < s.n; ++i) {
     s.pos_n[2 * i] = s.pos[2 * i];
@@ -55,7 +56,7 @@ inline void predict(const StateArrays& s, Real dt) {
   save_state(s);
   const Real hdt = dt / 2;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (s.parallel)
 #endif
   for (Index i = 0; i < s.n; ++i) {
     if (moves(s, i)) {
@@ -73,7 +74,7 @@ inline void predict(const StateArrays& s, Real dt) {
 
 inline void correct_predictor_corrector(const StateArrays& s, Real dt) {
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (s.parallel)
 #endif
   for (Index i = 0; i < s.n; ++i) {
     if (moves(s, i)) {
@@ -93,7 +94,7 @@ inline void correct_predictor_corrector(const StateArrays& s, Real dt) {
 
 inline void correct_symplectic(const StateArrays& s, Real dt) {
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (s.parallel)
 #endif
   for (Index i = 0; i < s.n; ++i) {
     if (moves(s, i) || s.wall_density) {

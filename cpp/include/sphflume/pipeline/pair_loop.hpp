@@ -35,6 +35,7 @@ struct PairTerms {
   Vec2 gravity = Vec2::Zero();
   Real eta2 = 0;                // singularity guard in the time-step estimate
   bool wall_continuity = true;  // DBC: walls carry the continuity equation
+  bool parallel = true;         // run the loop on all OpenMP threads
 };
 
 template <class K, class D, class V, class P>
@@ -43,8 +44,9 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
   const Index n = v.n;
   const Real radius = t.kernel.support;
   Index fluid_pairs = 0, wall_pairs = 0;
+  const bool parallel = t.parallel;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(+ : fluid_pairs, wall_pairs)
+#pragma omp parallel for schedule(static) reduction(+ : fluid_pairs, wall_pairs) if (parallel)
 #endif
   for (Index a = 0; a < n; ++a) {
     const bool a_fluid = v.kind[a] == static_cast<std::int64_t>(Kind::fluid);
@@ -124,11 +126,11 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
 // enter with their shear velocity; walls themselves carry no stress.
 template <class K>
 Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy, Real ci_dl2,
-                         const ParticleView& v, const CellGrid& grid) {
+                         const ParticleView& v, const CellGrid& grid, bool parallel) {
   const Index n = v.n;
   Index pairs = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(+ : pairs)
+#pragma omp parallel for schedule(static) reduction(+ : pairs) if (parallel)
 #endif
   for (Index a = 0; a < n; ++a) {
     Real* out = v.sps + 3 * a;

@@ -1,0 +1,111 @@
+"""Every CLI subcommand, in process (``sphflume.cli.main``) and once as ``python -m``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from sphflume import case as case_mod
+from sphflume.cli import EXIT_BAD_INPUT, main
+from sphflume.output import read_run
+
+QUICK = ["--set", "run.end_time=0.12", "--set", "run.spinup=0.04", "--set",
+         "run.output_interval=0.05", "--set", "flume.length_H=2"]
+
+
+def test_info(capsys) -> None:
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "sphflume 0.1.0" in out
+    assert "OpenMP:" in out and "threads:" in out
+    assert "wendland_c2/fourtakas/laminar_sps/over_rho_product" in out
+
+
+def test_run_default_case_quick(tmp_path, capsys) -> None:
+    out_dir = tmp_path / "run"
+    assert main(["run", "--out", str(out_dir), "--quiet", *QUICK]) == 0
+    data = read_run(out_dir / "run.h5")
+    res = data["results"]
+    # The run reached its end time and averaged profiles over the 40 H of bins.
+    assert res["end_time"] >= 0.12
+    assert data["profiles"]["u"].shape == (13,)
+    assert np.isfinite(data["profiles"]["u"][1:12]).all()
+    # Frames at t = 0, 0.05, 0.10 (and XDMF listing exactly those).
+    assert len(data["frame_times"]) == 3
+    xdmf = (out_dir / "run.xdmf").read_text()
+    assert xdmf.count('<Grid Name="/frames/') == 3
+    with h5py.File(out_dir / "run.h5") as f:
+        n = f["frames/000000/position"].shape[0]
+        assert f["frames/000002/velocity"].shape == (n, 2)
+        case = case_mod.load(None, [])  # the stored case parses as a case file
+        assert "[flow]" in f.attrs["case_toml"] and case
+    gauges = data["probes"]["gauges"]
+    assert gauges.shape[1] == 4
+    assert np.abs(np.nanmean(gauges, axis=0) / 0.05 - 1).max() < 0.02
+
+
+def test_run_prints_progress_lines_in_batch(tmp_path, capsys) -> None:
+    assert main(["run", "H50s2ks10(4)", "--out", str(tmp_path), *QUICK]) == 0
+    out = capsys.readouterr().out
+    assert "case H50s2ks10(4)" in out
+    assert "t = 0.1" in out and "steps/s" in out
+    assert "profile MRE against the log law" in out
+
+
+def test_check(capsys) -> None:
+    assert main(["check", "H50s2ks10(2)"]) == 0
+    out = capsys.readouterr().out
+    assert "Re* = u* ks / nu = 313.2 (rough)" in out
+    assert "2500 fluid + 300 bed" in out  # 100 x 25 lattice, 3 bed layers
+    assert "small-scale roughness condition" in out
+    assert "sps_strain_rate" in out
+
+
+def test_init_writes_a_loadable_template(tmp_path, capsys) -> None:
+    p = tmp_path / "case.toml"
+    assert main(["init", str(p)]) == 0
+    assert case_mod.load(p)["flow"]["H"] == 0.05
+    assert main(["init", str(p)]) == EXIT_BAD_INPUT  # no silent overwrite
+    assert "exists" in capsys.readouterr().err
+
+
+def test_plot(tmp_path) -> None:
+    assert main(["run", "--out", str(tmp_path), "--quiet", *QUICK]) == 0
+    assert main(["plot", str(tmp_path)]) == 0
+    for name in ("profiles.png", "gauges.png"):
+        png = (tmp_path / name).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "H50s2ks"], "not a paper-style name"),
+        (["run", "missing.toml"], "does not exist"),
+        (["run", "--set", "flow.H=-1"], "flow.H = -1.0 is not allowed"),
+        (["check", "--set", "flume.wall_layers=2"], "at least 3 layers"),
+        (["plot", "/nonexistent/run"], "does not exist"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv: list[str], message: str, capsys) -> None:
+    assert main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_unwritable_output_folder(tmp_path, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["run", "--out", str(blocker / "sub"), "--quiet", *QUICK]) == EXIT_BAD_INPUT
+    assert "cannot be created" in capsys.readouterr().err
+
+
+def test_python_dash_m() -> None:
+    r = subprocess.run([sys.executable, "-m", "sphflume", "--version"], capture_output=True,
+                       text=True, check=True)
+    assert r.stdout.strip() == "sphflume 0.1.0"

@@ -1,0 +1,88 @@
+"""Probes on synthetic particle fields with a known answer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sphflume import probes, theory
+
+
+def _block(depth: float, length: float, dp: float) -> np.ndarray:
+    xs = (np.arange(round(length / dp)) + 0.5) * dp
+    ys = (np.arange(round(depth / dp)) + 0.5) * dp
+    X, Y = np.meshgrid(xs, ys)
+    return np.column_stack([X.ravel(), Y.ravel()])
+
+
+@pytest.mark.parametrize("depth", [0.05, 0.0437])
+def test_free_surface_of_a_flat_block(depth: float) -> None:
+    dp = 0.002
+    pos = _block(depth, 0.1, dp)
+    depth = pos[:, 1].max() + dp / 2
+    mass = np.full(len(pos), 1000.0 * dp * dp)
+    elev = probes.free_surface_elevation(pos, mass, [0.02, 0.05, 0.08], 1.5 * dp, 1000.0,
+                                         period=0.1)
+    # The half-mass point of a lattice surface lies within a tenth of a spacing of it.
+    assert np.abs(elev - depth).max() < 0.1 * dp
+
+
+def test_free_surface_follows_a_step() -> None:
+    dp = 0.002
+    pos = _block(0.04, 0.1, dp)
+    pos = pos[~((pos[:, 0] > 0.05) & (pos[:, 1] > 0.03))]  # right half is 30 mm deep
+    mass = np.full(len(pos), 1000.0 * dp * dp)
+    elev = probes.free_surface_elevation(pos, mass, [0.02, 0.08], 1.5 * dp, 1000.0)
+    assert elev == pytest.approx([0.04, 0.03], abs=0.1 * dp)
+
+
+def test_profile_of_a_known_shear_flow() -> None:
+    rng = np.random.default_rng(1)
+    H, dp = 0.05, 0.0025
+    acc = probes.ProfileAccumulator(np.arange(0, H + dp / 2, dp))
+    a, b = 2.0, 0.003  # u = a y + fluctuations with <u'v'> = -b
+    for _ in range(200):
+        pos = np.column_stack([rng.uniform(0, 0.2, 4000), rng.uniform(0, H, 4000)])
+        z1, z2 = rng.standard_normal((2, 4000))
+        up = np.sqrt(b) * z1
+        vp = -np.sqrt(b) * z1 * 0.5 + np.sqrt(b) * 0.5 * z2  # cov(u', v') = -b/2
+        vel = np.column_stack([a * pos[:, 1] + up, vp])
+        acc.add(pos, vel, tau_sps_xy=np.full(4000, 1e-4))
+    p = acc.profiles(nu=1e-6)
+    # Mean of a y over each bin is a y_mid; standard error ~ sqrt(b/N) = 2e-4.
+    assert np.abs(p["u"] - a * p["y"]).max() < 1.5e-3
+    assert np.abs(p["tau_resolved"] - b / 2).max() < 2e-4
+    assert p["tau_sps"] == pytest.approx(np.full(len(p["y"]), 1e-4))
+    # nu du/dy of a noisy mean profile: its bin-to-bin noise averages out over the depth.
+    assert np.mean(p["tau_viscous"]) == pytest.approx(1e-6 * a, rel=0.02)
+    assert p["tau_total"] == pytest.approx(b / 2 + 1e-4 + 2e-6, abs=2.5e-4)
+
+
+def test_x_window_and_bins() -> None:
+    acc = probes.ProfileAccumulator(np.array([0.0, 1.0, 2.0]), x_window=(1.0, 2.0))
+    pos = np.array([[0.5, 0.5], [1.5, 0.5], [1.5, 1.5], [1.9, 1.2], [2.5, 1.5], [1.5, 2.5]])
+    vel = np.array([[9.0, 0], [1.0, 0], [2.0, 0], [4.0, 0], [9.0, 0], [9.0, 0]])
+    acc.add(pos, vel)
+    assert acc.count.tolist() == [1, 2]
+    assert acc.mean("u").tolist() == [1.0, 3.0]
+
+
+def test_running_mean_rsd() -> None:
+    series = np.ones(50)
+    assert np.nanmax(probes.running_mean_rsd(series, 10)) == 0.0
+    alt = np.tile([1.0, 3.0], 50)
+    r = probes.running_mean_rsd(alt, 10)
+    # Running mean of 1,3,1,3,...: after 2k samples it is exactly 2; after 2k+1 it is
+    # 2 - 1/(2k+1). The spread shrinks as the window moves on.
+    assert r[19] > r[-1] > 0
+    assert r[-1] < 0.01
+
+
+def test_profile_error_of_the_log_law_itself_is_zero_and_of_a_scaled_one_known() -> None:
+    H, s, ks = 0.05, 0.002, 0.01
+    y = np.linspace(0.001, H, 50)
+    u = theory.log_law(y, H, s, ks)
+    e = probes.profile_errors(y, u, H, s, ks)
+    assert max(e.values()) < 1e-12
+    e = probes.profile_errors(y, 1.05 * u, H, s, ks)
+    assert e["main"] == pytest.approx(0.05) and e["surface"] == pytest.approx(0.05)
