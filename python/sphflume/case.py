@@ -68,6 +68,11 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "x_window_H": "auto",  # [x0, x1] in H for the profile; auto = whole (periodic) or 35-45 H
         "gauges_H": "auto",  # gauge x positions in H; auto = 4 evenly spaced
         "threads": 0,  # OpenMP threads; 0 = all
+        "checkpoint_interval": 1.0,  # checkpoint every this much simulated time [s]
+        "checkpoint_wall_seconds": 300.0,  # and at least this often in wall time [s]
+        "check_every": 50,  # run-time diagnostics every this many steps
+        "density_band": 0.05,  # stop if any |rho/rho0 - 1| exceeds this
+        "dt_collapse": 0.1,  # stop if dt falls below this fraction of its initial value
     },
     "output": {
         "folder": "",  # default runs/<case name>
@@ -254,6 +259,15 @@ def validate(case: dict[str, dict[str, Any]]) -> None:
     for key in ("sample_interval", "output_interval"):
         if not r[key] > 0:
             bad(f"run.{key}", r[key], "must be positive [s]")
+    for key in ("checkpoint_interval", "checkpoint_wall_seconds"):
+        if not r[key] > 0:
+            bad(f"run.{key}", r[key], "must be positive [s]")
+    if r["check_every"] < 1:
+        bad("run.check_every", r["check_every"], "must be an integer >= 1 [steps]")
+    if not 0 < r["density_band"] < 1:
+        bad("run.density_band", r["density_band"], "must lie in (0, 1)")
+    if not 0 < r["dt_collapse"] < 1:
+        bad("run.dt_collapse", r["dt_collapse"], "must lie in (0, 1)")
     if not (isinstance(r["threads"], int) and r["threads"] >= 0):
         bad("run.threads", r["threads"], "must be an integer >= 0 (0 = all)")
     xw = r["x_window_H"]
@@ -313,6 +327,18 @@ def load(source: str | Path | None = None, overrides: list[str] | None = None) -
     if not case["case"]["name"]:
         f = case["flow"]
         case["case"]["name"] = make_name(f["H"], f["s"], f["ks"], case["numerics"]["dp"])
+    return case
+
+
+def loads(text: str, source: str = "<case>") -> dict[str, dict[str, Any]]:
+    """Resolve a case from TOML text (as stored in a run or checkpoint file)."""
+    case = copy.deepcopy(DEFAULTS)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise CaseError(f"{source} is not valid TOML: {err}") from None
+    merge(case, data, source)
+    validate(case)
     return case
 
 

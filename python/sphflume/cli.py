@@ -1,7 +1,8 @@
 """The ``sphflume`` command line.
 
-Exit codes: 0 success, 1 the run failed a check, 2 bad input (case, option or file),
-130 interrupted.
+Exit codes: 0 success, 1 the run failed a diagnostic check (a last frame is written),
+2 bad input (case, option or file), 3 stopped by SIGINT/SIGTERM after writing a checkpoint
+(continue with ``--resume``), 130 interrupted outside a run.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from sphflume import _core, __version__
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -127,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--time", type=float, help="simulated end time [s] (overrides run.end_time)")
     r.add_argument("--threads", type=int, help="OpenMP threads (default: all)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN from its newest checkpoint")
     c = sub.add_parser("check", help="derived quantities, particle counts, effects, warnings")
     c.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

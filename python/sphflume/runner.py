@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sphflume import __version__, case as case_mod, probes, theory
+from sphflume import __version__, case as case_mod, diagnostics, probes, theory
 from sphflume.flume import build_flume
 from sphflume.scenes import Scene
 from sphflume.simulation import Simulation, config_dict
@@ -138,30 +138,164 @@ def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | No
     return lines
 
 
+class RunFailed(RuntimeError):
+    """A diagnostic check failed; the message says what, where and when."""
+
+
+class RunInterrupted(RuntimeError):
+    """SIGINT or SIGTERM: the current step was finished and a checkpoint written."""
+
+
+CHECKPOINT_KEEP = 2
+
+
+def _checkpoint_dir(folder: Path) -> Path:
+    return folder / "checkpoints"
+
+
+def list_checkpoints(folder: Path) -> list[Path]:
+    """Complete checkpoints of a run folder, oldest first."""
+    import h5py
+
+    out = []
+    for p in sorted(_checkpoint_dir(folder).glob("ckpt-*.h5")):
+        try:
+            with h5py.File(p, "r") as f:
+                if f.attrs.get("complete", 0) == 1:
+                    out.append(p)
+        except OSError:
+            continue  # a file cut by a crash is skipped
+    return out
+
+
+@dataclass
+class _Loop:
+    """Everything of a run besides the engine state that a checkpoint must hold."""
+
+    next_sample: float = 0.0
+    next_frame: float = 0.0
+    next_checkpoint: float = 0.0
+    gauge_rows: list[np.ndarray] = field(default_factory=list)
+    umean_series: list[float] = field(default_factory=list)
+    sample_times: list[float] = field(default_factory=list)
+
+
+def _write_checkpoint(folder: Path, case_toml: str, sim: Simulation, acc: probes.ProfileAccumulator,
+                      loop: _Loop, controller: Any = None) -> Path:
+    import h5py
+
+    d = _checkpoint_dir(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    final = d / f"ckpt-{sim.step_count:010d}.h5"
+    tmp = d / (final.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["case_toml"] = case_toml
+        f.attrs["sphflume_version"] = __version__
+        st = sim.get_state()
+        g = f.create_group("state")
+        for k, v in st.items():
+            if isinstance(v, np.ndarray):
+                g.create_dataset(k, data=v)
+            else:
+                g.attrs[k] = v
+        a = f.create_group("accumulator")
+        for k, v in acc.state().items():
+            a.create_dataset(k, data=np.asarray(v))
+        lp = f.create_group("loop")
+        for k in ("next_sample", "next_frame", "next_checkpoint"):
+            lp.attrs[k] = getattr(loop, k)
+        lp.create_dataset("gauge_rows", data=np.asarray(loop.gauge_rows, dtype=float).reshape(len(loop.gauge_rows), -1))
+        lp.create_dataset("umean_series", data=np.asarray(loop.umean_series, dtype=float))
+        lp.create_dataset("sample_times", data=np.asarray(loop.sample_times, dtype=float))
+        if controller is not None:
+            c = f.create_group("controller")
+            for k, v in controller.state().items():
+                c.create_dataset(k, data=np.asarray(v))
+        f.attrs["time"] = sim.time
+        f.attrs["step"] = sim.step_count
+        f.attrs["complete"] = 1
+    os.replace(tmp, final)
+    for old in list_checkpoints(folder)[:-CHECKPOINT_KEEP]:
+        old.unlink(missing_ok=True)
+    return final
+
+
+def _read_checkpoint(path: Path) -> dict[str, Any]:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        state: dict[str, Any] = {k: f["state"][k][()] for k in f["state"]}
+        state.update({k: f["state"].attrs[k] for k in f["state"].attrs})
+        acc = {k: f["accumulator"][k][()] for k in f["accumulator"]}
+        lp = f["loop"]
+        loop = _Loop(float(lp.attrs["next_sample"]), float(lp.attrs["next_frame"]),
+                     float(lp.attrs["next_checkpoint"]),
+                     [row for row in lp["gauge_rows"][()]],
+                     [float(x) for x in lp["umean_series"][()]],
+                     [float(x) for x in lp["sample_times"][()]])
+        ctrl = {k: f["controller"][k][()] for k in f["controller"]} if "controller" in f else None
+        text = f.attrs["case_toml"]
+    return {"state": state, "accumulator": acc, "loop": loop, "controller": ctrl,
+            "case_toml": text.decode() if isinstance(text, bytes) else text}
+
+
 def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None, *,
-             quiet: bool = False, write: bool = True) -> RunResult:
-    """Run a resolved case; returns the averaged profiles and their errors."""
+             quiet: bool = False, write: bool = True, resume: bool = False,
+             controller: Any = None, max_steps: int | None = None) -> RunResult:
+    """Run a resolved case; returns the averaged profiles and their errors.
+
+    With ``resume`` the run continues from the newest complete checkpoint in ``out_dir``
+    (the case stored there wins). ``controller`` (a GhostVelocityController) adjusts u_g
+    during spin-up. ``max_steps`` stops after that many steps as if interrupted (tests).
+    Raises RunFailed when a diagnostic check fails and RunInterrupted on SIGINT/SIGTERM,
+    in both cases after writing what is needed to inspect or resume.
+    """
+    import signal
+
     from sphflume.output import RunWriter
 
+    folder: Path | None = None
+    ckpt = None
+    if write or resume:
+        folder = Path(out_dir or case["output"]["folder"] or Path("runs") / _safe(case["case"]["name"]))
+    if resume:
+        assert folder is not None
+        cps = list_checkpoints(folder)
+        if not cps:
+            raise ValueError(f"no complete checkpoint in {str(folder / 'checkpoints')!r} to resume from")
+        ckpt = _read_checkpoint(cps[-1])
+        case = case_mod.loads(ckpt["case_toml"], str(cps[-1]))
+    case_toml = case_mod.dumps(case)
     scene = scene_from_case(case)
     r = case["run"]
     threads = r["threads"] or None
     sim = Simulation.from_scene(scene, threads=threads)
-    if not quiet:
-        print("\n".join(describe(case, scene, sim)), flush=True)
     H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
     dp = case["numerics"]["dp"]
     xw = x_window(case)
     gx = gauge_positions(case)
-    edges = np.arange(0.0, H + dp, dp)
-    acc = probes.ProfileAccumulator(edges, x_window=xw)
+    acc = probes.ProfileAccumulator(np.arange(0.0, H + dp, dp), x_window=xw)
     period = scene.meta["length"] if case["flume"]["mode"] == "periodic" else None
     h = scene.params["h"]
+    loop = _Loop()
+    if ckpt is not None:
+        sim.set_state(ckpt["state"])
+        acc.load_state(ckpt["accumulator"])
+        loop = ckpt["loop"]
+        if controller is not None and ckpt["controller"] is not None:
+            controller.load_state(ckpt["controller"])
+    if not quiet:
+        print("\n".join(describe(case, scene, sim)), flush=True)
+        if ckpt is not None:
+            print(f"resuming at t = {sim.time:.4f} s, step {sim.step_count}", flush=True)
+    limits = diagnostics.Limits(
+        rho0=1000.0, density_band=r["density_band"], bed_y=0.0, bed_tolerance=0.5 * dp,
+        x_range=(-2 * h, scene.meta["length"] + 2 * h), y_max=3 * H, dt_collapse=r["dt_collapse"])
 
     writer = None
     path = None
     if write:
-        folder = Path(out_dir or case["output"]["folder"] or Path("runs") / _safe(case["case"]["name"]))
+        assert folder is not None
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as err:
@@ -169,38 +303,91 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
         if not os.access(folder, os.W_OK):
             raise ValueError(f"output folder {str(folder)!r} is not writable")
         path = folder / "run.h5"
-        writer = RunWriter(path, case_toml=case_mod.dumps(case),
-                           params=config_dict(sim.config), version=__version__)
+        if ckpt is not None and path.exists():
+            writer = RunWriter(path, case_toml=case_toml, params=config_dict(sim.config),
+                               version=__version__, mode="a")
+            writer.truncate(len(loop.sample_times), sim.time)
+        else:
+            writer = RunWriter(path, case_toml=case_toml, params=config_dict(sim.config),
+                               version=__version__)
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    old_handlers = {}
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old_handlers[sig] = signal.signal(sig, on_signal)
     progress = _Progress(r["end_time"], quiet)
-    gauge_rows: list[np.ndarray] = []
-    umean_series: list[float] = []
     t_wall = time.perf_counter()
-    next_sample = 0.0
-    next_frame = 0.0
+    last_ckpt_wall = t_wall
+    steps_at_start = sim.step_count
     try:
         while True:
-            if sim.time >= next_frame - 1e-12 and writer is not None and case["output"]["frames"]:
+            if writer is not None and case["output"]["frames"] and sim.time >= loop.next_frame - 1e-12:
                 writer.write_frame(sim.time, sim.step_count, _frame(sim))
-                next_frame += r["output_interval"]
-            if sim.time >= next_sample - 1e-12:
+                loop.next_frame += r["output_interval"]
+            if sim.time >= loop.next_sample - 1e-12:
                 snap = probes.snapshot(sim)
                 elev = probes.free_surface_elevation(snap["position"], snap["mass"], gx, h,
                                                      1000.0, period=period)
                 sel = (snap["position"][:, 0] >= xw[0]) & (snap["position"][:, 0] < xw[1])
                 umean = float(np.mean(snap["velocity"][sel, 0])) if sel.any() else math.nan
-                gauge_rows.append(elev)
-                umean_series.append(umean)
+                loop.gauge_rows.append(elev)
+                loop.umean_series.append(umean)
+                loop.sample_times.append(sim.time)
+                if controller is not None:
+                    u_g = controller.update(sim.time, umean)
+                    wv = sim.field("wall_velocity")
+                    wv[~sim.is_fluid, 0] = u_g
                 if sim.time >= r["spinup"]:
                     acc.add(snap["position"], snap["velocity"], snap.get("tau_sps_xy"), sim.time)
                 if writer is not None:
                     writer.append_probes(sim.time, {"gauges": elev, "depth_mean_u": umean})
-                next_sample += r["sample_interval"]
+                loop.next_sample += r["sample_interval"]
+            if folder is not None and write and (
+                sim.time >= loop.next_checkpoint - 1e-12
+                or time.perf_counter() - last_ckpt_wall >= r["checkpoint_wall_seconds"]
+            ):
+                if sim.time >= loop.next_checkpoint - 1e-12:
+                    loop.next_checkpoint += r["checkpoint_interval"]
+                _write_checkpoint(folder, case_toml, sim, acc, loop, controller)
+                last_ckpt_wall = time.perf_counter()
             if sim.time >= r["end_time"] - 1e-12:
                 break
-            sim.advance(min(next_sample, next_frame, r["end_time"]))
+            if stop["signal"] is not None or (
+                max_steps is not None and sim.step_count - steps_at_start >= max_steps
+            ):
+                if folder is not None and write:
+                    _write_checkpoint(folder, case_toml, sim, acc, loop, controller)
+                raise RunInterrupted(
+                    f"stopped at t = {sim.time:.6g} s, step {sim.step_count}"
+                    + (f" by signal {stop['signal']}" if stop["signal"] is not None else "")
+                    + "; a checkpoint was written, continue with `sphflume run --resume "
+                    + f"{folder}`")
+            target = min(loop.next_sample, loop.next_frame, r["end_time"])
+            chunk = r["check_every"]
+            if max_steps is not None:
+                chunk = min(chunk, max_steps - (sim.step_count - steps_at_start))
+            try:
+                sim.advance(target, max_steps=chunk)
+            except RuntimeError as err:  # the engine refuses a diverged state
+                raise RunFailed(f"run stopped at step {sim.step_count}, t = {sim.time:.6g} s: {err}") from None
+            failure = diagnostics.check(sim, limits)
+            if failure is not None:
+                if writer is not None:
+                    writer.write_frame(sim.time, sim.step_count, _frame(sim))
+                raise RunFailed(failure.message() + (f"; last frame written to {path}" if path else ""))
             progress.update(sim.time, sim.step_count)
     finally:
         progress.close()
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
+        if writer is not None and (stop["signal"] is not None or sim.time < r["end_time"] - 1e-12):
+            writer.close()
     wall = time.perf_counter() - t_wall
     prof = acc.profiles(nu=case["flow"]["nu"])
     offset = case["turbulence"]["offset"]
@@ -210,13 +397,20 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
     prof["mixing_length_theory"] = theory.mixing_length(
         y + (theory.OFFSET_FRACTION * ks if offset else 0.0), H, case["turbulence"]["coles_pi"])
     errors = probes.profile_errors(y, prof["u"], H, s, ks)
-    gauges = np.asarray(gauge_rows)
-    spin = np.asarray([t >= r["spinup"] for t in np.arange(len(gauge_rows)) * r["sample_interval"]])
+    times = np.asarray(loop.sample_times)
+    spin = times >= r["spinup"]
+    gauges = np.asarray(loop.gauge_rows, dtype=float).reshape(len(times), -1)
     gmean = np.nanmean(gauges[spin], axis=0) if spin.any() else np.nanmean(gauges, axis=0)
-    useries = np.asarray(umean_series)
+    useries = np.asarray(loop.umean_series)
     u_avg = float(np.nanmean(useries[spin])) if spin.any() else math.nan
+    # Convergence of the running mean over the averaging window (paper Fig. 6b): relative
+    # standard deviation of the running mean over its last 1.75 s (or the whole window).
+    rsd = math.nan
+    if spin.sum() >= 3:
+        w = max(2, min(int(spin.sum()), int(round(1.75 / r["sample_interval"]))))
+        rsd = float(probes.running_mean_rsd(useries[spin], w)[-1])
     result = RunResult(case, prof, errors, gmean, gx, u_avg, wall, sim.step_count, sim.size,
-                       int(sim.is_fluid.sum()), path)
+                       int(sim.is_fluid.sum()), path, extra={"running_mean_rsd": rsd, "sim": sim})
     if writer is not None:
         writer.write_arrays("profiles", prof)
         writer.set_attrs("results", {
@@ -225,7 +419,8 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
             "depth_mean_u_theory": theory.depth_mean_velocity(H, s, ks),
             "gauge_x": np.asarray(gx), "gauge_depth": gmean, "wall_seconds": wall,
             "steps": sim.step_count, "particles": sim.size, "end_time": sim.time,
-            "ghost_velocity": case["flume"]["ghost_velocity"],
+            "ghost_velocity": float(sim.field("wall_velocity")[~sim.is_fluid, 0].mean()),
+            "running_mean_rsd": rsd,
         })
         writer.close()
     if not quiet:
@@ -262,8 +457,23 @@ def _safe(name: str) -> str:
 
 
 def run_command(args: Any) -> int:
+    from sphflume.cli import EXIT_FAILED, EXIT_STOPPED
+
     overrides = list(args.set)
     source = args.case
+    if args.resume:
+        if source is not None or overrides:
+            raise ValueError("--resume continues a run with its own case; give no case or --set")
+        try:
+            run_case(case_mod.load(None, DEFAULT_CASE_OVERRIDES), args.resume, quiet=args.quiet,
+                     resume=True)
+        except RunFailed as err:
+            print(f"sphflume: {err}", file=sys.stderr)
+            return EXIT_FAILED
+        except RunInterrupted as err:
+            print(f"sphflume: {err}", file=sys.stderr)
+            return EXIT_STOPPED
+        return 0
     if source is None:
         overrides = DEFAULT_CASE_OVERRIDES + overrides
     if args.time is not None:
@@ -271,5 +481,12 @@ def run_command(args: Any) -> int:
     if args.threads is not None:
         overrides.append(f"run.threads={args.threads}")
     case = case_mod.load(source, overrides)
-    run_case(case, args.out, quiet=args.quiet)
+    try:
+        run_case(case, args.out, quiet=args.quiet)
+    except RunFailed as err:
+        print(f"sphflume: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    except RunInterrupted as err:
+        print(f"sphflume: {err}", file=sys.stderr)
+        return EXIT_STOPPED
     return 0

@@ -51,6 +51,9 @@ class RunWriter:
     def write_frame(self, time_s: float, step: int, fields: dict[str, np.ndarray]) -> None:
         frames = self.file.require_group("frames")
         name = f"{len(frames):06d}"
+        name = f"{int(name) if name not in frames else len(frames):06d}"
+        while name in frames:
+            name = f"{int(name) + 1:06d}"
         g = frames.create_group(name)
         g.attrs["time"] = time_s
         g.attrs["step"] = step
@@ -87,6 +90,23 @@ class RunWriter:
                 del g[k]
             g.create_dataset(k, data=np.asarray(v))
         self.file.flush()
+
+    def truncate(self, samples: int, time_s: float) -> None:
+        """Drop probe rows beyond the first ``samples`` and frames after ``time_s`` (resume)."""
+        if "probes" in self.file:
+            for ds in self.file["probes"].values():
+                if ds.shape[0] > samples:
+                    ds.resize(samples, axis=0)
+        if "frames" in self.file:
+            for name in sorted(self.file["frames"]):
+                if float(self.file["frames"][name].attrs["time"]) > time_s + 1e-12:
+                    del self.file["frames"][name]
+        self.frames = [f for f in self.frames if f[1] <= time_s + 1e-12]
+        for k in ("profiles", "results"):
+            if k in self.file:
+                del self.file[k]
+        self.file.flush()
+        write_xdmf(self.xdmf_path, self.path.name, self.frames)
 
     def close(self) -> None:
         if self.file.id.valid:
