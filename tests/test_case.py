@@ -129,3 +129,22 @@ def test_warnings_for_doubtful_cases() -> None:
     assert case_mod.warnings_for(case_mod.load("H50s2ks10(4)")) == []
     w = case_mod.warnings_for(case_mod.load("H100s4ks005(4)"))
     assert any("supercritical" in x and "1.55" in x for x in w)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["numerics.c0=2.0"], r"numerics.c0 = 2.0 is not allowed: must be at least 10 times"),
+        (["numerics.viscosity=artificial"], "unsupported effect combination"),
+        (["numerics.viscosity=none", "turbulence.model=smagorinsky"], "unsupported effect"),
+        (["numerics.viscosity=viscous"], "choose one of 'laminar', 'artificial', 'none'"),
+    ],
+)
+def test_more_invalid_cases(overrides: list[str], message: str) -> None:
+    with pytest.raises(CaseError, match=message):
+        case_mod.load(None, overrides)
+
+
+def test_supported_combination_without_turbulence_loads() -> None:
+    c = case_mod.load(None, ["numerics.viscosity=artificial", "turbulence.model=none"])
+    assert c["numerics"]["viscosity"] == "artificial"

@@ -49,6 +49,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "kernel": "wendland_c2",  # wendland_c2 | cubic_spline
         "diffusion": "fourtakas",  # none | molteni | fourtakas
         "delta": 0.1,
+        "viscosity": "laminar",  # laminar | artificial | none (a turbulence model needs laminar)
+        "alpha": 0.01,  # artificial viscosity coefficient (viscosity = artificial)
         "pressure_form": "over_rho_product",  # over_rho_product | over_rho_squared
         "wall_pressure": "dbc",  # dbc | adami
         "no_slip": "prescribed",  # prescribed | adami
@@ -87,6 +89,7 @@ _CHOICES = {
     ("numerics", "kernel"): ("wendland_c2", "cubic_spline"),
     ("numerics", "diffusion"): ("none", "molteni", "fourtakas"),
     ("numerics", "pressure_form"): ("over_rho_product", "over_rho_squared"),
+    ("numerics", "viscosity"): ("laminar", "artificial", "none"),
     ("numerics", "wall_pressure"): ("dbc", "adami"),
     ("numerics", "no_slip"): ("prescribed", "adami"),
     ("turbulence", "model"): ("none", "smagorinsky", "mixing_length", "gotoh"),
@@ -236,6 +239,22 @@ def validate(case: dict[str, dict[str, Any]]) -> None:
         bad("numerics.delta", n["delta"], "must lie in [0, 1]")
     if n["c0"] != "auto" and not n["c0"] > 0:
         bad("numerics.c0", n["c0"], "must be positive or 'auto'")
+    if n["c0"] != "auto":
+        from sphflume import theory
+
+        u_max = float(theory.log_law(H, H, f["s"], f["ks"], g=f["g"], nu=f["nu"])) if f["ks"] > 0 else 0.0
+        if n["c0"] < 10 * u_max:
+            bad("numerics.c0", n["c0"], f"must be at least 10 times the expected maximum speed "
+                f"u(H) = {u_max:.4g} m/s (log law), i.e. >= {10 * u_max:.4g} m/s, to keep the "
+                "density within about 1 %")
+    if n["alpha"] < 0:
+        bad("numerics.alpha", n["alpha"], "must be >= 0")
+    if t["model"] != "none" and n["viscosity"] != "laminar":
+        raise CaseError(
+            f"unsupported effect combination: numerics.viscosity = {n['viscosity']!r} with "
+            f"turbulence.model = {t['model']!r}; the SPS stress is added to the laminar term, so "
+            "a turbulence model needs viscosity = 'laminar' (supported: laminar with any model; "
+            "laminar, artificial or none with model = 'none')")
     if fl["wall_layers"] < 3:
         bad("flume.wall_layers", fl["wall_layers"], "at least 3 layers are needed to fill the kernel support 2h = 3 dp")
     if not fl["length_H"] > 0:
@@ -326,7 +345,11 @@ def load(source: str | Path | None = None, overrides: list[str] | None = None) -
     validate(case)
     if not case["case"]["name"]:
         f = case["flow"]
-        case["case"]["name"] = make_name(f["H"], f["s"], f["ks"], case["numerics"]["dp"])
+        try:
+            case["case"]["name"] = make_name(f["H"], f["s"], f["ks"], case["numerics"]["dp"])
+        except CaseError:  # a slope that is not a whole number of thousandths
+            case["case"]["name"] = (f"H{f['H'] * 1e3:g}mm_s{f['s']:g}_ks{f['ks'] * 1e3:g}mm_"
+                                    f"dp{case['numerics']['dp'] * 1e3:g}mm")
     return case
 
 

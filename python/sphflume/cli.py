@@ -132,6 +132,17 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="derived quantities, particle counts, effects, warnings")
     c.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    cal = sub.add_parser("calibrate", help="find the ghost velocity u_g that matches the log law")
+    cal.add_argument("case", nargs="?", help="TOML case file or paper-style name")
+    cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    cal.add_argument("--method", choices=["secant", "brent", "controller"], default="secant",
+                     help="secant/brent: root finding over full runs; controller: one run "
+                          "with u_g adjusted during spin-up then frozen (default: secant)")
+    cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/brent")
+    cal.add_argument("--gain", type=float, default=0.5, help="controller gain per 0.5 s interval")
+    cal.add_argument("--out", help="folder for the runs (default: runs/<case>-calibration)")
+    cal.add_argument("--write-case", metavar="PATH", help="write the case with the calibrated u_g")
+    cal.add_argument("--quiet", action="store_true")
     i = sub.add_parser("init", help="write a commented template case file")
     i.add_argument("path", nargs="?", help="file to write (default: print)")
     i.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -149,6 +160,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_info(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "calibrate":
+            from sphflume.flume_calibration import calibrate_command
+
+            return calibrate_command(args)
         if args.command == "check":
             return _cmd_check(args)
         if args.command == "init":

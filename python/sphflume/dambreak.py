@@ -13,18 +13,23 @@ the surge front Z (distance of the leading edge from the back wall) and time t a
 
 with Z/a = 1 at T = 0. Shallow-water theory (Ritter 1892) gives the asymptotic front speed
 dZ/dt = 2 sqrt(g H), i.e. dZ/a / dT = 2 for n² = 2; the measured fronts approach it from
-below (about 1.7 for T > 3). The experiment includes the gate opening, so simulated fronts
+below (about 1.7 for T > 4). The experiment includes the gate opening, so simulated fronts
 usually lead it: a shift of about +0.175 in T is common (T_exp = T_sim + shift).
 
 Numerics: weakly compressible SPH with the Tait equation of state
 p = B [(rho/rho0)^gamma - 1], B = c0² rho0 / gamma, gamma = 7, and c0 = 10 sqrt(2 g H) by
 default (ten times the free-fall speed from the column height, so that density varies by
-about 1 % in the flow; Monaghan 1994). See :func:`dam_break` for the defaults and why.
+about M² ~ 1 % in the flow; Monaghan 1994). The impact on the far wall is the exception: a
+front meeting a wall at speed U raises the pressure by the acoustic value rho0 c0 U, so
+|rho/rho0 - 1| ~ U/c0 there, bounded by 2 sqrt(g H)/c0 = 14 % (measured 5-11 %, halving
+when c0 is doubled). See :func:`dam_break` for the defaults and why.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import time as _time
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +46,9 @@ from sphflume.scenes import (
     lattice,
 )
 
-#: Digitised Martin & Moyce (1952) data shipped with the project (see its README).
-VALIDATION_DIR = Path("/work/shared/validation")
+#: Digitised Martin & Moyce (1952) data (see the README there); SPHFLUME_VALIDATION_DIR
+#: overrides the location.
+VALIDATION_DIR = Path(os.environ.get("SPHFLUME_VALIDATION_DIR", "/work/shared/validation"))
 MARTIN_MOYCE_FILES = {
     "a2p25in": "dambreak_martin_moyce_1952_n2eq2_a2p25in_pysph.csv",
     "a1p125in": "dambreak_martin_moyce_1952_n2eq2_a1p125in_pysph.csv",
@@ -70,8 +76,8 @@ def dam_break(
     left end of a closed tank of inner length L = ``tank_length`` (default 4a).
 
     Inner walls: x = 0 (back wall, behind the column), x = L (far wall) and the bed y = 0;
-    the side walls rise to ``wall_height`` (default 3H, above the run-up on the far wall
-    during the first surge). Fluid fills [0, a) x [0, H) on a square lattice of spacing ``dp``
+    the side walls rise to ``wall_height`` (default 3H: the run-up on the far wall peaks at
+    about 2.3H, at T ~ 7.5, measured at a/dp = 20). Fluid fills [0, a) x [0, H) on a square lattice of spacing ``dp``
     (default a/40); walls are ``wall_layers`` lattice layers thick.
 
     Initial state: at rest with hydrostatic density rho = rho0 (1 + rho0 g (H - y)/B)^(1/7),
@@ -84,11 +90,21 @@ def dam_break(
       2 sqrt(g H) = sqrt(2) sqrt(2 g H), so the Mach number stays below 0.15.
     * DBC walls (Crespo et al. 2007), Fourtakas et al. (2019) density diffusion with
       delta = 0.1 (the hydrostatic part removed, so the column starts in equilibrium).
+      Measured at a = 0.1 m, a/dp = 20: Molteni & Colagrossi (2009) diffusion gives the same
+      front (within 0.5 %) and a similar impact (fluid density 955-1071 against 935-1054
+      kg/m³); neither is better, and Fourtakas keeps the initial column at rest.
     * Monaghan (1992) artificial viscosity, alpha = 0.02: the effective viscosity
-      nu = alpha h c0 / 8 is 3.7e-4 m²/s at a = 0.1 m, a/dp = 20 (Re = 2 sqrt(gH) a / nu ~ 500),
-      enough to damp the particle-scale pressure noise of the impact and not enough to slow
-      the front (measured, see benchmarks/results/dambreak_martin_moyce.md).
+      nu = alpha h c0 / 8 is 3.7e-4 m²/s at a = 0.1 m, a/dp = 20. Measured there:
+      alpha = 0.01 moves the front by < 0.5 % but is noisier (density within +-0.9 % before
+      the impact instead of +-0.7 %, down to 910 kg/m³ in it instead of 935); alpha = 0.05
+      slows the front by about 1.5 %.
     * symplectic time integration, CFL 0.2.
+
+    The front is not converged in dp: the numerical dissipation (artificial viscosity, DBC
+    wall friction) falls with dp and the front speeds up, at about first order. With the
+    +0.175 shift the largest lead over Martin & Moyce (a = 2.25 in, 0.5 <= T <= 2.5) is
+    1.5 % at a/dp = 20, 5.1 % at 40 and 6.8 % at 80, all at the earliest points (T ~ 1) where
+    the gate opening matters most (benchmarks/results/dambreak_martin_moyce.md).
 
     ``scene.meta`` holds the geometry and the time scale ``t_scale`` = sqrt(a / (2 g)), so
     T = t / t_scale.
@@ -216,3 +232,50 @@ def compare_with_martin_moyce(
         "max": float(np.abs(rel).max()) if rel.size else float("nan"), "shift": shift,
         "series": series,
     }
+
+
+def run_dam_break(
+    scene: Scene, T_end: float, *, dT: float = 0.01, threads: int | None = None,
+    **overrides: Any,
+) -> dict[str, Any]:
+    """Run ``scene`` to the dimensionless time ``T_end`` (T = t sqrt(2 g / a)) and record,
+    every ``dT``: the front Z/a (:func:`front_of`), the fluid density range, the fluid extent,
+    NaN, the particle count and the total mass. Returns a dict of arrays plus ``wall_time``
+    [s], ``steps`` and the final ``sim``.
+    """
+    from sphflume.simulation import Simulation
+
+    sim = Simulation.from_scene(scene, threads=threads, **overrides)
+    m = scene.meta
+    ts, a = m["t_scale"], m["column_width"]
+    rec: dict[str, list[float]] = {k: [] for k in (
+        "T", "Z_over_a", "rho_min", "rho_max", "x_min", "x_max", "y_min", "y_max", "nan",
+        "n", "n_fluid", "mass")}
+    t0 = _time.perf_counter()
+    n_out = math.floor(T_end / dT + 1e-9)
+    for i in range(1, n_out + 1):
+        sim.advance(i * dT * ts)
+        kind = sim.field("kind")
+        f = kind == FLUID
+        pos = sim.field("position")
+        rho = sim.field("density")
+        vel = sim.field("velocity")
+        pf, rf = pos[f], rho[f]
+        rec["T"].append(sim.time / ts)
+        rec["Z_over_a"].append(front_of(sim, scene) / a)
+        rec["rho_min"].append(float(rf.min()))
+        rec["rho_max"].append(float(rf.max()))
+        rec["x_min"].append(float(pf[:, 0].min()))
+        rec["x_max"].append(float(pf[:, 0].max()))
+        rec["y_min"].append(float(pf[:, 1].min()))
+        rec["y_max"].append(float(pf[:, 1].max()))
+        rec["nan"].append(float(not (np.isfinite(pos).all() and np.isfinite(vel).all()
+                                     and np.isfinite(rho).all())))
+        rec["n"].append(float(sim.size))
+        rec["n_fluid"].append(float(np.count_nonzero(f)))
+        rec["mass"].append(float(np.sort(sim.field("mass"))[::-1].sum()))
+    out: dict[str, Any] = {k: np.asarray(v) for k, v in rec.items()}
+    out["wall_time"] = _time.perf_counter() - t0
+    out["steps"] = sim.step_count
+    out["sim"] = sim
+    return out

@@ -34,6 +34,7 @@ def scene_from_case(case: dict[str, dict[str, Any]]) -> Scene:
         "kernel": n["kernel"], "integrator": n["integrator"], "cfl": n["cfl"],
         "diffusion": n["diffusion"], "delta": n["delta"], "pressure_form": n["pressure_form"],
         "wall_pressure": n["wall_pressure"], "no_slip": n["no_slip"],
+        "viscosity": n["viscosity"], "alpha": n["alpha"],
         "turbulence": t["model"], "cs": t["cs"], "ci": t["ci"], "coles_pi": t["coles_pi"],
         "wall_force": True,
     }
@@ -327,8 +328,9 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
     steps_at_start = sim.step_count
     try:
         while True:
-            if writer is not None and case["output"]["frames"] and sim.time >= loop.next_frame - 1e-12:
-                writer.write_frame(sim.time, sim.step_count, _frame(sim))
+            if sim.time >= loop.next_frame - 1e-12:
+                if writer is not None and case["output"]["frames"]:
+                    writer.write_frame(sim.time, sim.step_count, _frame(sim))
                 loop.next_frame += r["output_interval"]
             if sim.time >= loop.next_sample - 1e-12:
                 snap = probes.snapshot(sim)
@@ -372,6 +374,8 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
             chunk = r["check_every"]
             if max_steps is not None:
                 chunk = min(chunk, max_steps - (sim.step_count - steps_at_start))
+            if target <= sim.time:  # every event time lies ahead once handled above
+                raise RuntimeError(f"internal: no progress at t = {sim.time} (target {target})")
             try:
                 sim.advance(target, max_steps=chunk)
             except RuntimeError as err:  # the engine refuses a diverged state

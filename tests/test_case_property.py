@@ -1,0 +1,60 @@
+"""Property: any small case either runs a few steps cleanly or is refused with one clear
+CaseError naming a key."""
+
+from __future__ import annotations
+
+import re
+
+from hypothesis import HealthCheck, event, given, settings, strategies as st
+
+from sphflume import case as case_mod
+from sphflume.runner import RunInterrupted, run_case
+
+KEY = re.compile(r"\b(case|flow|flume|numerics|turbulence|run|output)\.\w+|--set|effect combination")
+
+
+BAD = [
+    "flow.s=0.0", "flow.s=0.15", "flow.ks=-0.001", "numerics.dp=0.03", "numerics.cfl=0.0",
+    "numerics.cfl=1.2", "flume.wall_layers=2", "flume.mode='closed'", "turbulence.model='k_omega'",
+    "numerics.viscosity='none'", "numerics.c0=0.5", "flow.H=-0.05", "run.spinup=5",
+]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    H=st.floats(0.01, 0.12),
+    s=st.floats(0.0005, 0.01),
+    ks=st.floats(5e-5, 0.012),
+    rows=st.floats(4.5, 20.0),
+    cfl=st.floats(0.05, 1.0),
+    layers=st.sampled_from([3, 4]),
+    mode=st.sampled_from(["periodic", "buffers"]),
+    model=st.sampled_from(["none", "smagorinsky", "mixing_length", "gotoh"]),
+    ug=st.floats(-0.1, 0.1),
+    bad=st.sampled_from([None] * len(BAD) + BAD),  # half the cases carry one invalid key
+)
+def test_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, model, ug, bad):
+    dp = H / rows
+    overrides = [
+        f"flow.H={H!r}", f"flow.s={s!r}", f"flow.ks={ks!r}", f"numerics.dp={dp!r}",
+        f"numerics.cfl={cfl!r}", f"flume.wall_layers={layers}", f"flume.mode={mode}",
+        f"turbulence.model={model}", f"flume.ghost_velocity={ug!r}",
+        "flume.length_H=" + ("12" if mode == "buffers" else "2"),
+        "run.end_time=1", "run.spinup=0.5",
+    ]
+    if bad is not None:
+        overrides.append(bad)
+    try:
+        case = case_mod.load(None, overrides)
+    except case_mod.CaseError as err:
+        msg = str(err)
+        assert "\n" not in msg and KEY.search(msg), msg
+        event("refused")
+        return
+    # Every invalid key is refused; c0 = 0.5 m/s is legal where 10 u(H) stays below it.
+    assert bad is None or bad == "numerics.c0=0.5", f"{bad} was accepted"
+    event("ran")
+    try:
+        run_case(case, None, quiet=True, write=False, max_steps=20)
+    except RunInterrupted:
+        pass  # ran its 20 steps cleanly (a failed check raises RunFailed instead)
