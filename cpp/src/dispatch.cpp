@@ -58,6 +58,14 @@ RatesResult rates(const Config& c, const ParticleView& v, const CellGrid& grid) 
   return compute_rates(t, v, grid);
 }
 
+template <class K, class D, class V, class P>
+void flux(const Config& c, const ParticleView& v, const CellGrid& grid,
+          const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& out) {
+  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<V>(c), P{},
+                          Vec2(c.gravity[0], c.gravity[1]), c.eta2(), true, false};
+  shear_flux(t, v, grid, edges, x_lo, x_hi, out);
+}
+
 template <class K>
 Index sps(const Config& c, const ParticleView& v, const CellGrid& grid) {
   const turbulence::EddyViscosity eddy(c);
@@ -68,32 +76,37 @@ Index sps(const Config& c, const ParticleView& v, const CellGrid& grid) {
 
 using Key = std::tuple<std::string, std::string, std::string, std::string>;
 
+struct Entry {
+  RatesFn rates;
+  FluxFn flux;
+};
+
 template <class K, class D, class V, class P>
-void add(std::map<Key, RatesFn>& m) {
-  m[Key{K::name, D::name, V::name, P::name}] = &rates<K, D, V, P>;
+void add(std::map<Key, Entry>& m) {
+  m[Key{K::name, D::name, V::name, P::name}] = Entry{&rates<K, D, V, P>, &flux<K, D, V, P>};
 }
 template <class K, class D, class V>
-void add_p(std::map<Key, RatesFn>& m) {
+void add_p(std::map<Key, Entry>& m) {
   add<K, D, V, pressure_gradient::OverRhoSquared>(m);
   add<K, D, V, pressure_gradient::OverRhoProduct>(m);
 }
 template <class K, class D>
-void add_v(std::map<Key, RatesFn>& m) {
+void add_v(std::map<Key, Entry>& m) {
   add_p<K, D, viscosity::None>(m);
   add_p<K, D, viscosity::Laminar>(m);
   add_p<K, D, viscosity::Artificial>(m);
   add_p<K, D, viscosity::LaminarSps>(m);
 }
 template <class K>
-void add_d(std::map<Key, RatesFn>& m) {
+void add_d(std::map<Key, Entry>& m) {
   add_v<K, density_diffusion::None>(m);
   add_v<K, density_diffusion::Molteni2009>(m);
   add_v<K, density_diffusion::Fourtakas2019>(m);
 }
 
-const std::map<Key, RatesFn>& table() {
-  static const std::map<Key, RatesFn> t = [] {
-    std::map<Key, RatesFn> m;
+const std::map<Key, Entry>& table() {
+  static const std::map<Key, Entry> t = [] {
+    std::map<Key, Entry> m;
     add_d<kernels::WendlandC2>(m);
     add_d<kernels::CubicSpline>(m);
     return m;
@@ -148,7 +161,12 @@ RatesFn find_rates(const Config& c) {
     for (const auto& s : supported_combinations()) msg += " " + s;
     throw std::invalid_argument(msg);
   }
-  return it->second;
+  return it->second.rates;
+}
+
+FluxFn find_flux(const Config& c) {
+  (void)find_rates(c);  // same checks and message
+  return table().find(key_of(c))->second.flux;
 }
 
 SpsFn find_sps(const Config& c) {

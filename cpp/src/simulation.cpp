@@ -257,6 +257,18 @@ Real Simulation::stable_dt() const {
   return dt;
 }
 
+std::vector<Real> Simulation::shear_flux(const std::vector<Real>& edges, Real x_lo, Real x_hi) {
+  for (std::size_t k = 1; k < edges.size(); ++k)
+    if (!(edges[k] > edges[k - 1])) throw std::invalid_argument("edges must be increasing");
+  // Same state the next step starts from: sorted, pressure and wall/SPS fields current.
+  run_list(search_);
+  for (const auto& s : rates_)
+    if (s.name != "pair_forces") pipeline::run_stage(s, counters_);
+  std::vector<Real> out;
+  pipeline::find_flux(cfg_)(cfg_, parts_.view(), grid_, edges, x_lo, x_hi, out);
+  return out;
+}
+
 void Simulation::evaluate_rates_now() {
   run_list(search_);
   run_list(rates_);

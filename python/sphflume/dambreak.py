@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 
 from sphflume.scenes import (
     FLUID,
+    RHO0,
     Scene,
     _assemble,
     _positive,
@@ -77,8 +78,8 @@ def dam_break(
 
     Inner walls: x = 0 (back wall, behind the column), x = L (far wall) and the bed y = 0;
     the side walls rise to ``wall_height`` (default 3H: the run-up on the far wall peaks at
-    about 2.3H, at T ~ 7.5, measured at a/dp = 20). Fluid fills [0, a) x [0, H) on a square lattice of spacing ``dp``
-    (default a/40); walls are ``wall_layers`` lattice layers thick.
+    about 2.3H, at T ~ 7.5, measured at a/dp = 20). Fluid fills [0, a) x [0, H) on a square
+    lattice of spacing ``dp`` (default a/40); walls are ``wall_layers`` lattice layers thick.
 
     Initial state: at rest with hydrostatic density rho = rho0 (1 + rho0 g (H - y)/B)^(1/7),
     wall particles under and beside the column likewise, all other wall particles rho0;
@@ -135,7 +136,7 @@ def dam_break(
     walls = np.vstack([bed, left, right])
     rho_f = hydrostatic_density(height - fluid[:, 1], c0, g)
     wet = walls[:, 0] < a  # under or beside the column: hydrostatic, elsewhere rho0
-    rho_w = np.where(wet, hydrostatic_density(height - walls[:, 1], c0, g), 1000.0)
+    rho_w = np.where(wet, hydrostatic_density(height - walls[:, 1], c0, g), RHO0)
     p: dict[str, Any] = {
         "h": h_over_dp * dp, "dp": dp, "c0": c0, "gravity": [0.0, -g],
         "diffusion": "fourtakas", "delta": 0.1, "viscosity": "artificial", "alpha": 0.02,
@@ -163,7 +164,7 @@ def surge_front(
     ``min_neighbours`` other fluid particles within the kernel support 2h, measured from the
     back (left inner) wall at ``x_wall``:
 
-        Z = max { x_i - x_wall : i fluid, #{j fluid, j != i, |r_i - r_j| < 2h} >= min_neighbours }
+        Z = max { x_i - x_wall : i fluid, #{j fluid, j != i, |r_i - r_j| <= 2h} >= min_neighbours }
 
     Isolated spray ahead of the surge is ignored. ``offset`` is added (e.g. dp/2 to count the
     front particle's own half spacing, so that Z = a exactly at t = 0); the default 0 is the

@@ -86,6 +86,8 @@ class ProfileAccumulator:
     times: list[float] = field(default_factory=list)
 
     KEYS = ("u", "v", "uu", "vv", "uv", "tau_sps")
+    flux_sum: np.ndarray | None = None  # pair-force flux across each edge [m^2/s^2]
+    flux_samples: int = 0
 
     def __post_init__(self) -> None:
         self.y_edges = np.asarray(self.y_edges, dtype=float)
@@ -120,18 +122,36 @@ class ProfileAccumulator:
         if time is not None:
             self.times.append(float(time))
 
+    def add_flux(self, tau_edges: np.ndarray) -> None:
+        """Add one sample of the pair-force shear flux tau/rho at each edge (see
+        ``Simulation.shear_stress_flux``)."""
+        tau_edges = np.asarray(tau_edges, dtype=float)
+        if tau_edges.shape != self.y_edges.shape:
+            raise ValueError("flux sample must have one value per edge")
+        self.flux_sum = tau_edges.copy() if self.flux_sum is None else self.flux_sum + tau_edges
+        self.flux_samples += 1
+
     def mean(self, key: str) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(self.count > 0, self.sums[key] / np.maximum(self.count, 1), np.nan)
 
     def profiles(self, nu: float = theory.NU) -> dict[str, np.ndarray]:
-        """u, v, resolved -<u'v'>, modelled SPS, viscous nu du/dy and their sum [m²/s²]."""
+        """u, v and the shear stresses [m²/s²]: resolved -<u'v'>, the particles' modelled SPS
+        stress, viscous nu du/dy, the pair-force flux (``tau_pair``, which contains the
+        discrete SPS and viscous forces) and ``tau_total`` = tau_pair + resolved."""
         u, v = self.mean("u"), self.mean("v")
         resolved = -(self.mean("uv") - u * v)
         dudy = np.gradient(u, self.y) if len(u) > 1 else np.zeros_like(u)
         viscous = nu * dudy
         sps = self.mean("tau_sps")
-        total = resolved + sps + viscous
+        if self.flux_sum is not None and self.flux_samples > 0:
+            # The stress the discrete momentum equation transmits (pair forces across the bin
+            # edges, averaged to the bin centre) plus the advective part.
+            fe = self.flux_sum / self.flux_samples
+            pair = 0.5 * (fe[1:] + fe[:-1])
+        else:
+            pair = sps + viscous
+        total = resolved + pair
         turbulent = np.clip(resolved + sps, 0.0, None)
         with np.errstate(invalid="ignore", divide="ignore"):
             lm = np.where(np.abs(dudy) > 0, np.sqrt(turbulent) / np.abs(dudy), np.nan)
@@ -140,13 +160,17 @@ class ProfileAccumulator:
             "u_rms": np.sqrt(np.clip(self.mean("uu") - u * u, 0, None)),
             "v_rms": np.sqrt(np.clip(self.mean("vv") - v * v, 0, None)),
             "tau_resolved": resolved, "tau_sps": sps, "tau_viscous": viscous,
-            "tau_total": total, "dudy": dudy, "mixing_length": lm,
+            "tau_pair": pair, "tau_total": total, "dudy": dudy, "mixing_length": lm,
         }
 
     # checkpoint support
     def state(self) -> dict[str, Any]:
-        return {"count": self.count.copy(), **{f"sum_{k}": v.copy() for k, v in self.sums.items()},
-                "samples": self.samples, "times": np.asarray(self.times)}
+        st = {"count": self.count.copy(), **{f"sum_{k}": v.copy() for k, v in self.sums.items()},
+              "samples": self.samples, "times": np.asarray(self.times),
+              "flux_samples": self.flux_samples}
+        if self.flux_sum is not None:
+            st["flux_sum"] = self.flux_sum.copy()
+        return st
 
     def load_state(self, st: dict[str, Any]) -> None:
         self.count = np.asarray(st["count"], dtype=float).copy()
@@ -154,6 +178,8 @@ class ProfileAccumulator:
             self.sums[k] = np.asarray(st[f"sum_{k}"], dtype=float).copy()
         self.samples = int(st["samples"])
         self.times = [float(t) for t in np.asarray(st["times"]).ravel()]
+        self.flux_samples = int(st.get("flux_samples", 0))
+        self.flux_sum = np.asarray(st["flux_sum"], dtype=float).copy() if "flux_sum" in st else None
 
 
 def running_mean_rsd(series: Sequence[float], window: int) -> np.ndarray:

@@ -275,7 +275,10 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
     dp = case["numerics"]["dp"]
     xw = x_window(case)
     gx = gauge_positions(case)
-    acc = probes.ProfileAccumulator(np.arange(0.0, H + dp, dp), x_window=xw)
+    # Bins one lattice row high (dy = H/round(H/dp), about dp), aligned with the rows, so that
+    # every bin holds one layer of particles and the profile does not alias.
+    dy = scene.meta["derived"].dy
+    acc = probes.ProfileAccumulator(np.arange(0.0, H + 0.5 * dy, dy), x_window=xw)
     period = scene.meta["length"] if case["flume"]["mode"] == "periodic" else None
     h = scene.params["h"]
     loop = _Loop()
@@ -347,6 +350,7 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
                     wv[~sim.is_fluid, 0] = u_g
                 if sim.time >= r["spinup"]:
                     acc.add(snap["position"], snap["velocity"], snap.get("tau_sps_xy"), sim.time)
+                    acc.add_flux(sim.shear_stress_flux(acc.y_edges, xw))
                 if writer is not None:
                     writer.append_probes(sim.time, {"gauges": elev, "depth_mean_u": umean})
                 loop.next_sample += r["sample_interval"]

@@ -158,6 +158,15 @@ class Simulation:
         self._sim.set_clock(float(state["time"]), int(state["step_count"]), float(state["initial_dt"]))
         self._sim.evaluate_rates_now()
 
+    def shear_stress_flux(self, y_edges: np.ndarray, x_window: tuple[float, float]) -> np.ndarray:
+        """tau/rho0 [m²/s²] transmitted by the pair forces across each plane y = y_edges[k],
+        over the streamwise window (the stress the discrete momentum equation sees)."""
+        x0, x1 = float(x_window[0]), float(x_window[1])
+        if not x1 > x0:
+            raise ValueError("x_window must have x1 > x0")
+        f = np.asarray(self._sim.shear_flux([float(e) for e in y_edges], x0, x1))
+        return f / ((x1 - x0) * 1000.0)
+
     # -- introspection -------------------------------------------------------------------
     @property
     def stages(self) -> list[str]:

@@ -48,6 +48,8 @@ class Simulation {
   void reset_counters() { counters_.reset(); }
   std::vector<std::string> stage_names() const;
   std::string combination() const { return pipeline::combination_name(cfg_); }
+  // Shear-flux probe (pipeline::shear_flux) at the current state; rates must be current.
+  std::vector<Real> shear_flux(const std::vector<Real>& edges, Real x_lo, Real x_hi);
   // Time step the Monaghan & Kos criterion gives for the rates currently stored.
   Real stable_dt() const;
 

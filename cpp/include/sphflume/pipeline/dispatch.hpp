@@ -14,6 +14,9 @@ namespace sphflume::pipeline {
 
 using RatesFn = RatesResult (*)(const Config&, const ParticleView&, const CellGrid&);
 using SpsFn = Index (*)(const Config&, const ParticleView&, const CellGrid&);
+using FluxFn = void (*)(const Config&, const ParticleView&, const CellGrid&,
+                        const std::vector<Real>& edges, Real x_lo, Real x_hi,
+                        std::vector<Real>& flux);
 
 // Name of the pair-viscosity policy implied by (viscosity, turbulence), or "" if unsupported.
 std::string viscosity_policy(const Config& c);
@@ -21,6 +24,7 @@ std::string viscosity_policy(const Config& c);
 std::string combination_name(const Config& c);
 RatesFn find_rates(const Config& c);  // throws std::invalid_argument
 SpsFn find_sps(const Config& c);
+FluxFn find_flux(const Config& c);  // the shear-flux probe of the same combination
 std::vector<std::string> supported_combinations();
 
 }  // namespace sphflume::pipeline

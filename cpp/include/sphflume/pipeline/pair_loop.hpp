@@ -122,6 +122,54 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
   return {fluid_pairs, wall_pairs};
 }
 
+// Shear stress as the momentum flux of the pair forces across horizontal planes: for each
+// edge y_k, the streamwise force that particles above the plane exert on particles below it
+// (fluid a above, any b below), summed over pairs whose upper particle a lies in
+// [x_lo, x_hi). Divided by the window length this is the stress the discrete momentum
+// equation transmits (Irving & Kirkwood 1950, configurational part); with the advective part
+// -<u'v'> it must balance the driving force, u*^2 (1 - y/H) in uniform open-channel flow.
+// Serial: it is a probe, called at sampling times only. Units: N/m per unit width.
+template <class K, class D, class V, class P>
+void shear_flux(const PairTerms<K, D, V, P>& t, const ParticleView& v, const CellGrid& grid,
+                const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& flux) {
+  flux.assign(edges.size(), Real(0));
+  const Real radius = t.kernel.support;
+  for (Index a = 0; a < v.n; ++a) {
+    if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) continue;
+    const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
+    if (xa < x_lo || xa >= x_hi) continue;
+    physics::Pair q;
+    q.rho_a = v.rho[a];
+    q.p_a = v.p[a];
+    if constexpr (V::sps) q.sps_a = v.sps + 3 * a;
+    const Vec2 u_a(v.vel[2 * a], v.vel[2 * a + 1]);
+    grid.for_each_neighbour(v.pos, a, radius, [&](Index b, const Vec2& r_ab, Real r2) {
+      const Real yb = ya - r_ab[1];
+      if (!(yb < ya)) return;
+      const Real r = std::sqrt(r2);
+      q.r_ab = r_ab;
+      q.r2 = r2;
+      q.grad_w_ab = t.kernel.fac(r) * r_ab;
+      q.rdotgrad = r_ab.dot(q.grad_w_ab);
+      q.m_b = v.mass[b];
+      q.rho_b = v.rho[b];
+      q.p_b = v.p[b];
+      q.b_is_fluid = v.kind[b] == static_cast<std::int64_t>(Kind::fluid);
+      q.u_ab = u_a - Vec2(v.vel[2 * b], v.vel[2 * b + 1]);
+      q.u_ab_shear = q.b_is_fluid ? q.u_ab : Vec2(u_a - Vec2(v.shear_vel[2 * b], v.shear_vel[2 * b + 1]));
+      if constexpr (V::sps) q.sps_b = v.sps + 3 * b;
+      Vec2 da = t.pressure.acc(q);
+      if constexpr (V::active) da += t.viscosity.acc(q);
+      // The force on a from b crosses every plane between them: b below pushes on a above,
+      // so the stress below -> above is minus the force on the upper particle.
+      const Real f = -v.mass[a] * da[0];
+      auto k0 = std::upper_bound(edges.begin(), edges.end(), yb) - edges.begin();
+      for (auto k = static_cast<std::size_t>(k0); k < edges.size() && edges[k] <= ya; ++k)
+        flux[k] += f;
+    });
+  }
+}
+
 // Velocity gradient and SPS stress of every fluid particle (physics.md §5.1). Wall neighbours
 // enter with their shear velocity; walls themselves carry no stress.
 template <class K>

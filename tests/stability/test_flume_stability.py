@@ -1,0 +1,85 @@
+"""Hard flume cases at coarse resolution must stay numerically stable.
+
+Each asserts: no NaN, density within +-3 % (the run's own diagnostics stop it otherwise,
+checked every 25 steps), no fluid particle through the bed, exact particle count and mass,
+and depth within 5 % at every gauge (time mean after spin-up). The default suite runs each
+case briefly; ``-m slow`` runs them for long (8 s, and 30 s for the long case).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sphflume import case as case_mod, theory
+from sphflume.runner import run_case
+
+# name, case source, overrides
+CASES = {
+    # The steepest smooth condition of the paper's grid: supercritical, Fr = 1.55 (log law).
+    # Smooth bed: u_g first guess 0.5 U (physics.md §8).
+    "supercritical_smooth": ("H100s4ks005(4)", [
+        f"flume.ghost_velocity={0.5 * theory.depth_mean_velocity(0.1, 0.004, 5e-5):.4f}"]),
+    # The roughest bed, ks = 10 mm, at dp = 4 mm.
+    "roughest": ("H50s2ks10(4)", []),
+    # Shallow: only 10 particles over the depth.
+    "shallow_10_particles": ("H40s2ks2(4)", ["flume.ghost_velocity=0.0"]),
+    # A strongly negative ghost velocity, of the order of the mean flow itself.
+    "strongly_negative_ug": ("H50s2ks10(4)", ["flume.ghost_velocity=-0.3"]),
+    # Starts from rest and from the log-law profile.
+    "start_from_rest": ("H50s2ks10(4)", ["flume.initial=rest"]),
+    "start_from_log_law": ("H50s2ks10(4)", ["flume.initial=log_law"]),
+}
+
+
+def _run(tmp_path, source: str, overrides: list[str], end_time: float, spinup: float):
+    case = case_mod.load(source, [
+        *overrides, f"run.end_time={end_time}", f"run.spinup={spinup}", "run.density_band=0.03",
+        "run.check_every=25", "output.frames=false", "run.sample_interval=0.02",
+    ])
+    res = run_case(case, tmp_path, quiet=True)
+    return case, res
+
+
+def _assert_stable(case, res) -> None:
+    sim = res.extra["sim"]
+    H, dp = case["flow"]["H"], case["numerics"]["dp"]
+    f = sim.is_fluid
+    pos, vel, rho = sim.field("position")[f], sim.field("velocity")[f], sim.field("density")[f]
+    assert np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(rho).all()
+    assert np.abs(rho / 1000.0 - 1).max() < 0.03
+    # Nobody through the numerical bed (y = 0): the first fluid row starts at dy/2.
+    assert pos[:, 1].min() > 0.0, pos[:, 1].min()
+    # Exact particle count and mass (the flume recycles, it never adds or removes).
+    from sphflume.runner import scene_from_case
+
+    scene = scene_from_case(case)
+    assert f.sum() == scene.n_fluid and sim.size == len(scene.kind)
+    assert sim.field("mass")[f].sum() == pytest.approx(scene.mass[scene.kind == 0].sum(), rel=1e-15)
+    depth = np.asarray(res.gauges_mean)
+    assert np.isfinite(depth).all()
+    assert np.abs(depth / H - 1).max() < 0.05, depth / H
+    _ = dp
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_hard_case_briefly(tmp_path, name: str) -> None:
+    source, overrides = CASES[name]
+    # 0.25 s in a flume 2 H long: the start-up transient, where a bad case blows up first.
+    case, res = _run(tmp_path, source, [*overrides, "flume.length_H=2"], end_time=0.25,
+                     spinup=0.1)
+    _assert_stable(case, res)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_hard_case_8s(tmp_path, name: str) -> None:
+    source, overrides = CASES[name]
+    case, res = _run(tmp_path, source, overrides, end_time=8.0, spinup=6.0)
+    _assert_stable(case, res)
+
+
+@pytest.mark.slow
+def test_long_run_30s(tmp_path) -> None:
+    case, res = _run(tmp_path, "H50s2ks10(4)", [], end_time=30.0, spinup=20.0)
+    _assert_stable(case, res)
