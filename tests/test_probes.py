@@ -86,3 +86,29 @@ def test_profile_error_of_the_log_law_itself_is_zero_and_of_a_scaled_one_known()
     assert max(e.values()) < 1e-12
     e = probes.profile_errors(y, 1.05 * u, H, s, ks)
     assert e["main"] == pytest.approx(0.05) and e["surface"] == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("turbulence", ["none", "smagorinsky"])
+def test_shear_flux_of_a_uniform_shear_is_the_stress(turbulence: str) -> None:
+    """Pair-force flux across planes of a periodic linear shear u = a y (no walls, uniform
+    density) equals (nu0 + nu_t) a: nu_t = (C_s dp)^2 |S| with |S| = a for Smagorinsky."""
+    import sphflume
+    from sphflume.scenes import lattice
+
+    dp, L, a, nu0, cs = 0.001, 0.03, 2.0, 1e-3, 0.12
+    pos = lattice(0, L, 0, 0.03, dp)
+    n = len(pos)
+    vel = np.column_stack([a * pos[:, 1], np.zeros(n)])
+    params = dict(h=1.5 * dp, dp=dp, c0=1.0, gravity=[0.0, 0.0], nu0=nu0, diffusion="none",
+                  viscosity="laminar", turbulence=turbulence, cs=cs, ci=0.0, periodic_x=True,
+                  x_min=0.0, x_max=L)
+    sim = sphflume.Simulation(params, pos, vel, np.full(n, 1000.0), np.full(n, 1000 * dp * dp),
+                              np.zeros(n, dtype=np.int64))
+    edges = np.arange(0.01, 0.0201, 0.002)  # planes at least one support from the block's ends
+    tau = sim.shear_stress_flux(edges, (0.0, L))
+    nu_t = (cs * dp) ** 2 * a if turbulence != "none" else 0.0
+    # The same on every plane (the lattice is uniform), and equal to the stress within the
+    # discretisation error: lattice gradient moment (0.26 % at h = 1.5 dp) plus the eta^2 =
+    # 0.01 h^2 guard in the 1/r^2 of the laminar term (2.2 % at r = dp, about 1.2 % weighted).
+    assert np.ptp(tau) < 1e-12 * abs(tau.mean())
+    assert tau.mean() == pytest.approx((nu0 + nu_t) * a, rel=0.02)

@@ -1,0 +1,124 @@
+"""What accuracy costs in time: the validation case H50s2ks10 over a ladder of resolutions.
+
+For each mode (periodic, buffers) and dp, one run in which u_g is calibrated during spin-up by
+the controller (sphflume calibrate --method controller) and frozen before the averaging
+window, so each resolution is compared at its own best u_g. Writes
+benchmarks/results/accuracy_cost{,_quick}.{csv,md,png}: dp, particles, steps, wall time,
+MRE of u(y) per zone, error of the depth-mean velocity, calibrated u_g; and states which mode
+and resolution reach the paper's accuracy (MRE < 2 % in the main and near-surface zones) at
+the least cost.
+
+    python benchmarks/accuracy_cost.py                 # dp = 5, 4, 3, 2 mm, both modes, 8 s
+    python benchmarks/accuracy_cost.py --modes periodic --dps 5 4 3 2
+    python benchmarks/accuracy_cost.py --quick         # a few minutes: dp = 5, 4, periodic, 1 s
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+from sphflume import case as case_mod, theory
+from sphflume.flume_calibration import calibrate_controller
+
+RESULTS = Path(__file__).parent / "results"
+H, S, KS = 0.05, 0.002, 0.01
+
+
+def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path) -> dict:
+    ov = [f"numerics.dp={dp_mm / 1000}", f"flume.mode={mode}", f"run.end_time={end_time}",
+          f"run.spinup={spinup}", "output.frames=false", "run.sample_interval=0.02"]
+    if mode == "buffers":
+        ov += ["flume.length_H=50"]
+    case = case_mod.load("H50s2ks10", ov)
+    t0 = time.perf_counter()
+    cal, res = calibrate_controller(case, out / f"{mode}-dp{dp_mm:g}", quiet=True)
+    wall = time.perf_counter() - t0
+    U_th = theory.depth_mean_velocity(H, S, KS)
+    return {
+        "mode": mode, "dp_mm": dp_mm, "particles": res.particles, "steps": res.steps,
+        "wall_s": round(wall, 1), "mre_inner": res.errors["inner"], "mre_main": res.errors["main"],
+        "mre_surface": res.errors["surface"], "depth_mean_error": res.depth_mean_u / U_th - 1,
+        "u_g": cal.value, "u_g_over_u_star": cal.value / theory.friction_velocity(H, S),
+        "gauge_max_error": float(max(abs(d / H - 1) for d in res.gauges_mean)),
+        "end_time": end_time,
+    }
+
+
+def write(rows: list[dict], stem: str, note: str) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / f"{stem}.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    ok = [r for r in rows if r["mre_main"] < 0.02 and r["mre_surface"] < 0.02]
+    best = min(ok, key=lambda r: r["wall_s"]) if ok else None
+    lines = [f"# Accuracy against cost: H50s2ks10, u_g calibrated in spin-up ({note})", "",
+             "| mode | dp [mm] | particles | steps | wall [s] | MRE inner | MRE main | "
+             "MRE surface | depth-mean error | u_g [m/s] | u_g/u* | max gauge error |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['mode']} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {r['wall_s']:.0f} | "
+            f"{r['mre_inner'] * 100:.2f} % | {r['mre_main'] * 100:.2f} % | "
+            f"{r['mre_surface'] * 100:.2f} % | {r['depth_mean_error'] * 100:+.2f} % | "
+            f"{r['u_g']:+.4f} | {r['u_g_over_u_star']:+.3f} | {r['gauge_max_error'] * 100:.2f} % |")
+    lines.append("")
+    if best:
+        lines.append(f"Cheapest run reaching the paper's accuracy (MRE < 2 % in the main and "
+                     f"near-surface zones): **{best['mode']} at dp = {best['dp_mm']:g} mm**, "
+                     f"{best['wall_s']:.0f} s wall for {best['end_time']:g} s simulated.")
+    else:
+        lines.append("No run reached the paper's accuracy (MRE < 2 % in main and near-surface).")
+    (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for zone, marker in (("inner", "v"), ("main", "o"), ("surface", "^")):
+        for mode, ls in (("periodic", "-"), ("buffers", "--")):
+            rr = sorted([r for r in rows if r["mode"] == mode], key=lambda r: r["wall_s"])
+            if rr:
+                ax.plot([r["wall_s"] for r in rr], [max(r[f"mre_{zone}"], 1e-4) * 100 for r in rr],
+                        ls, marker=marker, label=f"{zone}, {mode}")
+                for r in rr:
+                    ax.annotate(f"{r['dp_mm']:g}", (r["wall_s"], max(r[f"mre_{zone}"], 1e-4) * 100),
+                                fontsize=7)
+    ax.axhline(2.0, color="k", ls=":", lw=1)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time [s]")
+    ax.set_ylabel("MRE of u(y) [%]")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(RESULTS / f"{stem}.png", dpi=110)
+    print("\n".join(lines))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="dp = 5, 4 mm periodic, 1 s simulated")
+    ap.add_argument("--modes", nargs="+", default=["periodic", "buffers"])
+    ap.add_argument("--dps", nargs="+", type=float, default=[5, 4, 3, 2], help="dp ladder [mm]")
+    ap.add_argument("--end-time", type=float, default=8.0)
+    ap.add_argument("--spinup", type=float, default=6.0)
+    ap.add_argument("--out", type=Path, default=Path("runs/accuracy_cost"))
+    args = ap.parse_args()
+    if args.quick:
+        args.modes, args.dps, args.end_time, args.spinup = ["periodic"], [5, 4], 1.0, 0.6
+    rows = []
+    for mode in args.modes:
+        for dp in args.dps:
+            rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out))
+            print(rows[-1], flush=True)
+    stem = "accuracy_cost_quick" if args.quick else "accuracy_cost"
+    write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s")
+
+
+if __name__ == "__main__":
+    main()
