@@ -41,23 +41,46 @@ def test_laminar_open_channel_half_parabola() -> None:
     assert abs(surface / H - 1) < 0.02
 
 
+def _rough_periodic(tmp_path, end_time: float, spinup: float):
+    case = case_mod.load("H50s2ks10(4)", [
+        f"run.end_time={end_time}", f"run.spinup={spinup}", "output.frames=false",
+        "run.sample_interval=0.01", "run.density_band=0.02",
+    ])
+    return run_case(case, tmp_path, quiet=True)
+
+
+def _stress_ratio(res, key: str) -> np.ndarray:
+    H, s = 0.05, 0.002
+    xi = res.profiles["y"] / H
+    band = (xi > 0.2) & (xi < 0.8)
+    return res.profiles[key][band] / (theory.friction_velocity(H, s) ** 2 * (1 - xi[band]))
+
+
 @pytest.mark.slow
 def test_rough_periodic_flume_8s_stable_and_in_momentum_balance(tmp_path) -> None:
-    # H50s2ks10(4), periodic, mixing-length SPS, the paper's u_g = -0.025 m/s, 8 s.
-    case = case_mod.load("H50s2ks10(4)", [
-        "run.end_time=8.0", "run.spinup=6.0", "output.frames=false", "run.sample_interval=0.01",
-    ])
-    res = run_case(case, tmp_path, quiet=True)
-    H, s = 0.05, 0.002
-    # Stability: no NaN, density within 2 %, nobody below the bed, depth within 2 %.
-    with __import__("h5py").File(res.path) as f:
-        gauges = f["probes/gauges"][()]
-    assert np.isfinite(gauges).all()
+    # H50s2ks10(4), periodic, mixing-length SPS, the paper's u_g = -0.025 m/s, 8 s. The run's
+    # diagnostics stop it if |rho/rho0 - 1| > 2 %, a fluid particle enters the bed or a
+    # value turns non-finite (checked every 50 steps).
+    res = _rough_periodic(tmp_path, 8.0, 6.0)
+    H = 0.05
+    sim = res.extra["sim"]
+    f = sim.is_fluid
+    assert np.isfinite(sim.field("velocity")[f]).all()
+    assert np.abs(sim.field("density")[f] / 1000 - 1).max() < 0.02
+    assert sim.field("position")[f][:, 1].min() > 0.0
     assert np.abs(res.gauges_mean / H - 1).max() < 0.02
-    prof = res.profiles
-    xi = prof["y"] / H
-    band = (xi > 0.2) & (xi < 0.8)
-    u_star2 = theory.friction_velocity(H, s) ** 2
-    tau_theory = u_star2 * (1 - xi[band])
-    rel = np.abs(prof["tau_total"][band] - tau_theory) / tau_theory
-    assert rel.max() < 0.10, f"total shear stress off by {rel.max():.3f}"
+    # Momentum balance over 6-8 s. At 8 s the depth-mean velocity still drifts by
+    # ~0.1-0.3 % per second (measured: 0.3248 m/s over 4-6 s, 0.3215 over 6-8 s, 0.3288 over
+    # 14-16 s), which moves up to ~20 % of the small stress near the surface; with the
+    # measured d<u>/dt integrated from the surface the balance is exact, so that is what is
+    # asserted here (the steady balance itself is asserted over a long window below).
+    ratio = _stress_ratio(res, "tau_balance")
+    assert np.abs(ratio - 1).max() < 0.10, ratio
+
+
+@pytest.mark.slow
+def test_rough_periodic_flume_total_stress_over_a_long_window(tmp_path) -> None:
+    # Averaged over 8-16 s the drift averages out: the total stress itself is u*^2 (1 - xi).
+    res = _rough_periodic(tmp_path, 16.0, 8.0)
+    ratio = _stress_ratio(res, "tau_total")
+    assert np.abs(ratio - 1).max() < 0.10, ratio

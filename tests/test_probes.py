@@ -112,3 +112,18 @@ def test_shear_flux_of_a_uniform_shear_is_the_stress(turbulence: str) -> None:
     # 0.01 h^2 guard in the 1/r^2 of the laminar term (2.2 % at r = dp, about 1.2 % weighted).
     assert np.ptp(tau) < 1e-12 * abs(tau.mean())
     assert tau.mean() == pytest.approx((nu0 + nu_t) * a, rel=0.02)
+
+
+def test_unsteady_term_of_an_accelerating_flow() -> None:
+    # u = 3 y + 0.02 t: d<u>/dt = 0.02 m/s^2 in every bin, so the momentum that goes into
+    # acceleration above y is 0.02 (H - y).
+    H, dy = 0.05, 0.005
+    acc = probes.ProfileAccumulator(np.arange(0, H + dy / 2, dy))
+    rng = np.random.default_rng(3)
+    pos = np.column_stack([rng.uniform(0, 0.1, 3000), rng.uniform(0, H, 3000)])
+    for t in np.linspace(0, 2, 41):
+        vel = np.column_stack([3 * pos[:, 1] + 0.02 * t, np.zeros(3000)])
+        acc.add(pos, vel, time=t)
+    p = acc.profiles()
+    assert p["dudt"] == pytest.approx(np.full(10, 0.02), rel=1e-9)
+    assert p["tau_unsteady"] == pytest.approx(0.02 * (H - p["y"]), rel=1e-9)

@@ -88,6 +88,8 @@ class ProfileAccumulator:
     KEYS = ("u", "v", "uu", "vv", "uv", "tau_sps")
     flux_sum: np.ndarray | None = None  # pair-force flux across each edge [m^2/s^2]
     flux_samples: int = 0
+    # Least-squares sums of the per-sample bin means against time, for d<u>/dt per bin.
+    trend: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         self.y_edges = np.asarray(self.y_edges, dtype=float)
@@ -121,6 +123,17 @@ class ProfileAccumulator:
         self.samples += 1
         if time is not None:
             self.times.append(float(time))
+            cnt = np.bincount(idx, minlength=nb)
+            ub = np.bincount(idx, weights=u, minlength=nb) / np.maximum(cnt, 1)
+            has = (cnt > 0).astype(float)
+            if self.trend is None:
+                self.trend = {k: np.zeros(nb) for k in ("n", "t", "tt", "u", "tu")}
+            tr, t = self.trend, float(time)
+            tr["n"] += has
+            tr["t"] += has * t
+            tr["tt"] += has * t * t
+            tr["u"] += has * ub
+            tr["tu"] += has * t * ub
 
     def add_flux(self, tau_edges: np.ndarray) -> None:
         """Add one sample of the pair-force shear flux tau/rho at each edge (see
@@ -152,6 +165,20 @@ class ProfileAccumulator:
         else:
             pair = sps + viscous
         total = resolved + pair
+        # Unsteadiness: rho d<u>/dt integrated from the surface down is the part of the driving
+        # force that accelerates the fluid above y instead of being transmitted as stress, so
+        # tau_total + tau_unsteady = g s (H - y) holds even while the flow still drifts.
+        dudt = np.full(len(u), np.nan)
+        if self.trend is not None:
+            tr = self.trend
+            with np.errstate(invalid="ignore", divide="ignore"):
+                var = tr["tt"] - tr["t"] ** 2 / np.maximum(tr["n"], 1)
+                cov = tr["tu"] - tr["t"] * tr["u"] / np.maximum(tr["n"], 1)
+                dudt = np.where((tr["n"] > 2) & (var > 0), cov / var, np.nan)
+        widths = np.diff(self.y_edges)
+        a = np.nan_to_num(dudt) * widths
+        # integral from the bin centre to the top edge: half the own bin plus all bins above
+        unsteady = np.cumsum(a[::-1])[::-1] - 0.5 * a
         turbulent = np.clip(resolved + sps, 0.0, None)
         with np.errstate(invalid="ignore", divide="ignore"):
             lm = np.where(np.abs(dudy) > 0, np.sqrt(turbulent) / np.abs(dudy), np.nan)
@@ -160,7 +187,8 @@ class ProfileAccumulator:
             "u_rms": np.sqrt(np.clip(self.mean("uu") - u * u, 0, None)),
             "v_rms": np.sqrt(np.clip(self.mean("vv") - v * v, 0, None)),
             "tau_resolved": resolved, "tau_sps": sps, "tau_viscous": viscous,
-            "tau_pair": pair, "tau_total": total, "dudy": dudy, "mixing_length": lm,
+            "tau_pair": pair, "tau_total": total, "dudt": dudt, "tau_unsteady": unsteady,
+            "tau_balance": total + unsteady, "dudy": dudy, "mixing_length": lm,
         }
 
     # checkpoint support
@@ -170,6 +198,8 @@ class ProfileAccumulator:
               "flux_samples": self.flux_samples}
         if self.flux_sum is not None:
             st["flux_sum"] = self.flux_sum.copy()
+        if self.trend is not None:
+            st.update({f"trend_{k}": v.copy() for k, v in self.trend.items()})
         return st
 
     def load_state(self, st: dict[str, Any]) -> None:
@@ -180,6 +210,9 @@ class ProfileAccumulator:
         self.times = [float(t) for t in np.asarray(st["times"]).ravel()]
         self.flux_samples = int(st.get("flux_samples", 0))
         self.flux_sum = np.asarray(st["flux_sum"], dtype=float).copy() if "flux_sum" in st else None
+        keys = ("n", "t", "tt", "u", "tu")
+        self.trend = ({k: np.asarray(st[f"trend_{k}"], dtype=float).copy() for k in keys}
+                      if "trend_n" in st else None)
 
 
 def running_mean_rsd(series: Sequence[float], window: int) -> np.ndarray:
