@@ -16,7 +16,14 @@ struct Tait {
   Tait() = default;
   Tait(Real rho0_, Real c0, Real gamma_)
       : rho0(rho0_), b(c0 * c0 * rho0_ / gamma_), gamma(gamma_), inv_gamma(1 / gamma_) {}
-  Real pressure(Real rho) const { return b * (std::pow(rho / rho0, gamma) - 1); }
+  Real pressure(Real rho) const {
+    const Real x = rho / rho0;
+    if (gamma == 7) {  // the water default: a multiply chain instead of pow (measured: the
+      const Real x2 = x * x;  // EOS stage fell from 3-10 % of a step to under 1 %)
+      return b * (x2 * x2 * x2 * x - 1);
+    }
+    return b * (std::pow(x, gamma) - 1);
+  }
   Real density(Real p) const { return rho0 * std::pow(1 + p / b, inv_gamma); }
 };
 
