@@ -536,3 +536,19 @@ def test_accuracy_cost_quick_runs(tmp_path, monkeypatch) -> None:
         assert abs(float(r["depth_mean_error"])) < 0.05
         assert float(r["gauge_max_error"]) < 0.02
     assert (tmp_path / "accuracy_cost_quick.png").stat().st_size > 10_000
+
+
+def test_outer_objective_ignores_the_inner_zone() -> None:
+    from sphflume import theory
+    from sphflume.flume_calibration import outer_log_mean, outer_objective
+
+    H, s, ks = 0.05, 0.002, 0.01
+    y = (np.arange(25) + 0.5) * H / 25
+    u = theory.log_law(y, H, s, ks)
+    assert outer_objective(y, u, H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    assert outer_objective(y, 1.05 * u, H, s, ks) == pytest.approx(0.05, rel=1e-12)
+    u_bad_inner = np.where(y < 0.2 * H, 2 * u, u)  # the SPH near-bed excess does not count
+    assert outer_objective(y, u_bad_inner, H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    # Mean of the log law over 0.2-1 H by quadrature against the bin midpoints.
+    yy = 0.2 * H + (np.arange(4000) + 0.5) * 0.8 * H / 4000
+    assert outer_log_mean(H, s, ks) == pytest.approx(float(np.mean(theory.log_law(yy, H, s, ks))), rel=1e-6)

@@ -84,3 +84,24 @@ def test_rough_periodic_flume_total_stress_over_a_long_window(tmp_path) -> None:
     res = _rough_periodic(tmp_path, 16.0, 8.0)
     ratio = _stress_ratio(res, "tau_total")
     assert np.abs(ratio - 1).max() < 0.10, ratio
+
+
+def test_bed_time_averaging_smooths_the_bed_density() -> None:
+    # paper §3.3: the bed particles' state is time-averaged because near-bed turbulence makes
+    # it noisy. An exponential running mean over 0.05 s (about 300 steps) must cut the
+    # step-to-step noise of the top bed layer's density by far more than 10x while leaving its
+    # mean (the hydrostatic bed pressure) within 0.02 %.
+    stats = {}
+    for T in (0.0, 0.05):
+        scene = build_flume(0.05, 0.002, 0.01, 0.004, ghost_velocity=-0.025, wall_average_time=T)
+        sim = sphflume.Simulation.from_scene(scene)
+        assert ("wall_time_average" in sim.stages) == (T > 0)
+        top = np.nonzero(scene.kind == 1)[0][:50]  # the first bed row lies just below y = 0
+        rows = []
+        for t in np.arange(0.2, 0.5, 0.005):
+            sim.advance(t)
+            rows.append(sim.field("density")[np.argsort(sim.field("id"))][top])
+        v = np.asarray(rows)
+        stats[T] = (v.mean(), v.std(axis=0).mean())
+    assert stats[0.05][1] < 0.1 * stats[0.0][1]
+    assert stats[0.05][0] == pytest.approx(stats[0.0][0], rel=2e-4)

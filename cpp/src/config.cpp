@@ -104,6 +104,10 @@ void Config::validate() const {
   require(finite(bed_y), "bed_y", bed_y, "must be finite");
   require(finite(cfl) && cfl > 0 && cfl <= 1, "cfl", cfl, "must lie in (0, 1]");
   require(finite(fixed_dt) && fixed_dt >= 0, "fixed_dt", fixed_dt, "must be >= 0 (0: variable)");
+  require(finite(wall_average_time) && wall_average_time >= 0, "wall_average_time",
+          wall_average_time, "must be >= 0 [s] (0: off)");
+  require(wall_average_time == 0 || wall_pressure == WallPressureKind::dbc, "wall_average_time",
+          wall_average_time, "time averaging applies to DBC walls (wall_pressure = 'dbc')");
   require(finite(eta2_factor) && eta2_factor > 0, "eta2_factor", eta2_factor, "must be positive");
   if (turbulence == TurbulenceKind::mixing_length || buffers) {
     require(finite(depth) && depth > 0, "depth", depth,

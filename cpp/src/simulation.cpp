@@ -74,6 +74,7 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   f.add_real("density_n", 1, "kg/m^3", false);
   f.add_int("kind", "", true);
   f.add_int("id", "", true);
+  if (cfg_.wall_average_time > 0) f.add_real("wall_density_mean", 1, "kg/m^3", true);
   if (cfg_.wall_force) f.add_real("wall_acceleration", 2, "m/s^2", false);
   if (cfg_.no_slip == NoSlipKind::adami) f.add_real("shear_velocity", 2, "m/s", false);
   if (cfg_.turbulence != TurbulenceKind::none) {
@@ -93,6 +94,10 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   for (std::size_t i = 0; i < n; ++i) id[i] = static_cast<std::int64_t>(i);
   // Walls do not move: their true velocity is zero, whatever was passed.
   ParticleView v = parts_.view();
+  if (cfg_.wall_average_time > 0) {
+    auto& mean = f.real("wall_density_mean").data;
+    std::copy(init.density.begin(), init.density.end(), mean.begin());
+  }
   for (Index i = 0; i < v.n; ++i) {
     if (v.kind[i] != 0) v.vel[2 * i] = v.vel[2 * i + 1] = 0;
   }
@@ -209,6 +214,21 @@ void Simulation::build_stages() {
                                     buf.apply(parts_.view(), parallel());
                                     return Index(0);
                                   }});
+  }
+  if (cfg_.wall_average_time > 0) {
+    // rho_mean <- rho_mean + (dt/T)(rho - rho_mean), then the wall carries the mean. The mean
+    // starts at the initial density (set in the constructor).
+    end_of_step_.push_back(Stage{"wall_time_average", [this] {
+                                   ParticleView v = parts_.view();
+                                   Real* mean = parts_.fields.real("wall_density_mean").data.data();
+                                   const Real w = std::min(Real(1), dt_ / cfg_.wall_average_time);
+                                   for (Index i = 0; i < v.n; ++i) {
+                                     if (v.kind[i] == 0) continue;
+                                     mean[i] += w * (v.rho[i] - mean[i]);
+                                     v.rho[i] = mean[i];
+                                   }
+                                   return Index(0);
+                                 }});
   }
   // Pressure consistent with the new density for output and probes (the pair loop itself
   // recomputes it at the start of the next step).

@@ -54,6 +54,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "pressure_form": "over_rho_product",  # over_rho_product | over_rho_squared
         "wall_pressure": "dbc",  # dbc | adami
         "no_slip": "prescribed",  # prescribed | adami
+        "wall_average_time": 0.0,  # time-average the bed particles' density over this [s]; 0 = off
     },
     "turbulence": {
         "model": "mixing_length",  # none | smagorinsky | mixing_length | gotoh
@@ -247,6 +248,11 @@ def validate(case: dict[str, dict[str, Any]]) -> None:
             bad("numerics.c0", n["c0"], f"must be at least 10 times the expected maximum speed "
                 f"u(H) = {u_max:.4g} m/s (log law), i.e. >= {10 * u_max:.4g} m/s, to keep the "
                 "density within about 1 %")
+    if n["wall_average_time"] < 0:
+        bad("numerics.wall_average_time", n["wall_average_time"], "must be >= 0 [s] (0 = off)")
+    if n["wall_average_time"] > 0 and n["wall_pressure"] != "dbc":
+        bad("numerics.wall_average_time", n["wall_average_time"],
+            "time averaging applies to DBC bed particles (numerics.wall_pressure = 'dbc')")
     if n["alpha"] < 0:
         bad("numerics.alpha", n["alpha"], "must be >= 0")
     if t["model"] != "none" and n["viscosity"] != "laminar":

@@ -35,6 +35,7 @@ def scene_from_case(case: dict[str, dict[str, Any]]) -> Scene:
         "diffusion": n["diffusion"], "delta": n["delta"], "pressure_form": n["pressure_form"],
         "wall_pressure": n["wall_pressure"], "no_slip": n["no_slip"],
         "viscosity": n["viscosity"], "alpha": n["alpha"],
+        "wall_average_time": n["wall_average_time"],
         "turbulence": t["model"], "cs": t["cs"], "ci": t["ci"], "coles_pi": t["coles_pi"],
         "wall_force": True,
     }
@@ -148,6 +149,8 @@ class RunInterrupted(RuntimeError):
 
 
 CHECKPOINT_KEEP = 2
+#: Lower edge (y/H) of the outer zone that the wall function is meant to reproduce.
+OUTER_XI = 0.2
 
 
 def _checkpoint_dir(folder: Path) -> Path:
@@ -345,7 +348,12 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
                 loop.umean_series.append(umean)
                 loop.sample_times.append(sim.time)
                 if controller is not None:
-                    u_g = controller.update(sim.time, umean)
+                    if getattr(controller, "measure", "depth_mean") == "outer_mean":
+                        outer = sel & (snap["position"][:, 1] >= OUTER_XI * H)
+                        measured = float(np.mean(snap["velocity"][outer, 0])) if outer.any() else math.nan
+                    else:
+                        measured = umean
+                    u_g = controller.update(sim.time, measured)
                     wv = sim.field("wall_velocity")
                     wv[~sim.is_fluid, 0] = u_g
                 if sim.time >= r["spinup"]:

@@ -52,6 +52,10 @@ struct Config {
   WallPressureKind wall_pressure = WallPressureKind::dbc;
   NoSlipKind no_slip = NoSlipKind::prescribed;
   bool clamp_wall_density = true;  // DBC: wall density never below rho0
+  // Time averaging of the bed particles' state (paper §3.3: near-bed turbulence makes it
+  // noisy): with DBC, each step the wall density relaxes to its exponential running mean over
+  // this time scale [s]; 0 = off.
+  Real wall_average_time = 0;
   bool wall_force = false;  // record each fluid particle's acceleration due to walls
   // Time integration (physics.md §9)
   IntegratorKind integrator = IntegratorKind::symplectic;
