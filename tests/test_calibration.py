@@ -552,3 +552,21 @@ def test_outer_objective_ignores_the_inner_zone() -> None:
     # Mean of the log law over 0.2-1 H by quadrature against the bin midpoints.
     yy = 0.2 * H + (np.arange(4000) + 0.5) * 0.8 * H / 4000
     assert outer_log_mean(H, s, ks) == pytest.approx(float(np.mean(theory.log_law(yy, H, s, ks))), rel=1e-6)
+
+
+@pytest.mark.slow
+def test_end_to_end_controller_calibration_reproduces_its_profile(tmp_path) -> None:
+    """Calibrate u_g by the controller at coarse resolution, rerun with u_g fixed: the outer
+    mean velocity of the rerun matches the log law within the calibrated run's own error
+    plus the averaging noise (running-mean RSD < 0.5 % over the window, paper Fig. 6b)."""
+    from sphflume import case as case_mod
+    from sphflume.flume_calibration import calibrate_controller, outer_objective
+    from sphflume.runner import run_case
+
+    case = case_mod.load("H50s2ks10(5)", ["run.end_time=8", "run.spinup=6", "output.frames=false"])
+    result, res = calibrate_controller(case, tmp_path / "cal", quiet=True)
+    fixed = case_mod.load("H50s2ks10(5)", ["run.end_time=8", "run.spinup=6", "output.frames=false",
+                                           f"flume.ghost_velocity={result.value!r}"])
+    rerun = run_case(fixed, tmp_path / "rerun", quiet=True)
+    f_rerun = outer_objective(rerun.profiles["y"], rerun.profiles["u"], 0.05, 0.002, 0.01)
+    assert abs(f_rerun) <= abs(result.objective) + 0.01
