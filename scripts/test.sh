@@ -12,6 +12,11 @@ cmake -S . -B build/cpp -G Ninja -DCMAKE_BUILD_TYPE=Release -DSPHFLUME_BUILD_TES
   -DSPHFLUME_BUILD_BENCHMARKS=ON -DSPHFLUME_WERROR=ON >/dev/null
 cmake --build build/cpp -j 2
 ctest --test-dir build/cpp --output-on-failure
+echo "test: the same C++ tests built without OpenMP (it is optional at build time)"
+cmake -S . -B build/cpp-serial -G Ninja -DCMAKE_BUILD_TYPE=Release -DSPHFLUME_BUILD_TESTS=ON \
+  -DSPHFLUME_BUILD_BENCHMARKS=OFF -DSPHFLUME_WERROR=ON -DSPHFLUME_OPENMP=OFF >/dev/null
+cmake --build build/cpp-serial -j 2
+ctest --test-dir build/cpp-serial --output-on-failure
 echo "test: pytest"
 if [ $# -eq 0 ]; then set -- -m "not slow"; fi
 python -m pytest "$@"
