@@ -30,10 +30,11 @@ def test_run_default_case_quick(tmp_path, capsys) -> None:
     assert main(["run", "--out", str(out_dir), "--quiet", *QUICK]) == 0
     data = read_run(out_dir / "run.h5")
     res = data["results"]
-    # The run reached its end time and averaged profiles over the 40 H of bins.
+    # The run reached its end time and averaged profiles in one bin per lattice row
+    # (H / dp = 12.5 -> 12 rows of 4.17 mm).
     assert res["end_time"] >= 0.12
-    assert data["profiles"]["u"].shape == (13,)
-    assert np.isfinite(data["profiles"]["u"][1:12]).all()
+    assert data["profiles"]["u"].shape == (12,)
+    assert np.isfinite(data["profiles"]["u"]).all()
     # Frames at t = 0, 0.05, 0.10 (and XDMF listing exactly those).
     assert len(data["frame_times"]) == 3
     xdmf = (out_dir / "run.xdmf").read_text()
