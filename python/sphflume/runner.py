@@ -112,7 +112,7 @@ class _Progress:
             self.bar.set_postfix_str(f"{rate:.0f} steps/s")
         elif not self.quiet and (wall - self.last_log >= 30 or t >= self.end):
             self.last_log = wall
-            eta = wall / t * (self.end - t) if t > 0 else float("nan")
+            eta = max(0.0, wall / t * (self.end - t)) if t > 0 else float("nan")
             print(f"t = {t:.3f}/{self.end:g} s, {steps} steps, {rate:.0f} steps/s, "
                   f"wall {wall:.0f} s, ETA {eta:.0f} s", flush=True)
 
