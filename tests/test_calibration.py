@@ -540,7 +540,7 @@ def test_accuracy_cost_quick_runs(tmp_path, monkeypatch) -> None:
 
 def test_outer_objective_ignores_the_inner_zone() -> None:
     from sphflume import theory
-    from sphflume.flume_calibration import outer_log_mean, outer_objective
+    from sphflume.flume_calibration import outer_log_mean, outer_objective, outer_relative_objective
 
     H, s, ks = 0.05, 0.002, 0.01
     y = (np.arange(25) + 0.5) * H / 25
@@ -549,6 +549,8 @@ def test_outer_objective_ignores_the_inner_zone() -> None:
     assert outer_objective(y, 1.05 * u, H, s, ks) == pytest.approx(0.05, rel=1e-12)
     u_bad_inner = np.where(y < 0.2 * H, 2 * u, u)  # the SPH near-bed excess does not count
     assert outer_objective(y, u_bad_inner, H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    assert outer_relative_objective(y, u_bad_inner, H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    assert outer_relative_objective(y, 1.05 * u, H, s, ks) == pytest.approx(0.05, rel=1e-12)
     # Mean of the log law over 0.2-1 H by quadrature against the bin midpoints.
     yy = 0.2 * H + (np.arange(4000) + 0.5) * 0.8 * H / 4000
     assert outer_log_mean(H, s, ks) == pytest.approx(float(np.mean(theory.log_law(yy, H, s, ks))), rel=1e-6)
@@ -556,11 +558,11 @@ def test_outer_objective_ignores_the_inner_zone() -> None:
 
 @pytest.mark.slow
 def test_end_to_end_controller_calibration_reproduces_its_profile(tmp_path) -> None:
-    """Calibrate u_g by the controller at coarse resolution, rerun with u_g fixed: the outer
-    mean velocity of the rerun matches the log law within the calibrated run's own error
-    plus the averaging noise (running-mean RSD < 0.5 % over the window, paper Fig. 6b)."""
+    """Calibrate u_g by the controller at coarse resolution, rerun with u_g fixed: the signed
+    outer-flow error of the rerun is within the calibrated run's own error plus the
+    averaging noise (running-mean RSD < 0.5 % over the window, paper Fig. 6b)."""
     from sphflume import case as case_mod
-    from sphflume.flume_calibration import calibrate_controller, outer_objective
+    from sphflume.flume_calibration import calibrate_controller, outer_relative_objective
     from sphflume.runner import run_case
 
     case = case_mod.load("H50s2ks10(5)", ["run.end_time=8", "run.spinup=6", "output.frames=false"])
@@ -568,5 +570,5 @@ def test_end_to_end_controller_calibration_reproduces_its_profile(tmp_path) -> N
     fixed = case_mod.load("H50s2ks10(5)", ["run.end_time=8", "run.spinup=6", "output.frames=false",
                                            f"flume.ghost_velocity={result.value!r}"])
     rerun = run_case(fixed, tmp_path / "rerun", quiet=True)
-    f_rerun = outer_objective(rerun.profiles["y"], rerun.profiles["u"], 0.05, 0.002, 0.01)
+    f_rerun = outer_relative_objective(rerun.profiles["y"], rerun.profiles["u"], 0.05, 0.002, 0.01)
     assert abs(f_rerun) <= abs(result.objective) + 0.01

@@ -110,3 +110,21 @@ def test_python_dash_m() -> None:
     r = subprocess.run([sys.executable, "-m", "sphflume", "--version"], capture_output=True,
                        text=True, check=True)
     assert r.stdout.strip() == "sphflume 0.1.0"
+
+
+def test_calibrate_controller_writes_hdf5_and_case(tmp_path, capsys) -> None:
+    out_case = tmp_path / "calibrated.toml"
+    argv = ["calibrate", "H50s2ks10(4)", "--method", "controller", "--out", str(tmp_path / "c"),
+            "--write-case", str(out_case), "--set", "run.end_time=2.2", "--set", "run.spinup=2.0",
+            "--set", "flume.length_H=2", "--set", "output.frames=false"]
+    rc = main(argv)
+    assert rc in (0, 1)  # 1 = not converged within this short run; the values are written
+    out = capsys.readouterr().out
+    assert "calibrated u_g = " in out and "u_g/u* = " in out and "cost:" in out
+    with h5py.File(tmp_path / "c" / "run.h5") as f:
+        g = f["calibration"].attrs
+        u_g = float(g["value"])
+        assert g["method"] == "controller"
+    assert case_mod.load(out_case)["flume"]["ghost_velocity"] == pytest.approx(u_g, abs=1e-6)
+    # The controller moved u_g from its start (-0.025) during the 0.5-s updates before the freeze.
+    assert u_g != -0.025

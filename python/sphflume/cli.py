@@ -135,11 +135,14 @@ def build_parser() -> argparse.ArgumentParser:
     cal = sub.add_parser("calibrate", help="find the ghost velocity u_g that matches the log law")
     cal.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    cal.add_argument("--method", choices=["secant", "brent", "controller"], default="secant",
-                     help="secant/brent: root finding over full runs; controller: one run "
-                          "with u_g adjusted during spin-up then frozen (default: secant)")
+    cal.add_argument("--method", choices=["brent", "secant", "controller"], default="brent",
+                     help="brent: bounded minimisation of the main/near-surface MRE over full "
+                          "runs (default); secant: root of the signed outer-flow error over "
+                          "runs; controller: one run with u_g adjusted during spin-up, then frozen")
     cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/brent")
-    cal.add_argument("--gain", type=float, default=0.5, help="controller gain per 0.5 s interval")
+    cal.add_argument("--gain", type=float, default=0.5,
+                     help="controller gain: u_g step per 0.5 s interval, in units of U times "
+                          "the relative error (default 0.5)")
     cal.add_argument("--out", help="folder for the runs (default: runs/<case>-calibration)")
     cal.add_argument("--write-case", metavar="PATH", help="write the case with the calibrated u_g")
     cal.add_argument("--quiet", action="store_true")

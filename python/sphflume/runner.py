@@ -348,11 +348,19 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
                 loop.umean_series.append(umean)
                 loop.sample_times.append(sim.time)
                 if controller is not None:
-                    if getattr(controller, "measure", "depth_mean") == "outer_mean":
-                        outer = sel & (snap["position"][:, 1] >= OUTER_XI * H)
-                        measured = float(np.mean(snap["velocity"][outer, 0])) if outer.any() else math.nan
-                    else:
+                    measure = getattr(controller, "measure", "depth_mean")
+                    outer = sel & (snap["position"][:, 1] >= OUTER_XI * H)
+                    if measure == "outer_relative" and outer.any():
+                        # mean of (u - u_log(y)) / u_log(y) over the outer-flow particles
+                        yo = np.minimum(snap["position"][outer, 1], H)
+                        u_log = theory.log_law(yo, H, s, ks)
+                        measured = float(np.mean(snap["velocity"][outer, 0] / u_log - 1))
+                    elif measure == "outer_mean" and outer.any():
+                        measured = float(np.mean(snap["velocity"][outer, 0]))
+                    elif measure == "depth_mean":
                         measured = umean
+                    else:
+                        measured = math.nan
                     u_g = controller.update(sim.time, measured)
                     wv = sim.field("wall_velocity")
                     wv[~sim.is_fluid, 0] = u_g
