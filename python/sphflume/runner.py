@@ -480,33 +480,11 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_.()" else "_" for c in name)
 
 
-def run_command(args: Any) -> int:
+def _exit_code(run: Any) -> int:
     from sphflume.cli import EXIT_FAILED, EXIT_STOPPED
 
-    overrides = list(args.set)
-    source = args.case
-    if args.resume:
-        if source is not None or overrides:
-            raise ValueError("--resume continues a run with its own case; give no case or --set")
-        try:
-            run_case(case_mod.load(None, DEFAULT_CASE_OVERRIDES), args.resume, quiet=args.quiet,
-                     resume=True)
-        except RunFailed as err:
-            print(f"sphflume: {err}", file=sys.stderr)
-            return EXIT_FAILED
-        except RunInterrupted as err:
-            print(f"sphflume: {err}", file=sys.stderr)
-            return EXIT_STOPPED
-        return 0
-    if source is None:
-        overrides = DEFAULT_CASE_OVERRIDES + overrides
-    if args.time is not None:
-        overrides.append(f"run.end_time={args.time}")
-    if args.threads is not None:
-        overrides.append(f"run.threads={args.threads}")
-    case = case_mod.load(source, overrides)
     try:
-        run_case(case, args.out, quiet=args.quiet)
+        run()
     except RunFailed as err:
         print(f"sphflume: {err}", file=sys.stderr)
         return EXIT_FAILED
@@ -514,3 +492,21 @@ def run_command(args: Any) -> int:
         print(f"sphflume: {err}", file=sys.stderr)
         return EXIT_STOPPED
     return 0
+
+
+def run_command(args: Any) -> int:
+    overrides = list(args.set)
+    source = args.case
+    if args.resume:
+        if source is not None or overrides:
+            raise ValueError("--resume continues a run with its own case; give no case or --set")
+        return _exit_code(lambda: run_case(case_mod.load(None, DEFAULT_CASE_OVERRIDES),
+                                           args.resume, quiet=args.quiet, resume=True))
+    if source is None:
+        overrides = DEFAULT_CASE_OVERRIDES + overrides
+    if args.time is not None:
+        overrides.append(f"run.end_time={args.time}")
+    if args.threads is not None:
+        overrides.append(f"run.threads={args.threads}")
+    case = case_mod.load(source, overrides)
+    return _exit_code(lambda: run_case(case, args.out, quiet=args.quiet))

@@ -38,6 +38,25 @@ struct PairTerms {
   bool parallel = true;         // run the loop on all OpenMP threads
 };
 
+// The neighbour part of a pair (the target's part, rho_a, p_a, sps_a, is set once per a).
+// Shared by the rates loop and the stress-flux probe, so both see exactly the same pair.
+template <class V, class K>
+inline void fill_pair(physics::Pair& q, const K& kernel, const ParticleView& v, const Vec2& u_a,
+                      Index b, const Vec2& r_ab, Real r2) {
+  q.r_ab = r_ab;
+  q.r2 = r2;
+  q.grad_w_ab = kernel.fac(std::sqrt(r2)) * r_ab;
+  q.rdotgrad = r_ab.dot(q.grad_w_ab);
+  q.m_b = v.mass[b];
+  q.rho_b = v.rho[b];
+  q.p_b = v.p[b];
+  q.b_is_fluid = v.kind[b] == static_cast<std::int64_t>(Kind::fluid);
+  q.u_ab = u_a - Vec2(v.vel[2 * b], v.vel[2 * b + 1]);
+  // A wall neighbour shows the shear terms its ghost (shear) velocity.
+  q.u_ab_shear = q.b_is_fluid ? q.u_ab : Vec2(u_a - Vec2(v.shear_vel[2 * b], v.shear_vel[2 * b + 1]));
+  if constexpr (V::sps) q.sps_b = v.sps + 3 * b;
+}
+
 template <class K, class D, class V, class P>
 RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
                           const CellGrid& grid) {
@@ -82,23 +101,7 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
     Real drho = 0, diff = 0, visc_dt = 0;
     Index np = 0;
     grid.for_each_neighbour(v.pos, a, radius, [&](Index b, const Vec2& r_ab, Real r2) {
-      const Real r = std::sqrt(r2);
-      q.r_ab = r_ab;
-      q.r2 = r2;
-      q.grad_w_ab = t.kernel.fac(r) * r_ab;
-      q.rdotgrad = r_ab.dot(q.grad_w_ab);
-      q.m_b = v.mass[b];
-      q.rho_b = v.rho[b];
-      q.p_b = v.p[b];
-      q.b_is_fluid = v.kind[b] == static_cast<std::int64_t>(Kind::fluid);
-      const Vec2 u_b(v.vel[2 * b], v.vel[2 * b + 1]);
-      q.u_ab = u_a - u_b;
-      if (q.b_is_fluid) {
-        q.u_ab_shear = q.u_ab;
-      } else {
-        q.u_ab_shear = u_a - Vec2(v.shear_vel[2 * b], v.shear_vel[2 * b + 1]);
-      }
-      if constexpr (V::sps) q.sps_b = v.sps + 3 * b;
+      fill_pair<V>(q, t.kernel, v, u_a, b, r_ab, r2);
       drho += q.m_b * q.u_ab.dot(q.grad_w_ab);
       if constexpr (D::active) diff += t.diffusion.term(q);
       Vec2 da = t.pressure.acc(q);
@@ -146,18 +149,7 @@ void shear_flux(const PairTerms<K, D, V, P>& t, const ParticleView& v, const Cel
     grid.for_each_neighbour(v.pos, a, radius, [&](Index b, const Vec2& r_ab, Real r2) {
       const Real yb = ya - r_ab[1];
       if (!(yb < ya)) return;
-      const Real r = std::sqrt(r2);
-      q.r_ab = r_ab;
-      q.r2 = r2;
-      q.grad_w_ab = t.kernel.fac(r) * r_ab;
-      q.rdotgrad = r_ab.dot(q.grad_w_ab);
-      q.m_b = v.mass[b];
-      q.rho_b = v.rho[b];
-      q.p_b = v.p[b];
-      q.b_is_fluid = v.kind[b] == static_cast<std::int64_t>(Kind::fluid);
-      q.u_ab = u_a - Vec2(v.vel[2 * b], v.vel[2 * b + 1]);
-      q.u_ab_shear = q.b_is_fluid ? q.u_ab : Vec2(u_a - Vec2(v.shear_vel[2 * b], v.shear_vel[2 * b + 1]));
-      if constexpr (V::sps) q.sps_b = v.sps + 3 * b;
+      fill_pair<V>(q, t.kernel, v, u_a, b, r_ab, r2);
       Vec2 da = t.pressure.acc(q);
       if constexpr (V::active) da += t.viscosity.acc(q);
       // The force on a from b crosses every plane between them: b below pushes on a above,
