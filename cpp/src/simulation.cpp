@@ -138,7 +138,7 @@ void Simulation::build_stages() {
   const bool dbc = cfg_.wall_pressure == WallPressureKind::dbc;
   rates_.push_back(Stage{"equation_of_state", [this, eos, dbc] {
                            ParticleView v = parts_.view();
-                           const bool parallel = v.n >= cfg_.min_parallel_particles;
+                           [[maybe_unused]] const bool parallel = v.n >= cfg_.min_parallel_particles;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
 #endif

@@ -23,7 +23,7 @@ struct Buffers {
 
   bool in_buffer(Real x) const { return x < x_min + width || x >= x_max - width; }
 
-  void apply(const ParticleView& v, bool parallel) const {
+  void apply(const ParticleView& v, [[maybe_unused]] bool parallel) const {
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
 #endif
@@ -40,7 +40,7 @@ struct Buffers {
 };
 
 // Wraps fluid x into [x_min, x_max): periodic flume or buffer recycling.
-inline void wrap_x(Real x_min, Real x_max, const ParticleView& v, bool parallel) {
+inline void wrap_x(Real x_min, Real x_max, const ParticleView& v, [[maybe_unused]] bool parallel) {
   const Real L = x_max - x_min;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)

@@ -17,7 +17,8 @@ namespace sphflume::boundaries {
 
 template <class K>
 Index adami_walls(const K& kernel, const physics::Tait& eos, const Vec2& g, bool pressure,
-                  bool no_slip, const ParticleView& v, const CellGrid& grid, bool parallel) {
+                  bool no_slip, const ParticleView& v, const CellGrid& grid,
+                  [[maybe_unused]] bool parallel) {
   Index pairs = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) reduction(+ : pairs) if (parallel)

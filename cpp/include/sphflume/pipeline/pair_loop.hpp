@@ -63,7 +63,7 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
   const Index n = v.n;
   const Real radius = t.kernel.support;
   Index fluid_pairs = 0, wall_pairs = 0;
-  const bool parallel = t.parallel;
+  [[maybe_unused]] const bool parallel = t.parallel;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) reduction(+ : fluid_pairs, wall_pairs) if (parallel)
 #endif
@@ -166,7 +166,7 @@ void shear_flux(const PairTerms<K, D, V, P>& t, const ParticleView& v, const Cel
 // enter with their shear velocity; walls themselves carry no stress.
 template <class K>
 Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy, Real ci_dl2,
-                         const ParticleView& v, const CellGrid& grid, bool parallel) {
+                         const ParticleView& v, const CellGrid& grid, [[maybe_unused]] bool parallel) {
   const Index n = v.n;
   Index pairs = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
