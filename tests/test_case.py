@@ -148,3 +148,11 @@ def test_more_invalid_cases(overrides: list[str], message: str) -> None:
 def test_supported_combination_without_turbulence_loads() -> None:
     c = case_mod.load(None, ["numerics.viscosity=artificial", "turbulence.model=none"])
     assert c["numerics"]["viscosity"] == "artificial"
+
+
+def test_periodic_length_of_exactly_three_supports_is_refused_by_the_case() -> None:
+    # Found by the property test: L = 3 x 2h passed the case check, then floor(L / 2h) = 2 in
+    # floating point made the engine refuse it. The case check now refuses it first.
+    H = 0.0171384357423653
+    with pytest.raises(CaseError, match="3 kernel supports"):
+        case_mod.load(None, [f"flow.H={H!r}", f"numerics.dp={H / 4.5!r}", "flume.length_H=2"])

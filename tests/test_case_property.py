@@ -20,7 +20,10 @@ BAD = [
 ]
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: CI sees the same 40 cases every run; explore more with
+# `pytest tests/test_case_property.py --hypothesis-seed=random` (or raise max_examples).
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(
     H=st.floats(0.01, 0.12),
     s=st.floats(0.0005, 0.01),
@@ -51,8 +54,10 @@ def test_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, mode
         assert "\n" not in msg and KEY.search(msg), msg
         event("refused")
         return
-    # Every invalid key is refused; c0 = 0.5 m/s is legal where 10 u(H) stays below it.
-    assert bad is None or bad == "numerics.c0=0.5", f"{bad} was accepted"
+    # Every invalid key is refused; c0 = 0.5 m/s is legal where 10 u(H) stays below it, and
+    # viscosity none is legal without a turbulence model.
+    legal = {"numerics.c0=0.5"} | ({"numerics.viscosity='none'"} if model == "none" else set())
+    assert bad is None or bad in legal, f"{bad} was accepted"
     event("ran")
     try:
         run_case(case, None, quiet=True, write=False, max_steps=20)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -15,9 +16,11 @@ CellGrid::CellGrid(GridSpec spec) : spec_(spec) {
     if (!(L > 0)) throw std::invalid_argument("periodic x range must have x_max > x_min");
     nx_ = static_cast<Index>(std::floor(L / spec_.cell_min));
     if (nx_ < 3) {
-      throw std::invalid_argument("periodic length " + std::to_string(L) +
-                                  " m is shorter than 3 kernel supports (" +
-                                  std::to_string(3 * spec_.cell_min) + " m)");
+      std::ostringstream msg;
+      msg.precision(12);
+      msg << "periodic length " << L << " m is shorter than 3 kernel supports ("
+          << 3 * spec_.cell_min << " m)";
+      throw std::invalid_argument(msg.str());
     }
     cell_x_ = L / static_cast<Real>(nx_);
     x0_ = spec_.x_min;

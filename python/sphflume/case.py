@@ -266,7 +266,9 @@ def validate(case: dict[str, dict[str, Any]]) -> None:
     if not fl["length_H"] > 0:
         bad("flume.length_H", fl["length_H"], "must be positive")
     support = 2 * n["h_over_dp"] * dp
-    if fl["mode"] == "periodic" and fl["length_H"] * H < 3 * support:
+    # 3 cells of at least one support across the period (the margin keeps floor(L / 2h) = 3
+    # safe from rounding when L is exactly three supports).
+    if fl["mode"] == "periodic" and fl["length_H"] * H < 3 * support * (1 + 1e-9):
         bad("flume.length_H", fl["length_H"], f"the periodic length must hold 3 kernel supports ({3 * support:g} m)")
     if fl["mode"] == "buffers" and fl["buffer_width_dp"] * dp < support - 1e-12:
         bad("flume.buffer_width_dp", fl["buffer_width_dp"], f"buffers must be at least the kernel support 2h = {2 * n['h_over_dp']:g} dp wide")
