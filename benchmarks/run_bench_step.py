@@ -168,11 +168,18 @@ def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
             best = rec
         if bg is None or bg <= RETRY_BACKGROUND:
             break
+        if attempt + 1 >= MAX_ATTEMPTS:
+            break
         if time.monotonic() - SUITE_START > RETRY_DEADLINE:
             log("    busy machine, but the suite is out of time for re-runs")
             break
-        if attempt + 1 < MAX_ATTEMPTS:
-            log("    busy machine: running it again")
+        # A re-run only helps if the other jobs were a burst: skip it under steady load.
+        now = WAITER.wait()
+        if now is not None and now > WAITER.threshold:
+            log(f"    busy machine (other jobs still use {100 * now:.0f}% of the CPUs): "
+                "keeping this run")
+            break
+        log("    the machine was busy during the run: running it again")
     assert best is not None
     return best
 
@@ -252,14 +259,22 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: di
                "waits (briefly) for other jobs to leave the CPUs idle, measures the share of "
                "the CPUs other jobs used during the run (`bg CPU`, "
                "`background_cpu_fraction` in bench_step.jsonl) and re-runs it once "
-               "when it exceeds 25 % (time permitting), keeping the quieter run. Two-thread figures with a high bg CPU "
+               "when it exceeds 25 % and the machine has become quiet again (time "
+               "permitting), keeping the quieter run. Two-thread figures with a high bg CPU "
                "are unreliable: every OpenMP region then waits for a descheduled thread")
     out.append("- scene: periodic free-surface channel, fluid depth H = 25 dp on 3 layers of "
                "wall particles, dp = 0.004 m, slope s = 0.002, hydrostatic density, "
                "c0 = 10 sqrt(gH), small 1/7-power initial velocity; the length sets N")
     out.append("- a step = `Simulation::step()`: neighbour search + sort, 2 force evaluations "
                "(symplectic), integrator, periodic wrap; double precision")
-    out.append(f"- whole suite: {total_seconds:.0f} s\n")
+    out.append(f"- whole suite: {total_seconds:.0f} s")
+    every = scaling + [r for _l, _k, r in effects] + [dual]
+    noisy = [r for r in every if (r.get("background_cpu_fraction") or 0) > RETRY_BACKGROUND]
+    if noisy:
+        out.append(f"- **warning: {len(noisy)} of {len(every)} runs had other jobs using more "
+                   f"than {100 * RETRY_BACKGROUND:.0f} % of the CPUs (bg CPU column); their "
+                   "figures understate the engine's speed, the two-thread ones most**")
+    out.append("")
 
     out.append("## (a) Scaling (symplectic, Wendland h = 1.5 dp, laminar, Fourtakas "
                "δ = 0.1, DBC)\n")
