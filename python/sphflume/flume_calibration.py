@@ -52,29 +52,33 @@ def outer_log_mean(H: float, s: float, ks: float) -> float:
     return val / ((1 - OUTER_XI) * H)
 
 
+def _outer_bins(y, u, H: float, s: float, ks: float):
+    """(u, u_log) of the profile bins with 0.2 H <= y <= H and a finite u."""
+    import numpy as np
+
+    y = np.asarray(y, dtype=float)
+    u = np.asarray(u, dtype=float)
+    sel = (y >= OUTER_XI * H) & (y <= H) & np.isfinite(u)
+    if not sel.any():
+        raise ValueError("no profile bins in the outer zone y >= 0.2 H")
+    return u[sel], theory.log_law(y[sel], H, s, ks)
+
+
 def outer_relative_objective(y, u, H: float, s: float, ks: float) -> float:
     """mean((u - u_log)/u_log) over the profile bins with y >= 0.2 H (signed)."""
     import numpy as np
 
-    y = np.asarray(y, dtype=float)
-    u = np.asarray(u, dtype=float)
-    sel = (y >= OUTER_XI * H) & (y <= H) & np.isfinite(u)
-    if not sel.any():
-        raise ValueError("no profile bins in the outer zone y >= 0.2 H")
-    return float(np.mean(u[sel] / theory.log_law(y[sel], H, s, ks) - 1))
+    uo, u_log = _outer_bins(y, u, H, s, ks)
+    return float(np.mean(uo / u_log - 1))
 
 
 def outer_objective(y, u, H: float, s: float, ks: float) -> float:
-    """(U_outer,sim - U_outer,log)/U_outer,log on the binned profile (same bins for both)."""
+    """(U_outer,sim - U_outer,log)/U_outer,log on the binned profile (same bins for both); the
+    outer-mean objective that was measured and rejected (module docstring)."""
     import numpy as np
 
-    y = np.asarray(y, dtype=float)
-    u = np.asarray(u, dtype=float)
-    sel = (y >= OUTER_XI * H) & (y <= H) & np.isfinite(u)
-    if not sel.any():
-        raise ValueError("no profile bins in the outer zone y >= 0.2 H")
-    u_log = theory.log_law(y[sel], H, s, ks)
-    return float(np.sum(u[sel]) / np.sum(u_log) - 1)
+    uo, u_log = _outer_bins(y, u, H, s, ks)
+    return float(np.sum(uo) / np.sum(u_log) - 1)
 
 
 def _with_ug(case: dict[str, dict[str, Any]], u_g: float) -> dict[str, dict[str, Any]]:
