@@ -115,8 +115,13 @@ def test_sigint_sigterm_write_a_checkpoint_and_exit_3(tmp_path, sig) -> None:
     err = _stderr(tmp_path, proc)
     assert proc.returncode == 3, err
     assert "checkpoint was written" in err and "--resume" in err
+    # The checkpoint of the step the run stopped at exists (it may coincide with a periodic
+    # one when the signal lands right after it, so compare by step, not by new file names).
+    import re
+
+    step = int(re.search(r"step (\d+)", err).group(1))
     after = {p.name for p in list_checkpoints(tmp_path)}
-    assert after - before, "a new checkpoint at the stop"
+    assert f"ckpt-{step:010d}.h5" in after, (step, sorted(after), sorted(before))
     h5py.File(tmp_path / "run.h5", "r").close()
 
 
