@@ -1,8 +1,10 @@
 """What accuracy costs in time: the validation case H50s2ks10 over a ladder of resolutions.
 
-For each mode (periodic, buffers) and dp, one run in which u_g is calibrated during spin-up by
-the controller (sphflume calibrate --method controller) and frozen before the averaging
-window, so each resolution is compared at its own best u_g. Writes
+For each mode (periodic, buffers) and dp, one run at the paper's settings: u_g = -0.025 m/s,
+U_buf = the log-law depth mean (0.3128 m/s against the paper's 0.312), 8 s simulated and
+averaged over 6-8 s. The ghost velocity is held fixed so that the ladder measures what
+resolution alone buys; the cost of calibrating u_g is reported by reproduce_paper.py
+(``--calibrate`` here instead calibrates each rung with the controller). Writes
 benchmarks/results/accuracy_cost{,_quick}.{csv,md,png}: dp, particles, steps, wall time,
 MRE of u(y) per zone, error of the depth-mean velocity, calibrated u_g; and states which mode
 and resolution reach the paper's accuracy (MRE < 2 % in the main and near-surface zones) at
@@ -11,40 +13,63 @@ the least cost.
     python benchmarks/accuracy_cost.py                 # dp = 5, 4, 3, 2 mm, both modes, 8 s
     python benchmarks/accuracy_cost.py --modes periodic --dps 5 4 3 2
     python benchmarks/accuracy_cost.py --quick         # a few minutes: dp = 5, 4, periodic, 1 s
+
+Each finished rung is stored as ``<out>/<mode>-dp<dp>/row.json`` and reused when the script is
+run again, and every run writes checkpoints, so a ladder that dies resumes where it stopped
+(``--fresh`` ignores stored rungs).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
 from pathlib import Path
 
 from sphflume import case as case_mod, theory
 from sphflume.flume_calibration import calibrate_controller
+from sphflume.runner import list_checkpoints, run_case
 
 RESULTS = Path(__file__).parent / "results"
 H, S, KS = 0.05, 0.002, 0.01
 
 
-def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path) -> dict:
+def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, *,
+            calibrate: bool = False, threads: int = 0, fresh: bool = False) -> dict:
+    folder = out / f"{mode}-dp{dp_mm:g}"
+    stored = folder / "row.json"
+    if stored.exists() and not fresh:
+        row = json.loads(stored.read_text())
+        if row.get("end_time") == end_time and row.get("calibrated") == calibrate:
+            return row
     ov = [f"numerics.dp={dp_mm / 1000}", f"flume.mode={mode}", f"run.end_time={end_time}",
-          f"run.spinup={spinup}", "output.frames=false", "run.sample_interval=0.02"]
+          f"run.spinup={spinup}", "output.frames=false", "run.sample_interval=0.02",
+          f"run.threads={threads}"]
     if mode == "buffers":
         ov += ["flume.length_H=50"]
     case = case_mod.load("H50s2ks10", ov)
     t0 = time.perf_counter()
-    cal, res = calibrate_controller(case, out / f"{mode}-dp{dp_mm:g}", quiet=True)
+    if calibrate:
+        cal, res = calibrate_controller(case, folder, quiet=True)
+        u_g = cal.value
+    else:
+        resume = bool(list_checkpoints(folder)) and not fresh
+        res = run_case(case, folder, quiet=True, resume=resume)
+        u_g = case["flume"]["ghost_velocity"]
     wall = time.perf_counter() - t0
     U_th = theory.depth_mean_velocity(H, S, KS)
-    return {
+    row = {
         "mode": mode, "dp_mm": dp_mm, "particles": res.particles, "steps": res.steps,
         "wall_s": round(wall, 1), "mre_inner": res.errors["inner"], "mre_main": res.errors["main"],
         "mre_surface": res.errors["surface"], "depth_mean_error": res.depth_mean_u / U_th - 1,
-        "u_g": cal.value, "u_g_over_u_star": cal.value / theory.friction_velocity(H, S),
+        "u_g": u_g, "u_g_over_u_star": u_g / theory.friction_velocity(H, S),
         "gauge_max_error": float(max(abs(d / H - 1) for d in res.gauges_mean)),
-        "end_time": end_time,
+        "end_time": end_time, "calibrated": calibrate,
+        "threads": threads,
     }
+    stored.write_text(json.dumps(row, indent=1))
+    return row
 
 
 def write(rows: list[dict], stem: str, note: str) -> None:
@@ -55,7 +80,9 @@ def write(rows: list[dict], stem: str, note: str) -> None:
         w.writerows(rows)
     ok = [r for r in rows if r["mre_main"] < 0.02 and r["mre_surface"] < 0.02]
     best = min(ok, key=lambda r: r["wall_s"]) if ok else None
-    lines = [f"# Accuracy against cost: H50s2ks10, u_g calibrated in spin-up ({note})", "",
+    how = ("u_g calibrated per rung in spin-up" if rows[0].get("calibrated")
+           else f"u_g fixed at the paper's {rows[0]['u_g']:+.3f} m/s")
+    lines = [f"# Accuracy against cost: H50s2ks10, {how} ({note})", "",
              "| mode | dp [mm] | particles | steps | wall [s] | MRE inner | MRE main | "
              "MRE surface | depth-mean error | u_g [m/s] | u_g/u* | max gauge error |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -108,16 +135,23 @@ def main() -> None:
     ap.add_argument("--end-time", type=float, default=8.0)
     ap.add_argument("--spinup", type=float, default=6.0)
     ap.add_argument("--out", type=Path, default=Path("runs/accuracy_cost"))
+    ap.add_argument("--calibrate", action="store_true",
+                    help="calibrate u_g per rung with the controller instead of the paper's value")
+    ap.add_argument("--threads", type=int, default=0, help="OpenMP threads per run (0 = all)")
+    ap.add_argument("--fresh", action="store_true", help="ignore rungs stored by earlier runs")
+    ap.add_argument("--stem", default=None, help="output file stem (default accuracy_cost)")
     args = ap.parse_args()
     if args.quick:
         args.modes, args.dps, args.end_time, args.spinup = ["periodic"], [5, 4], 1.0, 0.6
     rows = []
     for mode in args.modes:
         for dp in args.dps:
-            rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out))
+            rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out,
+                                calibrate=args.calibrate, threads=args.threads, fresh=args.fresh))
             print(rows[-1], flush=True)
-    stem = "accuracy_cost_quick" if args.quick else "accuracy_cost"
-    write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s")
+    stem = args.stem or ("accuracy_cost_quick" if args.quick else "accuracy_cost")
+    write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s, "
+          f"{args.threads or 'all'} thread(s) per run")
 
 
 if __name__ == "__main__":

@@ -1,32 +1,49 @@
-"""Reproduce the paper's validation runs with u_g calibrated by sphflume.
+"""Reproduce the paper's validation runs with u_g (and U_buf) calibrated by sphflume.
 
-For H50s2ks10 at dp = 4, 3, 2 mm (periodic, 4 H), conditions I-IV of the paper's §3.3 at
-dp = 4 mm (periodic), and H50s2ks10 at dp = 4 mm in the paper's buffered 50 H flume
-(U_buf = log-law depth mean, 0.3128 m/s against the paper's 0.312), each run calibrates u_g
-with the controller during spin-up (frozen 1 s before the averaging window) and reports the
-calibrated u_g beside the paper's -0.025 m/s, the gauge depths, the MRE of u(y) by zone, the
-wall time and the particle count. Writes benchmarks/results/reproduce_paper.md (+ .csv) and
-the `sphflume plot` figures of every run under benchmarks/results/reproduce/.
+Rows:
 
-    python benchmarks/reproduce_paper.py [--only LABEL ...] [--end-time 8] [--spinup 6]
+* H50s2ks10 at dp = 4, 3, 2 mm in the periodic 4 H flume;
+* conditions I-IV of the paper's §3.3 at dp = 4 mm, periodic;
+* H50s2ks10 at dp = 4 mm in the paper's buffered 50 H flume, with the u_g of the periodic
+  dp = 4 mm row and U_buf adjusted from the gauges (starting from the log-law depth mean,
+  0.3128 m/s against the paper's 0.312).
+
+Each periodic row is one ``sphflume calibrate --method controller`` run: u_g adjusted from
+the predicted steady outer-flow error between half the spin-up and one second before its
+end, then frozen, and the profile averaged over the last two seconds. The table gives the
+calibrated u_g beside the paper's -0.025 m/s, the gauge depths, the MRE of u(y) by zone,
+the shear-stress and mixing-length profiles against theory (mean ratios over
+0.2 < y/H < 0.8), the wall time and the particle count. Writes
+benchmarks/results/reproduce_paper.{md,csv} and the ``sphflume plot`` figures of every run
+under benchmarks/results/reproduce/. Finished rows are stored as ``<runs>/<label>/row.json``
+and reused, so an interrupted reproduction continues where it stopped.
+
+    python benchmarks/reproduce_paper.py [--only LABEL ...] [--end-time 12] [--spinup 10]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from sphflume import case as case_mod, theory
-from sphflume.flume_calibration import calibrate_controller
+from sphflume.flume_calibration import (
+    calibrate_buffer_velocity, calibrate_controller, gauge_tilt, outer_relative_objective)
 from sphflume.plots import plot_run
 
 RESULTS = Path(__file__).parent / "results"
+PAPER_UG = -0.025
 RUNS = [
     ("H50s2ks10(4) periodic", "H50s2ks10(4)", []),
     ("H50s2ks10(3) periodic", "H50s2ks10(3)", []),
     ("H50s2ks10(2) periodic", "H50s2ks10(2)", []),
+    # Condition I is hydraulically smooth (ks = 0.05 mm): start from u_g = 0.5 U (physics.md
+    # §8); III is transitional: start from 0.
     ("I: H50s1ks005(4)", "H50s1ks005(4)", [
         f"flume.ghost_velocity={0.5 * theory.depth_mean_velocity(0.05, 0.001, 5e-5):.4f}"]),
     ("II: H80s1ks10(4)", "H80s1ks10(4)", []),
@@ -36,70 +53,125 @@ RUNS = [
 ]
 
 
+def _safe(label: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in label)
+
+
+def _band_ratio(p: dict, key: str, ref: str, H: float) -> float:
+    xi = p["y"] / H
+    band = (xi > 0.2) & (xi < 0.8) & np.isfinite(p[key]) & (np.abs(p[ref]) > 0)
+    return float(np.mean(p[key][band] / p[ref][band])) if band.any() else float("nan")
+
+
+def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
+            rows_done: dict[str, dict]) -> dict:
+    folder = args.runs / _safe(label)
+    stored = folder / "row.json"
+    if stored.exists() and not args.fresh:
+        row = json.loads(stored.read_text())
+        if row.get("end_time") == args.end_time:
+            return row
+    settings = [*ov, f"run.end_time={args.end_time}", f"run.spinup={args.spinup}",
+                "run.output_interval=4.0", f"run.threads={args.threads}"]
+    case = case_mod.load(source, settings)
+    f = case["flow"]
+    U_log = theory.depth_mean_velocity(f["H"], f["s"], f["ks"])
+    u_buf = None
+    if case["flume"]["mode"] == "buffers":
+        ref = rows_done.get("H50s2ks10(4) periodic")
+        if ref is None:
+            raise SystemExit("the buffered row needs the periodic dp = 4 mm row first")
+        case["flume"]["ghost_velocity"] = ref["u_g"]
+        cal, res = calibrate_buffer_velocity(case, folder, quiet=True)
+        u_g, u_buf = ref["u_g"], cal.value
+        wall = cal.cost_seconds
+    else:
+        cal, res = calibrate_controller(case, folder, quiet=True,
+                                        start_time=0.5 * args.spinup)
+        u_g, wall = cal.value, cal.cost_seconds
+    u_star = theory.friction_velocity(f["H"], f["s"])
+    p = res.profiles
+    row = {
+        "run": label, "particles": res.particles, "steps": res.steps,
+        "wall_s": round(wall, 1), "u_g": round(u_g, 5),
+        "u_g_over_u_star": round(u_g / u_star, 3),
+        "U_buf": None if u_buf is None else round(u_buf, 5),
+        "U_sim": round(res.depth_mean_u, 4), "U_log": round(U_log, 4),
+        "outer_error": round(outer_relative_objective(p["y"], p["u"], f["H"], f["s"], f["ks"]), 4),
+        "mre_inner": round(res.errors["inner"], 4), "mre_main": round(res.errors["main"], 4),
+        "mre_surface": round(res.errors["surface"], 4),
+        "tau_ratio": round(_band_ratio(p, "tau_total", "tau_theory", f["H"]), 3),
+        "tau_balance_ratio": round(_band_ratio(p, "tau_balance", "tau_theory", f["H"]), 3),
+        "lm_ratio": round(_band_ratio(p, "mixing_length", "mixing_length_theory", f["H"]), 3),
+        "gauges_mm": " ".join(f"{d * 1e3:.2f}" for d in res.gauges_mean),
+        "gauge_max_error": round(float(max(abs(d / f["H"] - 1) for d in res.gauges_mean)), 5),
+        "gauge_tilt": round(gauge_tilt(res.gauge_x, res.gauges_mean, f["H"]), 5),
+        "running_mean_rsd": round(float(res.extra.get("running_mean_rsd", float("nan"))), 5),
+        "end_time": args.end_time,
+    }
+    folder.mkdir(parents=True, exist_ok=True)
+    stored.write_text(json.dumps(row, indent=1))
+    figs = RESULTS / "reproduce"
+    figs.mkdir(parents=True, exist_ok=True)
+    for png in plot_run(res.path, figs):
+        shutil.move(png, figs / f"{_safe(label)}-{png.name}")
+    return row
+
+
 def write_md(rows: list[dict], args: argparse.Namespace) -> str:
     lines = [
         "# Reproducing the paper's validation runs (u_g calibrated in spin-up)", "",
-        f"{args.end_time:g} s simulated, profiles averaged over {args.spinup:g}-{args.end_time:g} s, "
-        "u_g set by the controller (frozen 1 s before averaging). Paper: u_g = -0.025 m/s "
+        f"{args.end_time:g} s simulated, profiles averaged over {args.spinup:g}-{args.end_time:g} s. "
+        f"Periodic rows: u_g set by the controller from {0.5 * args.spinup:g} s, frozen at "
+        f"{args.spinup - 1:g} s. Buffered row: the u_g of the periodic dp = 4 mm row, U_buf set "
+        "by the gauge controller (frozen at the same time). Paper: u_g = -0.025 m/s "
         "(u_g/u* = -0.798) and U_buf = 0.312 m/s for H50s2ks10, gauges within 0.08 %, MRE < 2 % "
         "in the main and near-surface zones, 8.8 h of CPU for 8 s at dp = 2 mm (31275 + 3753 "
-        "particles, 50 H with buffers).", "",
-        "| run | particles | steps | wall [s] | u_g [m/s] | u_g/u* | U sim / log law [m/s] | "
-        "MRE inner | MRE main | MRE surface | gauges [mm] | max gauge error |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "particles, 50 H with buffers). tau, l_m: mean ratio to theory over 0.2 < y/H < 0.8 "
+        "(tau: transmitted stress; tau+unsteady: with the measured du/dt term).", "",
+        "| run | particles | steps | wall [s] | u_g [m/s] | u_g/u* | U_buf [m/s] | "
+        "U sim / log law [m/s] | MRE inner | MRE main | MRE surface | tau | tau+unsteady | l_m | "
+        "gauges [mm] | max gauge error |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        ub = "-" if r["U_buf"] is None else f"{r['U_buf']:.4f}"
         lines.append(
             f"| {r['run']} | {r['particles']} | {r['steps']} | {r['wall_s']:.0f} | {r['u_g']:+.4f} | "
-            f"{r['u_g_over_u_star']:+.3f} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
+            f"{r['u_g_over_u_star']:+.3f} | {ub} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
             f"{r['mre_inner'] * 100:.1f} % | {r['mre_main'] * 100:.2f} % | "
-            f"{r['mre_surface'] * 100:.2f} % | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
-    (RESULTS / "reproduce_paper.md").write_text("\n".join(lines) + "\n")
-    return "\n".join(lines)
+            f"{r['mre_surface'] * 100:.2f} % | {r['tau_ratio']:.2f} | {r['tau_balance_ratio']:.2f} | "
+            f"{r['lm_ratio']:.2f} | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
+    text = "\n".join(lines) + "\n"
+    (RESULTS / "reproduce_paper.md").write_text(text)
+    return text
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="labels (prefix match) to run")
-    ap.add_argument("--end-time", type=float, default=8.0)
-    ap.add_argument("--spinup", type=float, default=6.0)
+    ap.add_argument("--end-time", type=float, default=12.0)
+    ap.add_argument("--spinup", type=float, default=10.0)
+    ap.add_argument("--threads", type=int, default=0, help="OpenMP threads per run (0 = all)")
     ap.add_argument("--runs", type=Path, default=Path("runs/reproduce"))
+    ap.add_argument("--fresh", action="store_true", help="ignore rows stored by earlier runs")
     args = ap.parse_args()
-    rows = []
-    figs = RESULTS / "reproduce"
-    figs.mkdir(parents=True, exist_ok=True)
-    csv_path = RESULTS / "reproduce_paper.csv"
+    rows: dict[str, dict] = {}
     for label, source, ov in RUNS:
         if args.only and not any(label.startswith(o) for o in args.only):
+            stored = args.runs / _safe(label) / "row.json"
+            if stored.exists():  # keep finished rows in the table
+                rows[label] = json.loads(stored.read_text())
             continue
-        case = case_mod.load(source, [*ov, f"run.end_time={args.end_time}",
-                                      f"run.spinup={args.spinup}", "run.output_interval=4.0"])
-        f = case["flow"]
-        safe = "".join(c if c.isalnum() else "_" for c in label)
-        cal, res = calibrate_controller(case, args.runs / safe, quiet=True)
-        u_star = theory.friction_velocity(f["H"], f["s"])
-        U_log = theory.depth_mean_velocity(f["H"], f["s"], f["ks"])
-        row = {
-            "run": label, "particles": res.particles, "steps": res.steps,
-            "wall_s": round(res.wall_seconds, 1), "u_g": round(cal.value, 5),
-            "u_g_over_u_star": round(cal.value / u_star, 3),
-            "U_sim": round(res.depth_mean_u, 4), "U_log": round(U_log, 4),
-            "mre_inner": round(res.errors["inner"], 4), "mre_main": round(res.errors["main"], 4),
-            "mre_surface": round(res.errors["surface"], 4),
-            "gauges_mm": " ".join(f"{d * 1e3:.2f}" for d in res.gauges_mean),
-            "gauge_max_error": round(float(max(abs(d / f["H"] - 1) for d in res.gauges_mean)), 5),
-            "running_mean_rsd": round(float(res.extra.get("running_mean_rsd", float("nan"))), 5),
-        }
-        rows.append(row)
-        print(row, flush=True)
-        for p in plot_run(res.path, figs):
-            shutil.move(p, figs / f"{safe}-{p.name}")
-        with open(csv_path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        rows[label] = run_row(label, source, ov, args, rows)
+        print(rows[label], flush=True)
+        ordered = [rows[l] for l, _, _ in RUNS if l in rows]
+        with open(RESULTS / "reproduce_paper.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(ordered[0]))
             w.writeheader()
-            w.writerows(rows)
-        write_md(rows, args)
-    print(write_md(rows, args))
+            w.writerows(ordered)
+        write_md(ordered, args)
+    print(write_md([rows[l] for l, _, _ in RUNS if l in rows], args))
 
 
 if __name__ == "__main__":

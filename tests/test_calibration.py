@@ -558,17 +558,142 @@ def test_outer_objective_ignores_the_inner_zone() -> None:
 
 @pytest.mark.slow
 def test_end_to_end_controller_calibration_reproduces_its_profile(tmp_path) -> None:
-    """Calibrate u_g by the controller at coarse resolution, rerun with u_g fixed: the signed
-    outer-flow error of the rerun is within the calibrated run's own error plus the
-    averaging noise (running-mean RSD < 0.5 % over the window, paper Fig. 6b)."""
+    """Calibrate u_g by the controller at coarse resolution (dp = 5 mm, 12 s, controller from
+    5 s, frozen at 9 s, averaged over 10-12 s), rerun from the start with u_g fixed.
+
+    The reported error of the calibrated run is its signed outer error plus the spin-up
+    memory the calibration reports (the flow remembers the u_g it had before the freeze;
+    first-order bulk mode, flume_calibration.memory_bias) and the averaging noise (running-
+    mean RSD below 0.5 %, paper Fig. 6b). The rerun must lie within that, on the side the
+    memory term predicts, and its profile within the calibrated run's MRE plus the same.
+    """
     from sphflume import case as case_mod
     from sphflume.flume_calibration import calibrate_controller, outer_relative_objective
     from sphflume.runner import run_case
 
-    case = case_mod.load("H50s2ks10(5)", ["run.end_time=8", "run.spinup=6", "output.frames=false"])
+    settings = ["run.end_time=12", "run.spinup=10", "output.frames=false", "run.threads=1"]
+    case = case_mod.load("H50s2ks10(5)", settings)
     result, res = calibrate_controller(case, tmp_path / "cal", quiet=True)
-    fixed = case_mod.load("H50s2ks10(5)", ["run.end_time=8", "run.spinup=6", "output.frames=false",
-                                           f"flume.ghost_velocity={result.value!r}"])
+    bias = result.info["memory_bias"]
+    fixed = case_mod.load("H50s2ks10(5)", [*settings, f"flume.ghost_velocity={result.value!r}"])
     rerun = run_case(fixed, tmp_path / "rerun", quiet=True)
     f_rerun = outer_relative_objective(rerun.profiles["y"], rerun.profiles["u"], 0.05, 0.002, 0.01)
-    assert abs(f_rerun) <= abs(result.objective) + 0.01
+    noise = 0.005
+    assert abs(f_rerun - result.objective) <= abs(bias) + noise
+    assert (f_rerun - result.objective) * bias <= noise * abs(bias)
+    for zone in ("main", "surface"):
+        assert rerun.errors[zone] <= res.errors[zone] + abs(bias) + noise
+
+
+class SlowErrorPlant:
+    """The flume's bulk mode as a model: the signed error relaxes to k (u_g - u*) with the lag
+    T = U/(2 g s) = 8 s of the validation case (sphflume.flume_calibration.lag_time)."""
+
+    def __init__(self, k: float = 1.7, u_star: float = -0.045, t_lag: float = 8.0) -> None:
+        self.k, self.u_star, self.t_lag, self.e = k, u_star, t_lag, 0.0
+
+    def __call__(self, u_g: float, t: float, dt: float) -> float:
+        target = self.k * (u_g - self.u_star)
+        self.e = target + (self.e - target) * math.exp(-dt / self.t_lag)
+        return self.e
+
+
+def _run_slow_plant(lag_time: float, noise: float = 0.0) -> float:
+    plant = SlowErrorPlant()
+    ctl = cal.GhostVelocityController(0.0, 0.5 / plant.k, u_min=-1.0, u_max=0.3, interval=0.5,
+                                      freeze_time=5.0, initial=-0.025, freeze_average=1.0,
+                                      lag_time=lag_time, trend_window=1.0)
+
+    def step(u: float, t: float, dt: float) -> float:
+        return plant(u, t, dt) + noise * pseudo_noise(t, 11)
+
+    cal.calibrate_by_controller(step, ctl, 6.0, 0.02)
+    return ctl.value
+
+
+def test_predictive_controller_settles_a_slow_plant_within_the_spin_up() -> None:
+    # With an 8 s lag and a 5 s control window, integrating on the raw error leaves u_g far
+    # from u* (the loop must be slow); acting on e + T de/dt (T = the lag) removes the lag and
+    # u_g ends within 2 % of the initial distance |u0 - u*| = 0.02, also with noise of
+    # amplitude 0.003 (the spread of the measured outer error) within 5 %.
+    u_star, dist = -0.045, 0.02
+    plain = _run_slow_plant(0.0)
+    predictive = _run_slow_plant(8.0)
+    assert abs(plain - u_star) > 0.1 * dist
+    assert abs(predictive - u_star) < 0.02 * dist
+    assert abs(_run_slow_plant(8.0, noise=0.003) - u_star) < 0.05 * dist
+    # A lag time off by a factor 1.5 either way still lands within 10 %.
+    for lag in (8.0 / 1.5, 8.0 * 1.5):
+        assert abs(_run_slow_plant(lag) - u_star) < 0.1 * dist
+
+
+def test_prediction_of_an_exponential_approach_is_its_limit() -> None:
+    # e(t) = e_inf + A exp(-t/T): the line through the last second gives e + T de/dt, which
+    # for an exponential is e_inf up to the curvature over the window, |A| W^2/(12 T^2) ~ 1e-3 A.
+    e_inf, amp, lag = 0.04, -0.1, 8.0
+    ctl = cal.GhostVelocityController(0.0, 1e-12, u_min=-1.0, u_max=1.0, interval=0.5,
+                                      freeze_time=100.0, lag_time=lag, trend_window=1.0)
+    for i in range(1, 201):
+        t = 0.02 * i
+        ctl.update(t, e_inf + amp * math.exp(-t / lag))
+    predicted = [m for t, m, _ in ctl.history if t >= 1.0]
+    assert predicted and all(abs(p - e_inf) < 2e-3 * abs(amp) for p in predicted)
+
+
+def test_predictive_controller_state_round_trip() -> None:
+    cfg = {"u_min": -1.0, "u_max": 0.3, "interval": 0.5, "freeze_time": 5.0, "initial": -0.025,
+           "lag_time": 8.0, "trend_window": 1.0}
+    a = cal.GhostVelocityController(0.0, 0.3, **cfg)
+    pa, pb = SlowErrorPlant(), SlowErrorPlant()
+    for i in range(130):  # stop at t = 2.6 s, mid-interval, with a full trend window
+        a.update(0.02 * (i + 1), pa(a.value, 0.02 * i, 0.02))
+    st = a.state()
+    assert st["trend"].shape[1] == 2 and len(st["trend"]) >= 40
+    b = cal.GhostVelocityController.from_state(st)
+    assert b.lag_time == 8.0 and b.trend_window == 1.0
+    pb.e = pa.e
+    for i in range(130, 300):
+        t, t1 = 0.02 * i, 0.02 * (i + 1)
+        assert a.update(t1, pa(a.value, t, 0.02)) == b.update(t1, pb(b.value, t, 0.02))
+    assert a.history == b.history
+
+
+def test_gauge_tilt_is_the_fitted_rise_across_the_gauges() -> None:
+    from sphflume.flume_calibration import gauge_tilt
+
+    H = 0.05
+    x = np.array([25.0, 30.0, 35.0, 40.0]) * H
+    assert gauge_tilt(x, np.full(4, 0.0502), H) == pytest.approx(0.0, abs=1e-12)
+    rising = 0.05 + 0.0025 * (x - x[0]) / (x[-1] - x[0])  # +2.5 mm over the span
+    assert gauge_tilt(x, rising, H) == pytest.approx(0.05, rel=1e-9)
+    assert gauge_tilt(x, rising[::-1], H) == pytest.approx(-0.05, rel=1e-9)
+    assert math.isnan(gauge_tilt(x, [np.nan, np.nan, np.nan, 0.05], H))
+
+
+def test_memory_bias_is_the_first_order_response_to_the_spin_up_history() -> None:
+    # Two first-order plants (lag 8 s, k = 4 /(m/s)) from rest: one driven by the controller's
+    # piecewise-constant u_g history, one by the frozen value throughout; memory_bias is the
+    # difference of their errors at t_eval, to the integration accuracy.
+    from sphflume.flume_calibration import memory_bias
+
+    lag, k, initial, final, t_eval = 8.0, 4.0, -0.025, -0.049, 11.0
+    history = [(5.5, 0.1, -0.034), (6.5, -0.05, -0.024), (7.5, 0.09, -0.042), (8.5, 0.03, -0.051),
+               (9.0, math.nan, final)]
+
+    def u_of(t: float) -> float:
+        u = initial
+        for th, _, v in history:
+            if t >= th:
+                u = v
+        return u
+
+    dt = 1e-3
+    e_ctl = e_fix = 0.0
+    for i in range(int(round(t_eval / dt))):
+        a = math.exp(-dt / lag)
+        e_ctl = k * u_of(i * dt) + (e_ctl - k * u_of(i * dt)) * a
+        e_fix = k * final + (e_fix - k * final) * a
+    expected = e_ctl - e_fix
+    assert expected > 0.01  # the run kept the memory of its faster start
+    assert memory_bias(history, initial, final, t_eval, lag, k) == pytest.approx(expected, rel=1e-3)
+    assert memory_bias([(1.0, 0.0, final)], final, final, t_eval, lag, k) == 0.0

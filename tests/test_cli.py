@@ -115,7 +115,7 @@ def test_python_dash_m() -> None:
 def test_calibrate_controller_writes_hdf5_and_case(tmp_path, capsys) -> None:
     out_case = tmp_path / "calibrated.toml"
     argv = ["calibrate", "H50s2ks10(4)", "--method", "controller", "--out", str(tmp_path / "c"),
-            "--write-case", str(out_case), "--set", "run.end_time=2.2", "--set", "run.spinup=2.0",
+            "--write-case", str(out_case), "--set", "run.end_time=4.2", "--set", "run.spinup=4.0",
             "--set", "flume.length_H=2", "--set", "output.frames=false"]
     rc = main(argv)
     assert rc in (0, 1)  # 1 = not converged within this short run; the values are written
@@ -126,5 +126,33 @@ def test_calibrate_controller_writes_hdf5_and_case(tmp_path, capsys) -> None:
         u_g = float(g["value"])
         assert g["method"] == "controller"
     assert case_mod.load(out_case)["flume"]["ghost_velocity"] == pytest.approx(u_g, abs=1e-6)
-    # The controller moved u_g from its start (-0.025) during the 0.5-s updates before the freeze.
+    # The controller moved u_g from its start (-0.025) in the 0.5-s updates between half the
+    # spin-up (2 s) and the freeze (3 s).
     assert u_g != -0.025
+
+
+def test_calibrate_in_buffers_mode_sets_u_g_then_u_buf(tmp_path, capsys) -> None:
+    # Buffers mode: u_g from the periodic 4 H flume of the case, then U_buf from the gauges
+    # in the buffered flume; both are written to the run's HDF5 file and to the case.
+    out_case = tmp_path / "calibrated.toml"
+    argv = ["calibrate", "H50s2ks10(5)", "--method", "controller", "--out", str(tmp_path / "c"),
+            "--write-case", str(out_case), "--set", "flume.mode=buffers",
+            "--set", "flume.length_H=8", "--set", "run.end_time=2.7", "--set", "run.spinup=2.5",
+            "--set", "output.frames=false"]
+    rc = main(argv)
+    assert rc in (0, 1)
+    out = capsys.readouterr().out
+    assert "calibrated u_g = " in out and "calibrated U_buf = " in out and "gauges: " in out
+    with h5py.File(tmp_path / "c" / "buffers" / "run.h5") as f:
+        u_g = float(f["calibration"].attrs["value"])
+        u_buf = float(f["calibration_buffer_velocity"].attrs["value"])
+        assert f["calibration_buffer_velocity"].attrs["method"] == "buffer_controller"
+        assert float(f["results"].attrs["buffer_velocity"]) == u_buf
+        assert float(f["results"].attrs["ghost_velocity"]) == pytest.approx(u_g, abs=1e-12)
+    assert (tmp_path / "c" / "periodic" / "run.h5").exists()
+    written = case_mod.load(out_case)
+    assert written["flume"]["ghost_velocity"] == pytest.approx(u_g, abs=1e-6)
+    assert written["flume"]["buffer_velocity"] == pytest.approx(u_buf, abs=1e-6)
+    assert written["flume"]["mode"] == "buffers"
+    # The gauge controller acted once (at 1 s, before the freeze at 1.5 s).
+    assert u_buf != pytest.approx(0.3128, abs=1e-6)

@@ -110,3 +110,44 @@ def test_supported_combinations_listed() -> None:
     combos = _core.supported_combinations()
     assert len(combos) == 48  # 2 kernels x 3 diffusions x 4 viscosity policies x 2 forms
     assert "wendland_c2/fourtakas/laminar_sps/over_rho_product" in combos
+
+
+def _buffered_flume():
+    from sphflume import case as case_mod
+    from sphflume.runner import scene_from_case
+
+    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])
+    return sphflume.Simulation.from_scene(scene_from_case(case))
+
+
+def test_buffer_velocity_can_be_changed_between_steps_and_is_checkpointed() -> None:
+    sim = _buffered_flume()
+    u_log = 0.3128
+    assert sim.buffer_velocity == pytest.approx(u_log, abs=1e-4)
+    sim.set_buffer_velocity(0.25)
+    sim.step(3)
+    x = sim.field("position")[:, 0]
+    cfg = sim.config
+    in_buf = sim.is_fluid & ((x < cfg.x_min + cfg.buffer_width) | (x >= cfg.x_max - cfg.buffer_width))
+    assert in_buf.sum() > 10
+    np.testing.assert_array_equal(sim.field("velocity")[in_buf, 0], 0.25)
+    st = sim.get_state()
+    assert st["buffer_velocity"] == 0.25
+    other = _buffered_flume()
+    other.set_state(st)
+    assert other.buffer_velocity == 0.25
+    sim.step(5)
+    other.step(5)
+    np.testing.assert_array_equal(sim.field("position"), other.field("position"))
+    with pytest.raises(ValueError, match="finite"):
+        sim.set_buffer_velocity(float("nan"))
+
+
+def test_buffer_velocity_needs_buffers() -> None:
+    from sphflume import case as case_mod
+    from sphflume.runner import scene_from_case
+
+    sim = sphflume.Simulation.from_scene(scene_from_case(case_mod.load("H50s2ks10(5)")))
+    assert sim.buffer_velocity is None
+    with pytest.raises(ValueError, match="no buffers"):
+        sim.set_buffer_velocity(0.3)

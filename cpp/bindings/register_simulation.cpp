@@ -111,6 +111,8 @@ void register_simulation(py::module_& m) {
       .def_property_readonly("size", [](Simulation& s) { return s.particles().size(); })
       .def("set_clock", &Simulation::set_clock, py::arg("time"), py::arg("steps"), py::arg("dt0"))
       .def("stable_dt", &Simulation::stable_dt)
+      .def("set_buffer_velocity", &Simulation::set_buffer_velocity, py::arg("u"),
+           "Set U_buf of the inflow/outflow buffers [m/s] (buffers mode only).")
       .def("shear_flux", &Simulation::shear_flux, py::arg("edges"), py::arg("x_lo"),
            py::arg("x_hi"), py::call_guard<py::gil_scoped_release>(),
            "Streamwise pair force across each horizontal plane y = edges[k] [N/m].")

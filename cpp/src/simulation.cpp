@@ -206,11 +206,11 @@ void Simulation::build_stages() {
     buf.x_min = cfg_.x_min;
     buf.x_max = cfg_.x_max;
     buf.width = cfg_.buffer_width;
-    buf.velocity = cfg_.buffer_velocity;
     buf.surface_y = cfg_.bed_y + cfg_.depth;
     buf.g_y = std::abs(cfg_.gravity[1]);
     buf.eos = eos;
-    after_update_.push_back(Stage{"buffers", [this, buf] {
+    after_update_.push_back(Stage{"buffers", [this, buf]() mutable {
+                                    buf.velocity = cfg_.buffer_velocity;  // set_buffer_velocity
                                     buf.apply(parts_.view(), parallel());
                                     return Index(0);
                                   }});
@@ -239,6 +239,12 @@ void Simulation::build_stages() {
                                    return Index(0);
                                  }});
   }
+}
+
+void Simulation::set_buffer_velocity(Real u) {
+  if (!cfg_.buffers) throw std::invalid_argument("set_buffer_velocity: this simulation has no buffers");
+  if (!std::isfinite(u)) throw std::invalid_argument("set_buffer_velocity: U_buf must be finite");
+  cfg_.buffer_velocity = u;
 }
 
 std::vector<std::string> Simulation::stage_names() const {

@@ -641,7 +641,7 @@ def calibrate_by_runs(
 
 _CONFIG_KEYS = (
     "target", "gain", "u_min", "u_max", "integral_gain", "interval", "freeze_time",
-    "initial", "start_time", "freeze_average",
+    "initial", "start_time", "freeze_average", "lag_time", "trend_window",
 )
 
 
@@ -697,8 +697,21 @@ class GhostVelocityController:
     integrator picked up). Let the flow settle (a few ``T_r``) after the freeze before
     averaging the profile. Non-finite samples are ignored.
 
-    ``history`` holds ``(t, measured, u_g)`` per update (``measured`` the interval mean),
-    plus one entry ``(t, nan, u_g)`` at the freeze. ``state()``/``load_state()`` give
+    Lagging flows (``lag_time`` > 0). A flume responds to u_g with the bulk friction mode:
+    ``dU/dt = g s - tau_b/(rho H)`` linearised about uniform flow gives a first-order lag of
+    time ``T = U/(2 g s)``, 8 s for the validation case, longer than the paper's 6 s spin-up.
+    An integrating controller on such a plant must be slow (``gain k ~ 0.5 interval / T``) and
+    does not settle in the spin-up. With ``lag_time = T_d`` the controller acts instead on
+    the predicted steady value ``e + T_d de/dt`` (derivative action), from a least-squares
+    line through the samples of the last ``trend_window`` seconds (``e`` and its slope at the
+    samples' centroid). For a first-order plant with ``T_d = T`` this is exactly the
+    steady state the current u_g leads to, so the loop sees a quasi-steady plant and
+    ``gain ~ 0.5 / k`` per interval applies again. The price is noise: the slope of a noisy
+    signal times T_d; the trend window filters it.
+
+    ``history`` holds ``(t, measured, u_g)`` per update (``measured`` the interval mean, or
+    with ``lag_time`` the predicted steady value the update acted on), plus one entry
+    ``(t, nan, u_g)`` at the freeze. ``state()``/``load_state()`` give
     and take a flat dict of floats and arrays for checkpoints.
     """
 
@@ -715,11 +728,14 @@ class GhostVelocityController:
         initial: float = 0.0,
         start_time: float = 0.0,
         freeze_average: float = 0.0,
+        lag_time: float = 0.0,
+        trend_window: float = 1.0,
     ) -> None:
         vals = {"target": target, "gain": gain, "u_min": u_min, "u_max": u_max,
                 "integral_gain": integral_gain, "interval": interval,
                 "freeze_time": freeze_time, "initial": initial, "start_time": start_time,
-                "freeze_average": freeze_average}
+                "freeze_average": freeze_average, "lag_time": lag_time,
+                "trend_window": trend_window}
         for name, v in vals.items():
             if not math.isfinite(float(v)):
                 raise ValueError(f"{name} must be finite, got {v!r}")
@@ -738,6 +754,10 @@ class GhostVelocityController:
             raise ValueError(f"freeze_time {freeze_time!r} is before start_time {start_time!r}")
         if not freeze_average >= 0.0:
             raise ValueError(f"freeze_average must be >= 0, got {freeze_average!r}")
+        if not lag_time >= 0.0:
+            raise ValueError(f"lag_time must be >= 0, got {lag_time!r}")
+        if not trend_window > 0.0:
+            raise ValueError(f"trend_window must be > 0, got {trend_window!r}")
         self.target = float(target)
         self.gain = float(gain)
         self.u_min = float(u_min)
@@ -748,6 +768,9 @@ class GhostVelocityController:
         self.initial = float(initial)
         self.start_time = float(start_time)
         self.freeze_average = float(freeze_average)
+        self.lag_time = float(lag_time)
+        self.trend_window = float(trend_window)
+        self._trend: list[tuple[float, float]] = []  # (t, measured) of the last trend_window
         self.value = self.initial
         self.integral = 0.0
         self.frozen = False
@@ -773,6 +796,10 @@ class GhostVelocityController:
         if math.isfinite(m):
             self._acc_sum += m
             self._acc_count += 1
+            if self.lag_time > 0.0:
+                self._trend.append((t, m))
+                while self._trend and self._trend[0][0] < t - self.trend_window:
+                    self._trend.pop(0)
         dt = t - self._t_last
         if dt < self.interval * (1.0 - _INTERVAL_SLACK):
             return self.value
@@ -780,6 +807,8 @@ class GhostVelocityController:
             self._t_last = t
             return self.value
         mean = self._acc_sum / self._acc_count
+        if self.lag_time > 0.0:
+            mean = self._predicted(t, mean)
         e = mean - self.target
         integral = self.integral + e * dt
         step = -self.gain * (e + self.integral_gain * integral) * dt / self.interval
@@ -797,6 +826,24 @@ class GhostVelocityController:
         self._acc_sum = 0.0
         self._acc_count = 0
         return self.value
+
+    def _predicted(self, t: float, fallback: float) -> float:
+        """Mean of the trend samples plus ``lag_time`` times their least-squares slope;
+        ``fallback`` until the samples span half the trend window.
+
+        The line is read at the samples' centroid, where its value (the mean) and slope are
+        both second-order accurate: for e = e_inf + A exp(-t/T) and lag_time = T the result
+        is e_inf up to A W^2/T^2 terms, while reading the line at its end would bias the
+        slope by the curvature times half the window (A W/(2 T)).
+        """
+        if len(self._trend) < 3:
+            return fallback
+        ts = np.array([a for a, _ in self._trend]) - t
+        ms = np.array([b for _, b in self._trend])
+        if ts[-1] - ts[0] < 0.5 * self.trend_window:
+            return fallback
+        slope = np.polyfit(ts, ms, 1)[0]
+        return float(ms.mean() + self.lag_time * slope)
 
     def _freeze(self, t: float) -> None:
         value = self.value
@@ -833,6 +880,7 @@ class GhostVelocityController:
             "acc_sum": self._acc_sum,
             "acc_count": int(self._acc_count),
             "history": np.array(self.history, dtype=float).reshape(-1, 3),
+            "trend": np.array(self._trend, dtype=float).reshape(-1, 2),
             **{f"config_{k}": v for k, v in self.config().items()},
         }
 
@@ -851,11 +899,15 @@ class GhostVelocityController:
         self._acc_count = int(st["acc_count"])
         hist = np.asarray(st["history"], dtype=float).reshape(-1, 3)
         self.history = [(float(a), float(b), float(c)) for a, b, c in hist]
+        trend = np.asarray(st.get("trend", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
+        self._trend = [(float(a), float(b)) for a, b in trend]
 
     @classmethod
     def from_state(cls, st: dict[str, Any]) -> GhostVelocityController:
         """A controller with the configuration and the state of :meth:`state`."""
-        ctl = cls(**{k: float(st[f"config_{k}"]) for k in _CONFIG_KEYS})
+        defaults = {"lag_time": 0.0, "trend_window": 1.0}  # checkpoints from before these
+        ctl = cls(**{k: float(st[f"config_{k}"]) if f"config_{k}" in st else defaults[k]
+                     for k in _CONFIG_KEYS})
         ctl.load_state(st)
         return ctl
 

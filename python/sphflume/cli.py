@@ -132,7 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="derived quantities, particle counts, effects, warnings")
     c.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    cal = sub.add_parser("calibrate", help="find the ghost velocity u_g that matches the log law")
+    cal = sub.add_parser(
+        "calibrate", help="find the ghost velocity u_g that matches the log law (and, in buffers "
+                          "mode, the buffer velocity U_buf that holds the gauges at H)",
+        description="Periodic mode: calibrates u_g. Buffers mode: calibrates u_g in the periodic "
+                    "4 H flume of the same case by --method, then U_buf in the buffered flume "
+                    "from the gauges (one run, U_buf adjusted in spin-up and frozen).")
     cal.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     cal.add_argument("--method", choices=["brent", "secant", "controller"], default="brent",
@@ -140,9 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "runs (default); secant: root of the signed outer-flow error over "
                           "runs; controller: one run with u_g adjusted during spin-up, then frozen")
     cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/brent")
-    cal.add_argument("--gain", type=float, default=0.5,
+    cal.add_argument("--gain", type=float, default=0.4,
                      help="controller gain: u_g step per 0.5 s interval, in units of U times "
-                          "the relative error (default 0.5)")
+                          "the predicted steady relative error (default 0.4)")
     cal.add_argument("--out", help="folder for the runs (default: runs/<case>-calibration)")
     cal.add_argument("--write-case", metavar="PATH", help="write the case with the calibrated u_g")
     cal.add_argument("--quiet", action="store_true")

@@ -26,8 +26,22 @@ Methods:
   mean((u - u_log)/u_log), monotone in u_g; its root lies where the profile's positive and
   negative relative deviations balance, next to the MRE minimum, in fewer runs.
 * ``controller`` (one run): the same signed relative error, measured on the particles of the
-  test section every sample, drives a PI controller during spin-up; u_g is frozen one second
-  before the averaging window, so the reported profile comes from a run with a fixed u_g.
+  test section every sample, drives an integrating controller during spin-up; u_g is frozen
+  one second before the averaging window, so the reported profile comes from a run with a
+  fixed u_g. The flume answers a change of u_g with a lag of T = U/(2 g s) (the linearised
+  bulk friction mode, 8 s for the validation case, longer than the spin-up), so the
+  controller acts on the predicted steady error e + T de/dt (``lag_time``, see
+  :class:`sphflume.calibration.GhostVelocityController`). Without it, at dp = 2 mm, u_g was
+  still climbing at the freeze (-0.023 to +0.036 m/s over 4 s while the error stayed at
+  -5 %).
+
+Buffers mode (physics.md §6.4): u_g is a property of the bed and the resolution, so it is
+calibrated in the periodic flume of the same case (4 H, cheap), and the buffered flume then
+runs with that u_g while a second controller adjusts U_buf from the gauges, starting from the
+log-law depth mean: it drives the surface tilt across the four gauges to zero. A U_buf below
+the normal velocity at depth H makes the water pile up downstream (measured on
+H50s2ks10(5), 50 H: U_buf 8 % low gave 49.1 mm at 25 H and 51.6 mm at 40 H). The mean depth
+cannot be the signal: with recycling the particle count, hence the mean depth, is fixed.
 """
 
 from __future__ import annotations
@@ -137,29 +151,167 @@ def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: st
     return cal, results[near]
 
 
-def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain: float = 0.5,
-                         interval: float = 0.5, quiet: bool = False
+def lag_time(case: dict[str, dict[str, Any]]) -> float:
+    """T = U/(2 g s): the flume's response time to a change of bed friction [s].
+
+    Depth-averaged momentum of uniform flow, dU/dt = g s - tau_b/(rho H) with
+    tau_b = rho C_f U^2, linearised about tau_b = rho g s H: d(dU)/dt = -(2 g s/U) dU.
+    """
+    f = case["flow"]
+    return theory.depth_mean_velocity(f["H"], f["s"], f["ks"]) / (2 * 9.81 * f["s"])
+
+
+#: Sensitivity of the signed outer-flow error to u_g in units of 1/U_log, measured on
+#: H50s2ks10(5) with fixed u_g averaged over 12-20 s: +2.8 % at -0.025, -7.1 % at -0.05 m/s,
+#: k = 4.0 /(m/s) = 1.25/U_log.
+K_OUTER = 1.25
+
+
+def memory_bias(history: list[tuple[float, float, float]], initial: float, final: float,
+                t_eval: float, lag: float, k: float) -> float:
+    """Expected signed outer error of the controller run minus that of a fresh run at the
+    frozen u_g, at time ``t_eval``: the flow remembers the u_g it had during spin-up.
+
+    First-order bulk mode of lag ``lag``: de/dt = (k (u_g(t) - u*) - e)/lag. The difference
+    between the two runs obeys the same equation driven by u_g(t) - final, so at t_eval it is
+    k sum_i (u_i - final) [exp(-(t_eval - b_i)/lag) - exp(-(t_eval - a_i)/lag)] over the
+    piecewise-constant u_g of ``history`` ((t, measured, u_g) rows; ``initial`` before the
+    first). Measured on H50s2ks10(5) (10-12 s window): estimated +3.7 % and +2.3 % for two
+    controller settings, found +2.5 % and +2.5 % by rerunning at the frozen u_g.
+    """
+    import math
+
+    times = [0.0] + [float(h[0]) for h in history]
+    values = [float(initial)] + [float(h[2]) for h in history]
+    total = 0.0
+    for i, v in enumerate(values):
+        a = min(times[i], t_eval)
+        b = min(times[i + 1] if i + 1 < len(times) else t_eval, t_eval)
+        if b > a:
+            total += (v - final) * (math.exp(-(t_eval - b) / lag) - math.exp(-(t_eval - a) / lag))
+    return k * total
+
+
+def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain: float = 0.4,
+                         interval: float = 0.5, predict: bool = True,
+                         start_time: float | None = None, quiet: bool = False
                          ) -> tuple[calibration.CalibrationResult, RunResult]:
+    """One run, u_g adjusted in spin-up from the signed outer-flow error (module docstring).
+
+    ``gain`` is in units of U_log per unit relative error per interval. Measured on
+    H50s2ks10(5) (fixed u_g, averaged over 12-20 s) the outer error fell from +2.8 % at
+    u_g = -0.025 to -7.1 % at -0.05 m/s: k = de/du_g ~ 4 /(m/s) ~ 1.25/U_log, so gain 0.4
+    gives gain k ~ 0.5 per interval (stable up to ~2). ``predict`` acts on the predicted
+    steady error (lag time U/(2 g s), trend over 1 s). The controller starts at
+    ``start_time`` (default half the spin-up): from the log-law start the flow first goes
+    through a development phase (dp = 5 mm: the depth mean rose at a near-constant
+    0.004 m/s^2 for 5 s, then levelled off) that no first-order prediction describes, and a
+    controller acting in it overshot (u_g -0.08 m/s where the steady answer is about -0.03).
+    """
+    start_time = 0.5 * case["run"]["spinup"] if start_time is None else float(start_time)
+    if case["flume"]["mode"] != "periodic":
+        raise ValueError("the u_g controller runs in the periodic flume; for buffers mode use "
+                         "calibrate_buffered (u_g from the periodic flume, U_buf from the gauges)")
     H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
     U = theory.depth_mean_velocity(H, s, ks)
     spin = case["run"]["spinup"]
-    freeze = max(interval, spin - 1.0)
-    # Signed relative error of the outer flow, target 0; gain in m/s per unit relative error:
-    # 0.5 U per interval is 0.5/k with k = dU_rel/du_g ~ 1/U (measured order of magnitude).
+    freeze = max(start_time + interval, spin - 1.0)
     ctrl = calibration.GhostVelocityController(
         0.0, gain * U, u_min=-3 * U, u_max=U, interval=interval, freeze_time=freeze,
-        initial=case["flume"]["ghost_velocity"], freeze_average=min(1.0, freeze / 2))
+        initial=case["flume"]["ghost_velocity"], freeze_average=min(1.0, freeze - start_time),
+        lag_time=lag_time(case) if predict else 0.0, trend_window=1.0, start_time=start_time)
     ctrl.measure = "outer_relative"  # type: ignore[attr-defined]
     t0 = time.perf_counter()
     res = run_case(case, out_dir, quiet=quiet, controller=ctrl)
     f = outer_relative_objective(res.profiles["y"], res.profiles["u"], H, s, ks)
     hist = [{"t": t, "measured": m, "u_g": u} for t, m, u in ctrl.history]
+    t_mid = 0.5 * (spin + case["run"]["end_time"])
+    bias = memory_bias(ctrl.history, case["flume"]["ghost_velocity"], ctrl.value, t_mid,
+                       lag_time(case), K_OUTER / U)
     cal = calibration.CalibrationResult(
         value=ctrl.value, objective=f,
         evaluations=hist, converged=abs(f) <= calibration.DEFAULT_FTOL, method="controller",
         message=f"u_g frozen at t = {freeze:g} s, profile averaged from {spin:g} s",
+        cost_seconds=time.perf_counter() - t0, info={"memory_bias": bias})
+    return cal, res
+
+
+def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
+                              gain: float = 0.3, interval: float = 1.0, quiet: bool = False
+                              ) -> tuple[calibration.CalibrationResult, RunResult]:
+    """One buffered run with u_g as given; U_buf adjusted in spin-up to flatten the surface
+    across the gauges (module docstring), starting from the case's U_buf ("auto": the log-law
+    depth mean), frozen one second before the averaging window.
+
+    ``gain`` in units of U_log per unit tilt per interval: on H50s2ks10(5) a U_buf 8 % low
+    gave a tilt of +5 % of H across the gauges, k = d(-tilt)/dU_buf ~ 1.9 /(m/s) ~ 0.6/U_log,
+    so gain 0.3 U_log gives gain k ~ 0.2 per interval: slow, because the surface also sloshes
+    along the flume (period 2 L/sqrt(g H), 7 s for 50 H at H = 0.05 m).
+    """
+    if case["flume"]["mode"] != "buffers":
+        raise ValueError("calibrate_buffer_velocity needs flume.mode = 'buffers'")
+    H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
+    U = theory.depth_mean_velocity(H, s, ks)
+    ub = case["flume"]["buffer_velocity"]
+    ub = U if ub == "auto" else float(ub)
+    spin = case["run"]["spinup"]
+    freeze = max(interval, spin - 1.0)
+    ctrl = calibration.GhostVelocityController(
+        0.0, gain * U, u_min=0.5 * ub, u_max=1.5 * ub, interval=interval, freeze_time=freeze,
+        initial=ub, freeze_average=min(1.0, freeze / 2))
+    t0 = time.perf_counter()
+    res = run_case(case, out_dir, quiet=quiet, buffer_controller=ctrl)
+    tilt = gauge_tilt(res.gauge_x, res.gauges_mean, H)
+    hist = [{"t": t, "measured": m, "U_buf": u} for t, m, u in ctrl.history]
+    worst = float(max(abs(d / H - 1) for d in res.gauges_mean))
+    cal = calibration.CalibrationResult(
+        value=ctrl.value, objective=tilt, evaluations=hist,
+        converged=worst <= GAUGE_TOLERANCE, method="buffer_controller",
+        message=(f"U_buf frozen at t = {freeze:g} s; gauges within {worst * 100:.2f} % of H "
+                 f"(paper's criterion {GAUGE_TOLERANCE * 100:g} %)"),
         cost_seconds=time.perf_counter() - t0)
     return cal, res
+
+
+#: "Stable" in the paper: every gauge within 2 % of the target depth (physics.md §11).
+GAUGE_TOLERANCE = 0.02
+
+
+def gauge_tilt(x, depth, H: float) -> float:
+    """(h_last - h_first)/H of the least-squares line through the gauge depths."""
+    import numpy as np
+
+    x = np.asarray(x, dtype=float)
+    d = np.asarray(depth, dtype=float)
+    ok = np.isfinite(d)
+    if ok.sum() < 2:
+        return float("nan")
+    slope = np.polyfit(x[ok], d[ok], 1)[0]
+    return float(slope * (x[ok].max() - x[ok].min()) / H)
+
+
+def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "controller",
+                       max_runs: int = 6, quiet: bool = False
+                       ) -> tuple[calibration.CalibrationResult, calibration.CalibrationResult, RunResult]:
+    """Buffers mode: u_g in the periodic 4 H flume of the same case (by ``method``), then U_buf
+    from the gauges in the buffered flume. Returns (u_g result, U_buf result, buffered run)."""
+    periodic = copy.deepcopy(case)
+    periodic["flume"]["mode"] = "periodic"
+    periodic["flume"]["length_H"] = 4.0
+    periodic["flume"]["buffer_velocity"] = "auto"
+    if not quiet:
+        print(f"step 1: u_g in the periodic 4 H flume ({method})", flush=True)
+    if method == "controller":
+        cal_ug, _ = calibrate_controller(periodic, out_dir / "periodic", quiet=True)
+    else:
+        cal_ug, _ = calibrate_runs(periodic, out_dir / "periodic", method=method,
+                                   maxiter=max_runs, quiet=quiet)
+    if not quiet:
+        print(f"  u_g = {cal_ug.value:+.5f} m/s\nstep 2: U_buf from the gauges in the buffered "
+              f"flume", flush=True)
+    cal_ub, res = calibrate_buffer_velocity(_with_ug(case, cal_ug.value), out_dir / "buffers",
+                                            quiet=quiet)
+    return cal_ug, cal_ub, res
 
 
 def report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationResult,
@@ -176,17 +328,20 @@ def report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationRe
         f"near-surface {e['surface'] * 100:.2f} %",
         f"cost: {len(cal.evaluations) if cal.method != 'controller' else 1} run(s), "
         f"{cal.cost_seconds:.0f} s wall, {res.particles} particles, {res.steps} steps per run",
-    ]
+    ] + ([f"spin-up memory: a fresh run at this fixed u_g is expected to have a signed outer "
+          f"error {cal.objective * 100 - cal.info['memory_bias'] * 100:+.1f} % "
+          f"(this run {cal.objective * 100:+.1f} %, memory {cal.info['memory_bias'] * 100:+.1f} %, "
+          f"first-order bulk mode)"] if "memory_bias" in (cal.info or {}) else [])
 
 
-def store(cal: calibration.CalibrationResult, res: RunResult) -> None:
-    """Write the calibration into the run's HDF5 file (/calibration)."""
+def store(cal: calibration.CalibrationResult, res: RunResult, group: str = "calibration") -> None:
+    """Write a calibration into the run's HDF5 file (/calibration, or ``group``)."""
     import h5py
 
     if res.path is None:
         return
     with h5py.File(res.path, "a") as f:
-        g = f.require_group("calibration")
+        g = f.require_group(group)
         for k, v in cal.as_dict().items():
             try:
                 g.attrs[k] = v
@@ -194,17 +349,44 @@ def store(cal: calibration.CalibrationResult, res: RunResult) -> None:
                 g.attrs[k] = str(v)
 
 
-def write_case(case: dict[str, dict[str, Any]], u_g: float, path: str | Path) -> Path:
+def write_case(case: dict[str, dict[str, Any]], u_g: float, path: str | Path,
+               buffer_velocity: float | None = None) -> Path:
     c = _with_ug(case, u_g)
+    head = f"# calibrated ghost velocity u_g = {u_g:+.6f} m/s\n"
+    if buffer_velocity is not None:
+        c["flume"]["buffer_velocity"] = float(buffer_velocity)
+        head += f"# calibrated buffer velocity U_buf = {buffer_velocity:.6f} m/s\n"
     p = Path(path)
-    p.write_text(f"# calibrated ghost velocity u_g = {u_g:+.6f} m/s\n" + case_mod.dumps(c))
+    p.write_text(head + case_mod.dumps(c))
     return p
+
+
+def buffer_report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationResult,
+                        res: RunResult) -> list[str]:
+    H = case["flow"]["H"]
+    U = theory.depth_mean_velocity(H, case["flow"]["s"], case["flow"]["ks"])
+    return [
+        f"calibrated U_buf = {cal.value:.5f} m/s (log-law depth mean {U:.4f}; "
+        f"{'converged' if cal.converged else 'NOT converged'}: {cal.message})",
+        "gauges: " + ", ".join(f"x = {x / H:.0f} H: {d * 1e3:.2f} mm ({(d / H - 1) * 100:+.2f} %)"
+                               for x, d in zip(res.gauge_x, res.gauges_mean)),
+        f"surface tilt across the gauges {cal.objective * 100:+.2f} % of H",
+    ]
 
 
 def calibrate_command(args: Any) -> int:
     case = case_mod.load(args.case, list(args.set))
     out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
     out.mkdir(parents=True, exist_ok=True)
+    if case["flume"]["mode"] == "buffers":
+        cal, cal_ub, res = calibrate_buffered(case, out, method=args.method,
+                                              max_runs=args.max_runs, quiet=args.quiet)
+        store(cal, res)
+        store(cal_ub, res, "calibration_buffer_velocity")
+        print("\n".join(report_lines(case, cal, res) + buffer_report_lines(case, cal_ub, res)))
+        if args.write_case:
+            print(f"wrote {write_case(case, cal.value, args.write_case, cal_ub.value)}")
+        return 0 if (cal.converged and cal_ub.converged) else 1
     if args.method == "controller":
         cal, res = calibrate_controller(case, out, gain=args.gain, quiet=args.quiet)
     else:

@@ -185,7 +185,7 @@ class _Loop:
 
 
 def _write_checkpoint(folder: Path, case_toml: str, sim: Simulation, acc: probes.ProfileAccumulator,
-                      loop: _Loop, controller: Any = None) -> Path:
+                      loop: _Loop, controller: Any = None, buffer_controller: Any = None) -> Path:
     import h5py
 
     d = _checkpoint_dir(folder)
@@ -211,10 +211,11 @@ def _write_checkpoint(folder: Path, case_toml: str, sim: Simulation, acc: probes
         lp.create_dataset("gauge_rows", data=np.asarray(loop.gauge_rows, dtype=float).reshape(len(loop.gauge_rows), -1))
         lp.create_dataset("umean_series", data=np.asarray(loop.umean_series, dtype=float))
         lp.create_dataset("sample_times", data=np.asarray(loop.sample_times, dtype=float))
-        if controller is not None:
-            c = f.create_group("controller")
-            for k, v in controller.state().items():
-                c.create_dataset(k, data=np.asarray(v))
+        for name, ctl in (("controller", controller), ("buffer_controller", buffer_controller)):
+            if ctl is not None:
+                c = f.create_group(name)
+                for k, v in ctl.state().items():
+                    c.create_dataset(k, data=np.asarray(v))
         f.attrs["time"] = sim.time
         f.attrs["step"] = sim.step_count
         f.attrs["complete"] = 1
@@ -238,14 +239,18 @@ def _read_checkpoint(path: Path) -> dict[str, Any]:
                      [float(x) for x in lp["umean_series"][()]],
                      [float(x) for x in lp["sample_times"][()]])
         ctrl = {k: f["controller"][k][()] for k in f["controller"]} if "controller" in f else None
+        bctrl = ({k: f["buffer_controller"][k][()] for k in f["buffer_controller"]}
+                 if "buffer_controller" in f else None)
         text = f.attrs["case_toml"]
     return {"state": state, "accumulator": acc, "loop": loop, "controller": ctrl,
+            "buffer_controller": bctrl,
             "case_toml": text.decode() if isinstance(text, bytes) else text}
 
 
 def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None, *,
              quiet: bool = False, write: bool = True, resume: bool = False,
-             controller: Any = None, max_steps: int | None = None) -> RunResult:
+             controller: Any = None, buffer_controller: Any = None,
+             max_steps: int | None = None) -> RunResult:
     """Run a resolved case; returns the averaged profiles and their errors.
 
     With ``resume`` the run continues from the newest complete checkpoint in ``out_dir``
@@ -291,6 +296,8 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
         loop = ckpt["loop"]
         if controller is not None and ckpt["controller"] is not None:
             controller.load_state(ckpt["controller"])
+        if buffer_controller is not None and ckpt["buffer_controller"] is not None:
+            buffer_controller.load_state(ckpt["buffer_controller"])
     if not quiet:
         print("\n".join(describe(case, scene, sim)), flush=True)
         if ckpt is not None:
@@ -364,6 +371,19 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
                     u_g = controller.update(sim.time, measured)
                     wv = sim.field("wall_velocity")
                     wv[~sim.is_fluid, 0] = u_g
+                if buffer_controller is not None:
+                    # Surface tilt across the gauges, (h_last - h_first)/H from a least-squares
+                    # line. The flow piles up downstream (tilt > 0) when U_buf is below the
+                    # normal velocity at depth H (measured on H50s2ks10(5), 50 H). The
+                    # controller lowers its value when the measured quantity is above target,
+                    # so it is fed -tilt: a positive tilt raises U_buf.
+                    ok = np.isfinite(elev)
+                    tilt = math.nan
+                    if ok.sum() >= 2:
+                        gxa = np.asarray(gx)[ok]
+                        slope = np.polyfit(gxa, elev[ok], 1)[0]
+                        tilt = float(slope * (gxa.max() - gxa.min()) / H)
+                    sim.set_buffer_velocity(buffer_controller.update(sim.time, -tilt))
                 if sim.time >= r["spinup"]:
                     acc.add(snap["position"], snap["velocity"], snap.get("tau_sps_xy"), sim.time)
                     acc.add_flux(sim.shear_stress_flux(acc.y_edges, xw))
@@ -376,7 +396,7 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
             ):
                 if sim.time >= loop.next_checkpoint - 1e-12:
                     loop.next_checkpoint += r["checkpoint_interval"]
-                _write_checkpoint(folder, case_toml, sim, acc, loop, controller)
+                _write_checkpoint(folder, case_toml, sim, acc, loop, controller, buffer_controller)
                 last_ckpt_wall = time.perf_counter()
             if sim.time >= r["end_time"] - 1e-12:
                 break
@@ -384,7 +404,7 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
                 max_steps is not None and sim.step_count - steps_at_start >= max_steps
             ):
                 if folder is not None and write:
-                    _write_checkpoint(folder, case_toml, sim, acc, loop, controller)
+                    _write_checkpoint(folder, case_toml, sim, acc, loop, controller, buffer_controller)
                 raise RunInterrupted(
                     f"stopped at t = {sim.time:.6g} s, step {sim.step_count}"
                     + (f" by signal {stop['signal']}" if stop["signal"] is not None else "")
@@ -445,6 +465,7 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
             "steps": sim.step_count, "particles": sim.size, "end_time": sim.time,
             "ghost_velocity": float(sim.field("wall_velocity")[~sim.is_fluid, 0].mean()),
             "running_mean_rsd": rsd,
+            **({"buffer_velocity": sim.buffer_velocity} if sim.buffer_velocity is not None else {}),
         })
         writer.close()
     if not quiet:

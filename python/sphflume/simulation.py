@@ -143,6 +143,8 @@ class Simulation:
         state["time"] = self.time
         state["step_count"] = self.step_count
         state["initial_dt"] = float(self._sim.initial_dt)
+        if self.buffer_velocity is not None:
+            state["buffer_velocity"] = self.buffer_velocity
         return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
@@ -156,7 +158,24 @@ class Simulation:
                 raise ValueError(f"state field '{name}' has shape {value.shape}, expected {view.shape}")
             view[...] = value
         self._sim.set_clock(float(state["time"]), int(state["step_count"]), float(state["initial_dt"]))
+        if "buffer_velocity" in state and self.buffer_velocity is not None:
+            self.set_buffer_velocity(float(state["buffer_velocity"]))
         self._sim.evaluate_rates_now()
+
+    @property
+    def buffer_velocity(self) -> float | None:
+        """U_buf of the inflow/outflow buffers [m/s]; None without buffers."""
+        return float(self.config.buffer_velocity) if self.config.buffers else None
+
+    def set_buffer_velocity(self, u: float) -> None:
+        """Change U_buf between steps (buffers mode only)."""
+        u = float(u)
+        if not self.config.buffers:
+            raise ValueError("set_buffer_velocity: this simulation has no buffers")
+        if not np.isfinite(u):
+            raise ValueError(f"U_buf must be finite, got {u}")
+        self._sim.set_buffer_velocity(u)
+        self.config.buffer_velocity = u
 
     def shear_stress_flux(self, y_edges: np.ndarray, x_window: tuple[float, float]) -> np.ndarray:
         """tau/rho0 [m²/s²] transmitted by the pair forces across each plane y = y_edges[k],

@@ -52,6 +52,10 @@ class Simulation {
   std::vector<Real> shear_flux(const std::vector<Real>& edges, Real x_lo, Real x_hi);
   // Time step the Monaghan & Kos criterion gives for the rates currently stored.
   Real stable_dt() const;
+  // U_buf of the inflow/outflow buffers, changeable between steps (the gauge controller of
+  // the calibration adjusts it during spin-up). Throws without buffers or for a non-finite
+  // value.
+  void set_buffer_velocity(Real u);
 
  private:
   void build_stages();
