@@ -27,8 +27,10 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 from sphflume import case as case_mod, theory
-from sphflume.flume_calibration import calibrate_controller
+from sphflume.flume_calibration import calibrate_buffered, calibrate_controller
 from sphflume.runner import list_checkpoints, run_case
 
 RESULTS = Path(__file__).parent / "results"
@@ -36,37 +38,62 @@ H, S, KS = 0.05, 0.002, 0.01
 
 
 def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, *,
-            calibrate: bool = False, threads: int = 0, fresh: bool = False) -> dict:
-    folder = out / f"{mode}-dp{dp_mm:g}"
+            calibrate: bool = False, threads: int = 0, fresh: bool = False,
+            cost_only: float | None = None) -> dict:
+    """One rung. With ``cost_only`` (seconds) the rung runs only that long and its wall time
+    and step count are projected linearly to ``end_time`` (the time step of a developed flume
+    is steady); its errors are NaN."""
+    folder = out / (f"{mode}-dp{dp_mm:g}" + ("-cal" if calibrate else "")
+                    + ("-cost" if cost_only is not None else ""))
     stored = folder / "row.json"
     if stored.exists() and not fresh:
         row = json.loads(stored.read_text())
         if row.get("end_time") == end_time and row.get("calibrated") == calibrate:
             return row
-    ov = [f"numerics.dp={dp_mm / 1000}", f"flume.mode={mode}", f"run.end_time={end_time}",
-          f"run.spinup={spinup}", "output.frames=false", "run.sample_interval=0.02",
-          f"run.threads={threads}"]
+    t_run = end_time if cost_only is None else cost_only
+    ov = [f"numerics.dp={dp_mm / 1000}", f"flume.mode={mode}", f"run.end_time={t_run}",
+          f"run.spinup={spinup if cost_only is None else 0.8 * cost_only}", "output.frames=false",
+          "run.sample_interval=0.02", f"run.threads={threads}"]
     if mode == "buffers":
         ov += ["flume.length_H=50"]
     case = case_mod.load("H50s2ks10", ov)
     t0 = time.perf_counter()
-    if calibrate:
+    resumed = False
+    if calibrate and mode == "buffers":
+        cal, _, _, res = calibrate_buffered(case, folder, quiet=True)
+        u_g = cal.value
+    elif calibrate:
         cal, res = calibrate_controller(case, folder, quiet=True)
         u_g = cal.value
     else:
-        resume = bool(list_checkpoints(folder)) and not fresh
-        res = run_case(case, folder, quiet=True, resume=resume)
+        # Resume an interrupted rung only if its checkpoint holds this very case.
+        cps = [] if fresh else list_checkpoints(folder)
+        if cps:
+            import h5py
+
+            with h5py.File(cps[-1], "r") as f:
+                stored_case = case_mod.loads(f.attrs["case_toml"], str(cps[-1]))
+            resumed = stored_case == case
+        res = run_case(case, folder, quiet=True, resume=resumed)
         u_g = case["flume"]["ghost_velocity"]
     wall = time.perf_counter() - t0
     U_th = theory.depth_mean_velocity(H, S, KS)
+    scale = 1.0 if cost_only is None else end_time / cost_only
+    nan = float("nan")
     row = {
-        "mode": mode, "dp_mm": dp_mm, "particles": res.particles, "steps": res.steps,
-        "wall_s": round(wall, 1), "mre_inner": res.errors["inner"], "mre_main": res.errors["main"],
-        "mre_surface": res.errors["surface"], "depth_mean_error": res.depth_mean_u / U_th - 1,
+        "mode": mode, "dp_mm": dp_mm, "particles": res.particles,
+        "steps": int(round(res.steps * scale)), "wall_s": round(wall * scale, 1),
+        "mre_inner": res.errors["inner"] if cost_only is None else nan,
+        "mre_main": res.errors["main"] if cost_only is None else nan,
+        "mre_surface": res.errors["surface"] if cost_only is None else nan,
+        "depth_mean_error": res.depth_mean_u / U_th - 1 if cost_only is None else nan,
         "u_g": u_g, "u_g_over_u_star": u_g / theory.friction_velocity(H, S),
-        "gauge_max_error": float(max(abs(d / H - 1) for d in res.gauges_mean)),
+        "gauge_max_error": (float(np.max(np.abs(np.asarray(res.gauges_mean) / H - 1)))
+                            if cost_only is None else nan),
         "end_time": end_time, "calibrated": calibrate,
-        "threads": threads,
+        "threads": threads, "projected_from_s": cost_only,
+        # wall_s of a resumed rung counts only the part after the resume
+        "resumed": resumed,
     }
     stored.write_text(json.dumps(row, indent=1))
     return row
@@ -75,7 +102,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
 def write(rows: list[dict], stem: str, note: str) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / f"{stem}.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         w.writeheader()
         w.writerows(rows)
     ok = [r for r in rows if r["mre_main"] < 0.02 and r["mre_surface"] < 0.02]
@@ -87,8 +114,10 @@ def write(rows: list[dict], stem: str, note: str) -> None:
              "MRE surface | depth-mean error | u_g [m/s] | u_g/u* | max gauge error |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        wall = (f"{r['wall_s']:.0f}" if not r.get("projected_from_s")
+                else f"~{r['wall_s']:.0f} (projected from {r['projected_from_s']:g} s)")
         lines.append(
-            f"| {r['mode']} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {r['wall_s']:.0f} | "
+            f"| {r['mode']} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {wall} | "
             f"{r['mre_inner'] * 100:.2f} % | {r['mre_main'] * 100:.2f} % | "
             f"{r['mre_surface'] * 100:.2f} % | {r['depth_mean_error'] * 100:+.2f} % | "
             f"{r['u_g']:+.4f} | {r['u_g_over_u_star']:+.3f} | {r['gauge_max_error'] * 100:.2f} % |")
@@ -108,7 +137,8 @@ def write(rows: list[dict], stem: str, note: str) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for zone, marker in (("inner", "v"), ("main", "o"), ("surface", "^")):
         for mode, ls in (("periodic", "-"), ("buffers", "--")):
-            rr = sorted([r for r in rows if r["mode"] == mode], key=lambda r: r["wall_s"])
+            rr = sorted([r for r in rows if r["mode"] == mode and not r.get("projected_from_s")],
+                        key=lambda r: r["wall_s"])
             if rr:
                 ax.plot([r["wall_s"] for r in rr], [max(r[f"mre_{zone}"], 1e-4) * 100 for r in rr],
                         ls, marker=marker, label=f"{zone}, {mode}")
@@ -140,14 +170,19 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="OpenMP threads per run (0 = all)")
     ap.add_argument("--fresh", action="store_true", help="ignore rungs stored by earlier runs")
     ap.add_argument("--stem", default=None, help="output file stem (default accuracy_cost)")
+    ap.add_argument("--cost-only", nargs="*", default=[], metavar="MODE:DP",
+                    help="rungs run for --cost-only-time seconds only, wall time projected")
+    ap.add_argument("--cost-only-time", type=float, default=0.5)
     args = ap.parse_args()
     if args.quick:
         args.modes, args.dps, args.end_time, args.spinup = ["periodic"], [5, 4], 1.0, 0.6
     rows = []
     for mode in args.modes:
         for dp in args.dps:
+            short = f"{mode}:{dp:g}" in args.cost_only
             rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out,
-                                calibrate=args.calibrate, threads=args.threads, fresh=args.fresh))
+                                calibrate=args.calibrate, threads=args.threads, fresh=args.fresh,
+                                cost_only=args.cost_only_time if short else None))
             print(rows[-1], flush=True)
     stem = args.stem or ("accuracy_cost_quick" if args.quick else "accuracy_cost")
     write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s, "

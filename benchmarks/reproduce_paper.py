@@ -8,9 +8,13 @@ Rows:
   dp = 4 mm row and U_buf adjusted from the gauges (starting from the log-law depth mean,
   0.3128 m/s against the paper's 0.312).
 
-Each periodic row is one ``sphflume calibrate --method controller`` run: u_g adjusted from
-the predicted steady outer-flow error between half the spin-up and one second before its
-end, then frozen, and the profile averaged over the last two seconds. The table gives the
+Each periodic row is ``sphflume calibrate --method secant``: the root of the signed outer-flow
+error over fixed-u_g runs of the paper's protocol (log-law start, 8 s, averaged over 6-8 s),
+at most ``--max-runs`` runs, from the row's first guess and, as the second point, the u_g the
+single-run controller reached on the same case (``HINTS``; measured in this repository's
+controller runs, 12 s with control over 5-9 s) or the default step. The reported profile is
+that of the evaluated run nearest the estimate, so it comes from a run at a fixed u_g.
+``--method controller`` runs the single-run controller instead. The table gives the
 calibrated u_g beside the paper's -0.025 m/s, the gauge depths, the MRE of u(y) by zone,
 the shear-stress and mixing-length profiles against theory (mean ratios over
 0.2 < y/H < 0.8), the wall time and the particle count. Writes
@@ -33,7 +37,9 @@ import numpy as np
 
 from sphflume import case as case_mod, theory
 from sphflume.flume_calibration import (
-    calibrate_buffer_velocity, calibrate_controller, gauge_tilt, outer_relative_objective)
+    K_OUTER, calibrate_buffer_velocity, calibrate_controller, calibrate_runs, gauge_tilt, lag_time,
+    memory_bias, outer_relative_objective)
+from sphflume.runner import list_checkpoints
 from sphflume.plots import plot_run
 
 RESULTS = Path(__file__).parent / "results"
@@ -51,6 +57,13 @@ RUNS = [
     ("IV: H100s1ks10(4)", "H100s1ks10(4)", []),
     ("H50s2ks10(4) buffers 50H", "H50s2ks10(4)", ["flume.mode=buffers", "flume.length_H=50"]),
 ]
+
+
+#: Second secant points: the u_g the single-run controller (12 s, control 5-9 s, gain 0.4)
+#: reached on these cases before the secant runs were introduced. It had not converged on
+#: dp = 3 mm (outer error still -8.4 %) nor on condition I (+9.0 %).
+HINTS = {"H50s2ks10(4) periodic": -0.0201, "H50s2ks10(3) periodic": 0.1112,
+         "I: H50s1ks005(4)": 0.1548}
 
 
 def _safe(label: str) -> str:
@@ -85,10 +98,14 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         cal, res = calibrate_buffer_velocity(case, folder, quiet=True)
         u_g, u_buf = ref["u_g"], cal.value
         wall = cal.cost_seconds
-    else:
+    elif args.method == "controller":
         cal, res = calibrate_controller(case, folder, quiet=True,
                                         start_time=0.5 * args.spinup)
         u_g, wall = cal.value, cal.cost_seconds
+    else:
+        cal, res = calibrate_runs(case, folder, method="secant", x1=HINTS.get(label),
+                                  maxiter=args.max_runs, quiet=False)
+        u_g, wall = res.case["flume"]["ghost_velocity"], cal.cost_seconds
     u_star = theory.friction_velocity(f["H"], f["s"])
     p = res.profiles
     row = {
@@ -104,9 +121,12 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         "tau_balance_ratio": round(_band_ratio(p, "tau_balance", "tau_theory", f["H"]), 3),
         "lm_ratio": round(_band_ratio(p, "mixing_length", "mixing_length_theory", f["H"]), 3),
         "gauges_mm": " ".join(f"{d * 1e3:.2f}" for d in res.gauges_mean),
-        "gauge_max_error": round(float(max(abs(d / f["H"] - 1) for d in res.gauges_mean)), 5),
+        "gauge_max_error": round(float(np.max(np.abs(np.asarray(res.gauges_mean) / f["H"] - 1))), 5),
         "gauge_tilt": round(gauge_tilt(res.gauge_x, res.gauges_mean, f["H"]), 5),
         "running_mean_rsd": round(float(res.extra.get("running_mean_rsd", float("nan"))), 5),
+        "memory_bias": round(float(cal.info.get("memory_bias", float("nan"))), 4),
+        "method": cal.method, "runs": len(cal.evaluations) if cal.method != "controller" else 1,
+        "estimate": round(cal.value, 5),
         "end_time": args.end_time,
     }
     folder.mkdir(parents=True, exist_ok=True)
@@ -118,28 +138,58 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
     return row
 
 
+def fill_memory_bias(row: dict, source: str, ov: list[str], args: argparse.Namespace) -> dict:
+    """The spin-up memory of a periodic row from its last checkpoint's controller history
+    (rows stored before the column existed)."""
+    if "memory_bias" in row or "buffers" in row["run"] or row.get("method") != "controller":
+        return row
+    import h5py
+
+    cps = list_checkpoints(args.runs / _safe(row["run"]))
+    if not cps:
+        return row
+    case = case_mod.load(source, [*ov, f"run.end_time={args.end_time}", f"run.spinup={args.spinup}"])
+    with h5py.File(cps[-1], "r") as f:
+        if "controller" not in f:
+            return row
+        hist = [tuple(h) for h in f["controller/history"][()]]
+    f_ = case["flow"]
+    U = theory.depth_mean_velocity(f_["H"], f_["s"], f_["ks"])
+    row["memory_bias"] = round(memory_bias(hist, case["flume"]["ghost_velocity"], hist[-1][2],
+                                           0.5 * (args.spinup + args.end_time), lag_time(case),
+                                           K_OUTER / U), 4)
+    return row
+
+
 def write_md(rows: list[dict], args: argparse.Namespace) -> str:
     lines = [
-        "# Reproducing the paper's validation runs (u_g calibrated in spin-up)", "",
+        "# Reproducing the paper's validation runs (u_g and U_buf calibrated)", "",
         f"{args.end_time:g} s simulated, profiles averaged over {args.spinup:g}-{args.end_time:g} s. "
-        f"Periodic rows: u_g set by the controller from {0.5 * args.spinup:g} s, frozen at "
-        f"{args.spinup - 1:g} s. Buffered row: the u_g of the periodic dp = 4 mm row, U_buf set "
-        "by the gauge controller (frozen at the same time). Paper: u_g = -0.025 m/s "
+        "Periodic rows: u_g by the secant over fixed-u_g runs (runs: how many; the profile is the "
+        "evaluated run nearest the estimate) or by the single-run controller. Buffered row: the "
+        "u_g of the periodic dp = 4 mm row, U_buf set by the gauge controller (frozen 1 s "
+        "before the averaging window). Paper: u_g = -0.025 m/s "
         "(u_g/u* = -0.798) and U_buf = 0.312 m/s for H50s2ks10, gauges within 0.08 %, MRE < 2 % "
         "in the main and near-surface zones, 8.8 h of CPU for 8 s at dp = 2 mm (31275 + 3753 "
         "particles, 50 H with buffers). tau, l_m: mean ratio to theory over 0.2 < y/H < 0.8 "
-        "(tau: transmitted stress; tau+unsteady: with the measured du/dt term).", "",
-        "| run | particles | steps | wall [s] | u_g [m/s] | u_g/u* | U_buf [m/s] | "
-        "U sim / log law [m/s] | MRE inner | MRE main | MRE surface | tau | tau+unsteady | l_m | "
-        "gauges [mm] | max gauge error |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "(tau: transmitted stress; tau+unsteady: with the measured du/dt term). Outer error: "
+        "signed mean of (u - u_log)/u_log over y >= 0.2 H, the controller's objective; "
+        "memory: the part of it a fresh run at the frozen u_g would not have "
+        "(flume_calibration.memory_bias).", "",
+        "| run | method (runs) | particles | steps | wall [s] | u_g [m/s] | u_g/u* | U_buf [m/s] | "
+        "U sim / log law [m/s] | outer error (memory) | MRE inner | MRE main | MRE surface | "
+        "tau | tau+unsteady | l_m | gauges [mm] | max gauge error |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ub = "-" if r["U_buf"] is None else f"{r['U_buf']:.4f}"
+        m = r.get("memory_bias", float("nan"))
+        mem = "-" if not np.isfinite(m) else f"{m * 100:+.1f} %"
         lines.append(
-            f"| {r['run']} | {r['particles']} | {r['steps']} | {r['wall_s']:.0f} | {r['u_g']:+.4f} | "
+            f"| {r['run']} | {r.get('method', 'controller')} ({r.get('runs', 1)}) | {r['particles']} | "
+            f"{r['steps']} | {r['wall_s']:.0f} | {r['u_g']:+.4f} | "
             f"{r['u_g_over_u_star']:+.3f} | {ub} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
-            f"{r['mre_inner'] * 100:.1f} % | {r['mre_main'] * 100:.2f} % | "
+            f"{r['outer_error'] * 100:+.1f} % ({mem}) | {r['mre_inner'] * 100:.1f} % | {r['mre_main'] * 100:.2f} % | "
             f"{r['mre_surface'] * 100:.2f} % | {r['tau_ratio']:.2f} | {r['tau_balance_ratio']:.2f} | "
             f"{r['lm_ratio']:.2f} | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
     text = "\n".join(lines) + "\n"
@@ -150,8 +200,10 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="labels (prefix match) to run")
-    ap.add_argument("--end-time", type=float, default=12.0)
-    ap.add_argument("--spinup", type=float, default=10.0)
+    ap.add_argument("--end-time", type=float, default=8.0)
+    ap.add_argument("--spinup", type=float, default=6.0)
+    ap.add_argument("--method", choices=["secant", "controller"], default="secant")
+    ap.add_argument("--max-runs", type=int, default=4, help="run budget per row (secant)")
     ap.add_argument("--threads", type=int, default=0, help="OpenMP threads per run (0 = all)")
     ap.add_argument("--runs", type=Path, default=Path("runs/reproduce"))
     ap.add_argument("--fresh", action="store_true", help="ignore rows stored by earlier runs")
@@ -161,13 +213,14 @@ def main() -> None:
         if args.only and not any(label.startswith(o) for o in args.only):
             stored = args.runs / _safe(label) / "row.json"
             if stored.exists():  # keep finished rows in the table
-                rows[label] = json.loads(stored.read_text())
+                rows[label] = fill_memory_bias(json.loads(stored.read_text()), source, ov, args)
             continue
-        rows[label] = run_row(label, source, ov, args, rows)
+        rows[label] = fill_memory_bias(run_row(label, source, ov, args, rows), source, ov, args)
         print(rows[label], flush=True)
         ordered = [rows[l] for l, _, _ in RUNS if l in rows]
         with open(RESULTS / "reproduce_paper.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(ordered[0]))
+            keys = list(dict.fromkeys(k for r in ordered for k in r))
+            w = csv.DictWriter(fh, fieldnames=keys, restval="")
             w.writeheader()
             w.writerows(ordered)
         write_md(ordered, args)

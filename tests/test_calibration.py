@@ -557,32 +557,59 @@ def test_outer_objective_ignores_the_inner_zone() -> None:
 
 
 @pytest.mark.slow
-def test_end_to_end_controller_calibration_reproduces_its_profile(tmp_path) -> None:
-    """Calibrate u_g by the controller at coarse resolution (dp = 5 mm, 12 s, controller from
-    5 s, frozen at 9 s, averaged over 10-12 s), rerun from the start with u_g fixed.
+def test_end_to_end_secant_calibration_reproduces_its_profile(tmp_path, capsys) -> None:
+    """`sphflume calibrate --method secant --write-case` at dp = 5 mm (paper protocol: 8 s,
+    averaged over 6-8 s), then `sphflume run` of the written case: the rerun at the fixed,
+    calibrated u_g reproduces the reported profile and errors. The flow is chaotic (the
+    ensemble spread of the signed outer error of a 2 s average is about 1.1 % at this
+    resolution, six runs differing only in the sixth decimal of u_g), so anything but the
+    exact u_g and the exact protocol would show up at that level."""
+    from sphflume.cli import main
 
-    The reported error of the calibrated run is its signed outer error plus the spin-up
-    memory the calibration reports (the flow remembers the u_g it had before the freeze;
-    first-order bulk mode, flume_calibration.memory_bias) and the averaging noise (running-
-    mean RSD below 0.5 %, paper Fig. 6b). The rerun must lie within that, on the side the
-    memory term predicts, and its profile within the calibrated run's MRE plus the same.
-    """
+    settings = ["--set", "run.end_time=8", "--set", "run.spinup=6", "--set", "output.frames=false",
+                "--set", "run.threads=1"]
+    written = tmp_path / "calibrated.toml"
+    main(["calibrate", "H50s2ks10(5)", "--method", "secant", "--max-runs", "3",
+          "--out", str(tmp_path / "cal"), "--write-case", str(written), *settings])
+    out = capsys.readouterr().out
+    assert "calibrated u_g = " in out
+    runs = sorted((tmp_path / "cal").glob("run-*/run.h5"))
+    assert 2 <= len(runs) <= 3
+    reported = [r for r in runs if "calibration" in h5py.File(r, "r")]
+    assert len(reported) == 1
+    with h5py.File(reported[0], "r") as f:
+        res_cal = dict(f["results"].attrs)
+        u_cal = f["profiles/u"][()]
+    assert main(["run", str(written), "--out", str(tmp_path / "rerun"), "--quiet"]) == 0
+    with h5py.File(tmp_path / "rerun" / "run.h5", "r") as f:
+        res_re = dict(f["results"].attrs)
+        u_re = f["profiles/u"][()]
+    assert res_re["ghost_velocity"] == res_cal["ghost_velocity"]
+    np.testing.assert_array_equal(u_re, u_cal)
+    for zone in ("mre_inner", "mre_main", "mre_surface"):
+        assert res_re[zone] == res_cal[zone]
+
+
+@pytest.mark.slow
+def test_single_run_controller_profile_remembers_its_spin_up(tmp_path) -> None:
+    """The single-run controller's profile is not that of a fresh run at its frozen u_g: the
+    flow remembers the u_g of its spin-up (flume_calibration.memory_bias). Started at
+    -0.025 m/s and driven lower, the controlled run is faster than the fresh run, on the side
+    the first-order memory model predicts (measured at dp = 5 mm, 12 s: controlled +0.75 %,
+    six fresh runs -3.8 +- 1.1 %, model +2.3 %)."""
     from sphflume import case as case_mod
     from sphflume.flume_calibration import calibrate_controller, outer_relative_objective
     from sphflume.runner import run_case
 
     settings = ["run.end_time=12", "run.spinup=10", "output.frames=false", "run.threads=1"]
-    case = case_mod.load("H50s2ks10(5)", settings)
-    result, res = calibrate_controller(case, tmp_path / "cal", quiet=True)
+    result, _ = calibrate_controller(case_mod.load("H50s2ks10(5)", settings), tmp_path / "c",
+                                     quiet=True)
     bias = result.info["memory_bias"]
+    assert result.value < -0.025 and bias > 0
     fixed = case_mod.load("H50s2ks10(5)", [*settings, f"flume.ghost_velocity={result.value!r}"])
     rerun = run_case(fixed, tmp_path / "rerun", quiet=True)
     f_rerun = outer_relative_objective(rerun.profiles["y"], rerun.profiles["u"], 0.05, 0.002, 0.01)
-    noise = 0.005
-    assert abs(f_rerun - result.objective) <= abs(bias) + noise
-    assert (f_rerun - result.objective) * bias <= noise * abs(bias)
-    for zone in ("main", "surface"):
-        assert rerun.errors[zone] <= res.errors[zone] + abs(bias) + noise
+    assert f_rerun < result.objective
 
 
 class SlowErrorPlant:
@@ -696,4 +723,6 @@ def test_memory_bias_is_the_first_order_response_to_the_spin_up_history() -> Non
     expected = e_ctl - e_fix
     assert expected > 0.01  # the run kept the memory of its faster start
     assert memory_bias(history, initial, final, t_eval, lag, k) == pytest.approx(expected, rel=1e-3)
-    assert memory_bias([(1.0, 0.0, final)], final, final, t_eval, lag, k) == 0.0
+    # A start below the frozen value leaves the run slower than a fresh one: the sign flips.
+    mirrored = [(t, m, 2 * final - u) for t, m, u in history]
+    assert memory_bias(mirrored, 2 * final - initial, final, t_eval, lag, k) == pytest.approx(-expected, rel=1e-3)

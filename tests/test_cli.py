@@ -154,5 +154,7 @@ def test_calibrate_in_buffers_mode_sets_u_g_then_u_buf(tmp_path, capsys) -> None
     assert written["flume"]["ghost_velocity"] == pytest.approx(u_g, abs=1e-6)
     assert written["flume"]["buffer_velocity"] == pytest.approx(u_buf, abs=1e-6)
     assert written["flume"]["mode"] == "buffers"
-    # The gauge controller acted once (at 1 s, before the freeze at 1.5 s).
+    # The gauge controller acted once (at 1 s, before the freeze at 2 s), and the u_g
+    # controller of the periodic step between 1.25 s and its freeze at 2.25 s.
     assert u_buf != pytest.approx(0.3128, abs=1e-6)
+    assert u_g != pytest.approx(-0.025, abs=1e-9)

@@ -51,6 +51,41 @@ def test_restart_is_bitwise_exact(tmp_path) -> None:
     assert len(list_checkpoints(tmp_path / "b")) <= 2
 
 
+def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
+    # A buffered flume with the u_g and the U_buf controllers, stopped mid-spin-up and
+    # resumed with fresh controllers: their states, U_buf and the fields continue exactly.
+    from sphflume.calibration import GhostVelocityController
+
+    settings = ["flume.mode=buffers", "flume.length_H=6", "numerics.dp=0.005",
+                "run.end_time=0.5", "run.spinup=0.4", "run.checkpoint_interval=0.1",
+                "run.sample_interval=0.02", "output.frames=false"]
+
+    def controllers():
+        ug = GhostVelocityController(0.0, 0.1, u_min=-0.3, u_max=0.3, interval=0.05,
+                                     freeze_time=0.35, initial=-0.025)
+        ug.measure = "outer_relative"  # type: ignore[attr-defined]
+        ub = GhostVelocityController(0.0, 0.2, u_min=0.1, u_max=0.5, interval=0.05,
+                                     freeze_time=0.35, initial=0.3128)
+        return ug, ub
+
+    case = case_mod.load("H50s2ks10", settings)
+    ug_a, ub_a = controllers()
+    straight = run_case(case, tmp_path / "a", quiet=True, controller=ug_a, buffer_controller=ub_a)
+    ug_b, ub_b = controllers()
+    with pytest.raises(RunInterrupted):
+        run_case(case, tmp_path / "b", quiet=True, controller=ug_b, buffer_controller=ub_b,
+                 max_steps=1500)
+    ug_c, ub_c = controllers()
+    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True, controller=ug_c,
+                       buffer_controller=ub_c)
+    assert ub_a.value != 0.3128 and ug_a.value != -0.025  # both acted
+    assert ub_c.history == ub_a.history and ug_c.history == ug_a.history
+    assert resumed.extra["sim"].buffer_velocity == straight.extra["sim"].buffer_velocity == ub_a.value
+    a, b = _final_state(straight), _final_state(resumed)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+
+
 def _spawn_run(folder, *extra: str) -> subprocess.Popen:
     args = [sys.executable, "-m", "sphflume", "run", "H50s2ks10(4)", "--out", str(folder), "--quiet"]
     for s in (*QUICK, "run.end_time=5.0", *extra):

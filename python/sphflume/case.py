@@ -35,8 +35,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "mode": "periodic",  # periodic | buffers
         "length_H": 4.0,  # flume length in units of H (paper: 50 with buffers)
         "wall_layers": 3,  # bed particle layers
-        "ghost_velocity": -0.025,  # u_g of the bed particles in the shear terms [m/s]
-        "buffer_velocity": "auto",  # U_buf [m/s]; auto = log-law depth mean
+        "ghost_velocity": -0.025,  # u_g of the bed in the shear terms [m/s]; `sphflume calibrate` finds it
+        "buffer_velocity": "auto",  # U_buf [m/s]; auto = log-law depth mean; calibrated from the gauges
         "buffer_width_dp": 3.0,  # buffer width in dp (at least the kernel support 2h)
         "initial": "log_law",  # log_law | uniform | rest
     },

@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/brent")
     cal.add_argument("--gain", type=float, default=0.4,
                      help="controller gain: u_g step per 0.5 s interval, in units of U times "
-                          "the predicted steady relative error (default 0.4)")
+                          "the signed outer-flow relative error (default 0.4)")
     cal.add_argument("--out", help="folder for the runs (default: runs/<case>-calibration)")
     cal.add_argument("--write-case", metavar="PATH", help="write the case with the calibrated u_g")
     cal.add_argument("--quiet", action="store_true")

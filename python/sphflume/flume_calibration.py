@@ -28,12 +28,16 @@ Methods:
 * ``controller`` (one run): the same signed relative error, measured on the particles of the
   test section every sample, drives an integrating controller during spin-up; u_g is frozen
   one second before the averaging window, so the reported profile comes from a run with a
-  fixed u_g. The flume answers a change of u_g with a lag of T = U/(2 g s) (the linearised
-  bulk friction mode, 8 s for the validation case, longer than the spin-up), so the
-  controller acts on the predicted steady error e + T de/dt (``lag_time``, see
-  :class:`sphflume.calibration.GhostVelocityController`). Without it, at dp = 2 mm, u_g was
-  still climbing at the freeze (-0.023 to +0.036 m/s over 4 s while the error stayed at
-  -5 %).
+  fixed u_g. It starts at half the spin-up, after the development phase that follows the
+  log-law start. The flume answers a change of u_g with a lag of T = U/(2 g s) (the
+  linearised bulk friction mode, 8 s for the validation case, longer than the spin-up), and
+  it keeps that memory: the frozen u_g, rerun from the start, gives a profile that differs
+  by the "spin-up memory" the calibration reports (:func:`memory_bias`; measured +2.5 % in
+  the signed outer error at dp = 5 mm). Acting on the predicted steady error e + T de/dt
+  (``predict=True``, derivative action that cancels the lag on a first-order model) is
+  available but off: in the 4 H periodic flume the depth mean carries ~1 % fluctuations with
+  periods of a few seconds, and T de/dt turns them into swings of the prediction from +2 %
+  to -12 % within 1.5 s (H50s2ks10(4)); u_g followed the noise to +0.006 m/s.
 
 Buffers mode (physics.md §6.4): u_g is a property of the bed and the resolution, so it is
 calibrated in the periodic flume of the same case (4 H, cheap), and the buffered flume then
@@ -193,7 +197,7 @@ def memory_bias(history: list[tuple[float, float, float]], initial: float, final
 
 
 def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain: float = 0.4,
-                         interval: float = 0.5, predict: bool = True,
+                         interval: float = 0.5, predict: bool = False,
                          start_time: float | None = None, quiet: bool = False
                          ) -> tuple[calibration.CalibrationResult, RunResult]:
     """One run, u_g adjusted in spin-up from the signed outer-flow error (module docstring).
@@ -201,8 +205,12 @@ def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain
     ``gain`` is in units of U_log per unit relative error per interval. Measured on
     H50s2ks10(5) (fixed u_g, averaged over 12-20 s) the outer error fell from +2.8 % at
     u_g = -0.025 to -7.1 % at -0.05 m/s: k = de/du_g ~ 4 /(m/s) ~ 1.25/U_log, so gain 0.4
-    gives gain k ~ 0.5 per interval (stable up to ~2). ``predict`` acts on the predicted
-    steady error (lag time U/(2 g s), trend over 1 s). The controller starts at
+    removes half of a quasi-steady error per interval. On the 8 s lag of the bulk mode the
+    loop is underdamped (the continuous model of GhostVelocityController gives a damping ratio
+    of about 0.2); the 4 s control window ends before it rings, and the freeze averages u_g
+    over the last second. ``predict`` acts on the predicted
+    steady error (lag time U/(2 g s), trend over 1 s; off by default, module docstring).
+    The controller starts at
     ``start_time`` (default half the spin-up): from the log-law start the flow first goes
     through a development phase (dp = 5 mm: the depth mean rose at a near-constant
     0.004 m/s^2 for 5 s, then levelled off) that no first-order prediction describes, and a
@@ -215,7 +223,9 @@ def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain
     H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
     U = theory.depth_mean_velocity(H, s, ks)
     spin = case["run"]["spinup"]
-    freeze = max(start_time + interval, spin - 1.0)
+    # At least two intervals after the start: update() freezes before it updates, so a
+    # freeze at start + interval would never move u_g.
+    freeze = max(start_time + 2 * interval, spin - 1.0)
     ctrl = calibration.GhostVelocityController(
         0.0, gain * U, u_min=-3 * U, u_max=U, interval=interval, freeze_time=freeze,
         initial=case["flume"]["ghost_velocity"], freeze_average=min(1.0, freeze - start_time),
@@ -255,18 +265,22 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
     ub = case["flume"]["buffer_velocity"]
     ub = U if ub == "auto" else float(ub)
     spin = case["run"]["spinup"]
-    freeze = max(interval, spin - 1.0)
+    freeze = max(2 * interval, spin - 1.0)  # at least one update before the freeze
     ctrl = calibration.GhostVelocityController(
         0.0, gain * U, u_min=0.5 * ub, u_max=1.5 * ub, interval=interval, freeze_time=freeze,
         initial=ub, freeze_average=min(1.0, freeze / 2))
     t0 = time.perf_counter()
     res = run_case(case, out_dir, quiet=quiet, buffer_controller=ctrl)
+    import numpy as np
+
     tilt = gauge_tilt(res.gauge_x, res.gauges_mean, H)
-    hist = [{"t": t, "measured": m, "U_buf": u} for t, m, u in ctrl.history]
-    worst = float(max(abs(d / H - 1) for d in res.gauges_mean))
+    # The controller was fed -tilt; the evaluations record the tilt itself.
+    hist = [{"t": t, "tilt": -m, "U_buf": u} for t, m, u in ctrl.history]
+    depths = np.asarray(res.gauges_mean, dtype=float)
+    worst = float(np.max(np.abs(depths / H - 1))) if np.isfinite(depths).all() else float("nan")
     cal = calibration.CalibrationResult(
         value=ctrl.value, objective=tilt, evaluations=hist,
-        converged=worst <= GAUGE_TOLERANCE, method="buffer_controller",
+        converged=bool(worst <= GAUGE_TOLERANCE), method="buffer_controller",
         message=(f"U_buf frozen at t = {freeze:g} s; gauges within {worst * 100:.2f} % of H "
                  f"(paper's criterion {GAUGE_TOLERANCE * 100:g} %)"),
         cost_seconds=time.perf_counter() - t0)
@@ -290,28 +304,41 @@ def gauge_tilt(x, depth, H: float) -> float:
     return float(slope * (x[ok].max() - x[ok].min()) / H)
 
 
-def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "controller",
-                       max_runs: int = 6, quiet: bool = False
-                       ) -> tuple[calibration.CalibrationResult, calibration.CalibrationResult, RunResult]:
-    """Buffers mode: u_g in the periodic 4 H flume of the same case (by ``method``), then U_buf
-    from the gauges in the buffered flume. Returns (u_g result, U_buf result, buffered run)."""
+def periodic_twin(case: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The periodic 4 H flume of a buffered case (same bed, resolution and run times)."""
     periodic = copy.deepcopy(case)
     periodic["flume"]["mode"] = "periodic"
     periodic["flume"]["length_H"] = 4.0
     periodic["flume"]["buffer_velocity"] = "auto"
+    periodic["run"]["x_window_H"] = "auto"  # a 35-45 H window does not fit in 4 H
+    periodic["run"]["gauges_H"] = "auto"
+    periodic["case"]["name"] = case["case"]["name"] + "-periodic"
+    case_mod.validate(periodic)
+    return periodic
+
+
+def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "controller",
+                       max_runs: int = 6, gain: float = 0.4, quiet: bool = False
+                       ) -> tuple[calibration.CalibrationResult, RunResult,
+                                  calibration.CalibrationResult, RunResult]:
+    """Buffers mode: u_g in the periodic 4 H flume of the same case (by ``method``), then U_buf
+    from the gauges in the buffered flume.
+
+    Returns (u_g result, its periodic run, U_buf result, buffered run)."""
+    periodic = periodic_twin(case)
     if not quiet:
         print(f"step 1: u_g in the periodic 4 H flume ({method})", flush=True)
     if method == "controller":
-        cal_ug, _ = calibrate_controller(periodic, out_dir / "periodic", quiet=True)
+        cal_ug, res_p = calibrate_controller(periodic, out_dir / "periodic", gain=gain, quiet=quiet)
     else:
-        cal_ug, _ = calibrate_runs(periodic, out_dir / "periodic", method=method,
-                                   maxiter=max_runs, quiet=quiet)
+        cal_ug, res_p = calibrate_runs(periodic, out_dir / "periodic", method=method,
+                                       maxiter=max_runs, quiet=quiet)
     if not quiet:
         print(f"  u_g = {cal_ug.value:+.5f} m/s\nstep 2: U_buf from the gauges in the buffered "
               f"flume", flush=True)
     cal_ub, res = calibrate_buffer_velocity(_with_ug(case, cal_ug.value), out_dir / "buffers",
                                             quiet=quiet)
-    return cal_ug, cal_ub, res
+    return cal_ug, res_p, cal_ub, res
 
 
 def report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationResult,
@@ -365,12 +392,17 @@ def buffer_report_lines(case: dict[str, dict[str, Any]], cal: calibration.Calibr
                         res: RunResult) -> list[str]:
     H = case["flow"]["H"]
     U = theory.depth_mean_velocity(H, case["flow"]["s"], case["flow"]["ks"])
+    e = res.errors
     return [
         f"calibrated U_buf = {cal.value:.5f} m/s (log-law depth mean {U:.4f}; "
         f"{'converged' if cal.converged else 'NOT converged'}: {cal.message})",
         "gauges: " + ", ".join(f"x = {x / H:.0f} H: {d * 1e3:.2f} mm ({(d / H - 1) * 100:+.2f} %)"
                                for x, d in zip(res.gauge_x, res.gauges_mean)),
         f"surface tilt across the gauges {cal.objective * 100:+.2f} % of H",
+        f"profile MRE in the test section: inner {e['inner'] * 100:.2f} %, main "
+        f"{e['main'] * 100:.2f} %, near-surface {e['surface'] * 100:.2f} %; depth mean "
+        f"{res.depth_mean_u:.4f} m/s",
+        f"cost: {cal.cost_seconds:.0f} s wall, {res.particles} particles, {res.steps} steps",
     ]
 
 
@@ -379,11 +411,16 @@ def calibrate_command(args: Any) -> int:
     out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
     out.mkdir(parents=True, exist_ok=True)
     if case["flume"]["mode"] == "buffers":
-        cal, cal_ub, res = calibrate_buffered(case, out, method=args.method,
-                                              max_runs=args.max_runs, quiet=args.quiet)
+        cal, res_p, cal_ub, res = calibrate_buffered(case, out, method=args.method,
+                                                     max_runs=args.max_runs, gain=args.gain,
+                                                     quiet=args.quiet)
+        store(cal, res_p)
         store(cal, res)
         store(cal_ub, res, "calibration_buffer_velocity")
-        print("\n".join(report_lines(case, cal, res) + buffer_report_lines(case, cal_ub, res)))
+        print("\n".join(["u_g, in the periodic 4 H flume:"]
+                        + ["  " + x for x in report_lines(periodic_twin(case), cal, res_p)]
+                        + ["U_buf, in the buffered flume at that u_g:"]
+                        + ["  " + x for x in buffer_report_lines(case, cal_ub, res)]))
         if args.write_case:
             print(f"wrote {write_case(case, cal.value, args.write_case, cal_ub.value)}")
         return 0 if (cal.converged and cal_ub.converged) else 1

@@ -131,7 +131,8 @@ def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | No
     lines.append(f"  ghost velocity u_g = {case['flume']['ghost_velocity']} m/s "
                  f"(u_g/u* = {case['flume']['ghost_velocity'] / d.u_star:.3f})")
     if case["flume"]["mode"] == "buffers":
-        lines.append(f"  buffer velocity U_buf = {scene.meta['buffer_velocity']:.4f} m/s")
+        ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
+        lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")
@@ -255,7 +256,9 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
 
     With ``resume`` the run continues from the newest complete checkpoint in ``out_dir``
     (the case stored there wins). ``controller`` (a GhostVelocityController) adjusts u_g
-    during spin-up. ``max_steps`` stops after that many steps as if interrupted (tests).
+    during spin-up; ``buffer_controller`` adjusts U_buf from the gauge tilt (buffers mode).
+    Their states are checkpointed; pass controllers again to continue them on resume.
+    ``max_steps`` stops after that many steps as if interrupted (tests).
     Raises RunFailed when a diagnostic check fails and RunInterrupted on SIGINT/SIGTERM,
     in both cases after writing what is needed to inspect or resume.
     """
@@ -302,6 +305,11 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
         print("\n".join(describe(case, scene, sim)), flush=True)
         if ckpt is not None:
             print(f"resuming at t = {sim.time:.4f} s, step {sim.step_count}", flush=True)
+            for name, ctl in (("controller", controller), ("buffer_controller", buffer_controller)):
+                if ckpt[name] is not None and ctl is None:
+                    print(f"warning: the checkpoint holds a {name.replace('_', ' ')} state that "
+                          "this resume does not continue; its value stays as it was at the "
+                          "checkpoint", flush=True)
     limits = diagnostics.Limits(
         rho0=1000.0, density_band=r["density_band"], bed_y=0.0, bed_tolerance=0.5 * dp,
         x_range=(-2 * h, scene.meta["length"] + 2 * h), y_max=3 * H, dt_collapse=r["dt_collapse"])
