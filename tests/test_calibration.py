@@ -531,8 +531,9 @@ def test_accuracy_cost_quick_runs(tmp_path, monkeypatch) -> None:
     with open(tmp_path / "accuracy_cost_quick.csv") as fh:
         rows = list(__import__("csv").DictReader(fh))
     for r in rows:
-        # 1 s from the log-law start at coarse dp: the depth mean stays within 5 % of the log
-        # law (the controller holds it) and the gauges within 2 % of H.
+        # 1 s from the log-law start at coarse dp with the paper's u_g: the depth mean has
+        # not left the log law's by 5 % yet (it drifts by < 1 %/s, dp = 5 mm measured) and
+        # the gauges are within 2 % of H.
         assert abs(float(r["depth_mean_error"])) < 0.05
         assert float(r["gauge_max_error"]) < 0.02
     assert (tmp_path / "accuracy_cost_quick.png").stat().st_size > 10_000
