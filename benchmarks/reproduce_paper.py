@@ -16,7 +16,7 @@ controller runs, 12 s with control over 5-9 s) or the default step. The reported
 that of the evaluated run nearest the estimate, so it comes from a run at a fixed u_g.
 ``--method controller`` runs the single-run controller instead. The table gives the
 calibrated u_g beside the paper's -0.025 m/s, the gauge depths, the MRE of u(y) by zone,
-the shear-stress and mixing-length profiles against theory (mean ratios over
+the shear-stress and mixing-length profiles against theory (median ratios over
 0.2 < y/H < 0.8), the wall time and the particle count. Writes
 benchmarks/results/reproduce_paper.{md,csv} and the ``sphflume plot`` figures of every run
 under benchmarks/results/reproduce/. Finished rows are stored as ``<runs>/<label>/row.json``
@@ -73,7 +73,8 @@ def _safe(label: str) -> str:
 def _band_ratio(p: dict, key: str, ref: str, H: float) -> float:
     xi = p["y"] / H
     band = (xi > 0.2) & (xi < 0.8) & np.isfinite(p[key]) & (np.abs(p[ref]) > 0)
-    return float(np.mean(p[key][band] / p[ref][band])) if band.any() else float("nan")
+    # median: the mixing length sqrt(tau)/|du/dy| has outliers where du/dy crosses zero
+    return float(np.median(p[key][band] / p[ref][band])) if band.any() else float("nan")
 
 
 def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
@@ -138,6 +139,80 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
     return row
 
 
+def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Namespace) -> dict:
+    """A row from finished fixed-u_g runs of the same case (run.h5 files), for a resolution
+    whose secant is too expensive for one session: the secant estimate through the two runs
+    nearest the root and the profile of the run with the smallest |signed outer error|."""
+    import h5py
+
+    case = case_mod.load(source)
+    f = case["flow"]
+    H, s_, ks = f["H"], f["s"], f["ks"]
+    runs = []
+    for path in paths:
+        with h5py.File(path, "r") as h:
+            prof = {k: h["profiles"][k][()] for k in h["profiles"]}
+            res = dict(h["results"].attrs)
+        runs.append((float(res["ghost_velocity"]),
+                     outer_relative_objective(prof["y"], prof["u"], H, s_, ks), prof, res))
+    runs.sort(key=lambda r: abs(r[1]))
+    (u1, f1, prof, res), (u2, f2, _, _) = runs[0], runs[1]
+    estimate = u1 - f1 * (u1 - u2) / (f1 - f2)
+    u_star = theory.friction_velocity(H, s_)
+    gauges = np.asarray(res["gauge_depth"], dtype=float)
+    row = {
+        "run": label, "particles": int(res["particles"]), "steps": int(res["steps"]),
+        "wall_s": round(float(sum(float(r[3]["wall_seconds"]) for r in runs)), 1),
+        "u_g": round(u1, 5), "u_g_over_u_star": round(u1 / u_star, 3), "U_buf": None,
+        "U_sim": round(float(res["depth_mean_u"]), 4),
+        "U_log": round(theory.depth_mean_velocity(H, s_, ks), 4), "outer_error": round(f1, 4),
+        "mre_inner": round(float(res["mre_inner"]), 4), "mre_main": round(float(res["mre_main"]), 4),
+        "mre_surface": round(float(res["mre_surface"]), 4),
+        "tau_ratio": round(_band_ratio(prof, "tau_total", "tau_theory", H), 3),
+        "tau_balance_ratio": round(_band_ratio(prof, "tau_balance", "tau_theory", H), 3),
+        "lm_ratio": round(_band_ratio(prof, "mixing_length", "mixing_length_theory", H), 3),
+        "gauges_mm": " ".join(f"{d * 1e3:.2f}" for d in gauges),
+        "gauge_max_error": round(float(np.max(np.abs(gauges / H - 1))), 5),
+        "gauge_tilt": round(gauge_tilt(res["gauge_x"], gauges, H), 5),
+        "running_mean_rsd": round(float(res["running_mean_rsd"]), 5),
+        "memory_bias": float("nan"), "method": "secant, stopped", "runs": len(runs),
+        "estimate": round(estimate, 5), "end_time": args.end_time,
+        "runs_outer_error": " ".join(f"{u:+.4f}:{fo * 100:+.2f}%" for u, fo, _, _ in
+                                     sorted(runs, key=lambda r: r[0])),
+    }
+    folder = args.runs / _safe(label)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "row.json").write_text(json.dumps(row, indent=1))
+    figs = RESULTS / "reproduce"
+    figs.mkdir(parents=True, exist_ok=True)
+    best_path = next(p for p in paths if abs(float(h5py.File(p, "r")["results"].attrs["ghost_velocity"]) - u1) < 1e-12)
+    for png in plot_run(best_path, figs):
+        shutil.move(png, figs / f"{_safe(label)}-{png.name}")
+    return row
+
+
+def refresh_ratios(row: dict, source: str, args: argparse.Namespace) -> dict:
+    """Recompute the stress and mixing-length ratios of a stored row from its reported run's
+    profiles (rows stored before the ratios became medians)."""
+    import h5py
+
+    H = case_mod.load(source)["flow"]["H"]
+    for path in sorted((args.runs / _safe(row["run"])).rglob("run.h5")):
+        with h5py.File(path, "r") as f:
+            if "results" not in f or "profiles" not in f:
+                continue
+            if abs(float(f["results"].attrs["ghost_velocity"]) - row["u_g"]) > 5e-6:
+                continue
+            if "buffer_velocity" in f["results"].attrs and row.get("U_buf") is None:
+                continue
+            prof = {k: f["profiles"][k][()] for k in f["profiles"]}
+        row["tau_ratio"] = round(_band_ratio(prof, "tau_total", "tau_theory", H), 3)
+        row["tau_balance_ratio"] = round(_band_ratio(prof, "tau_balance", "tau_theory", H), 3)
+        row["lm_ratio"] = round(_band_ratio(prof, "mixing_length", "mixing_length_theory", H), 3)
+        break
+    return row
+
+
 def fill_memory_bias(row: dict, source: str, ov: list[str], args: argparse.Namespace) -> dict:
     """The spin-up memory of a periodic row from its last checkpoint's controller history
     (rows stored before the column existed)."""
@@ -168,18 +243,20 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
         "Periodic rows: u_g by the secant over fixed-u_g runs (runs: how many; the profile is the "
         "evaluated run nearest the estimate) or by the single-run controller. Buffered row: the "
         "u_g of the periodic dp = 4 mm row, U_buf set by the gauge controller (frozen 1 s "
-        "before the averaging window). Paper: u_g = -0.025 m/s "
+        "before the averaging window). u_g is that of the reported run, the estimate the "
+        "method's final value; 'secant, stopped' rows were cut to the runs listed in the notes "
+        "below the table. wall: all runs of the row. Paper: u_g = -0.025 m/s "
         "(u_g/u* = -0.798) and U_buf = 0.312 m/s for H50s2ks10, gauges within 0.08 %, MRE < 2 % "
         "in the main and near-surface zones, 8.8 h of CPU for 8 s at dp = 2 mm (31275 + 3753 "
-        "particles, 50 H with buffers). tau, l_m: mean ratio to theory over 0.2 < y/H < 0.8 "
+        "particles, 50 H with buffers). tau, l_m: median ratio to theory over 0.2 < y/H < 0.8 "
         "(tau: transmitted stress; tau+unsteady: with the measured du/dt term). Outer error: "
         "signed mean of (u - u_log)/u_log over y >= 0.2 H, the controller's objective; "
         "memory: the part of it a fresh run at the frozen u_g would not have "
         "(flume_calibration.memory_bias).", "",
-        "| run | method (runs) | particles | steps | wall [s] | u_g [m/s] | u_g/u* | U_buf [m/s] | "
+        "| run | method (runs) | particles | steps | wall [s] | u_g [m/s] | u_g/u* | estimate [m/s] | U_buf [m/s] | "
         "U sim / log law [m/s] | outer error (memory) | MRE inner | MRE main | MRE surface | "
         "tau | tau+unsteady | l_m | gauges [mm] | max gauge error |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ub = "-" if r["U_buf"] is None else f"{r['U_buf']:.4f}"
@@ -188,7 +265,7 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
         lines.append(
             f"| {r['run']} | {r.get('method', 'controller')} ({r.get('runs', 1)}) | {r['particles']} | "
             f"{r['steps']} | {r['wall_s']:.0f} | {r['u_g']:+.4f} | "
-            f"{r['u_g_over_u_star']:+.3f} | {ub} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
+            f"{r['u_g_over_u_star']:+.3f} | {r.get('estimate', r['u_g']):+.4f} | {ub} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
             f"{r['outer_error'] * 100:+.1f} % ({mem}) | {r['mre_inner'] * 100:.1f} % | {r['mre_main'] * 100:.2f} % | "
             f"{r['mre_surface'] * 100:.2f} % | {r['tau_ratio']:.2f} | {r['tau_balance_ratio']:.2f} | "
             f"{r['lm_ratio']:.2f} | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
@@ -207,13 +284,21 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="OpenMP threads per run (0 = all)")
     ap.add_argument("--runs", type=Path, default=Path("runs/reproduce"))
     ap.add_argument("--fresh", action="store_true", help="ignore rows stored by earlier runs")
+    ap.add_argument("--row-from-runs", nargs="+", metavar=("LABEL", "RUN_H5"),
+                    help="build LABEL's row from finished fixed-u_g runs (secant estimate)")
     args = ap.parse_args()
+    if args.row_from_runs:
+        label, *paths = args.row_from_runs
+        source = next(src for lab, src, _ in RUNS if lab == label)
+        print(row_from_runs(label, source, [Path(p) for p in paths], args))
+        args.only = ["-"]  # rebuild the table from the stored rows only
     rows: dict[str, dict] = {}
     for label, source, ov in RUNS:
         if args.only and not any(label.startswith(o) for o in args.only):
             stored = args.runs / _safe(label) / "row.json"
             if stored.exists():  # keep finished rows in the table
-                rows[label] = fill_memory_bias(json.loads(stored.read_text()), source, ov, args)
+                rows[label] = refresh_ratios(
+                    fill_memory_bias(json.loads(stored.read_text()), source, ov, args), source, args)
             continue
         rows[label] = fill_memory_bias(run_row(label, source, ov, args, rows), source, ov, args)
         print(rows[label], flush=True)
