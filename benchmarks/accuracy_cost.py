@@ -106,6 +106,7 @@ def write(rows: list[dict], stem: str, note: str) -> None:
         w.writeheader()
         w.writerows(rows)
     ok = [r for r in rows if r["mre_main"] < 0.02 and r["mre_surface"] < 0.02]
+    # the plot's x axis: comparable (projected) costs
     best = min(ok, key=lambda r: r["wall_s"]) if ok else None
     how = ("u_g calibrated per rung in spin-up" if rows[0].get("calibrated")
            else f"u_g fixed at the paper's {rows[0]['u_g']:+.3f} m/s")
@@ -115,13 +116,23 @@ def write(rows: list[dict], stem: str, note: str) -> None:
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         wall = (f"{r['wall_s']:.0f}" if not r.get("projected_from_s")
-                else f"~{r['wall_s']:.0f} (projected from {r['projected_from_s']:g} s)")
+                else f"~{r['wall_s']:.0f}")
+        if r.get("wall_shared_s"):
+            wall += f" ({r['wall_shared_s']:.0f})"
         lines.append(
             f"| {r['mode']} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {wall} | "
             f"{r['mre_inner'] * 100:.2f} % | {r['mre_main'] * 100:.2f} % | "
             f"{r['mre_surface'] * 100:.2f} % | {r['depth_mean_error'] * 100:+.2f} % | "
             f"{r['u_g']:+.4f} | {r['u_g_over_u_star']:+.3f} | {r['gauge_max_error'] * 100:.2f} % |")
     lines.append("")
+    if any(r.get("projected_from_s") for r in rows):
+        t = next(r["projected_from_s"] for r in rows if r.get("projected_from_s"))
+        lines.append(f"~: wall time of the full {rows[0]['end_time']:g} s projected from a "
+                     f"{t:g} s run of the same case, the runs timed one at a time (the time "
+                     "step is steady, so steps and cost scale with the simulated time); in "
+                     "parentheses the wall time the full run took on the shared machine. "
+                     "Rungs without errors were timed only.")
+        lines.append("")
     if best:
         lines.append(f"Cheapest run reaching the paper's accuracy (MRE < 2 % in the main and "
                      f"near-surface zones): **{best['mode']} at dp = {best['dp_mm']:g} mm**, "
@@ -137,7 +148,7 @@ def write(rows: list[dict], stem: str, note: str) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for zone, marker in (("inner", "v"), ("main", "o"), ("surface", "^")):
         for mode, ls in (("periodic", "-"), ("buffers", "--")):
-            rr = sorted([r for r in rows if r["mode"] == mode and not r.get("projected_from_s")],
+            rr = sorted([r for r in rows if r["mode"] == mode and np.isfinite(r["mre_main"])],
                         key=lambda r: r["wall_s"])
             if rr:
                 ax.plot([r["wall_s"] for r in rr], [max(r[f"mre_{zone}"], 1e-4) * 100 for r in rr],
@@ -173,6 +184,10 @@ def main() -> None:
     ap.add_argument("--cost-only", nargs="*", default=[], metavar="MODE:DP",
                     help="rungs run for --cost-only-time seconds only, wall time projected")
     ap.add_argument("--cost-only-time", type=float, default=0.5)
+    ap.add_argument("--cost-runs", action="store_true",
+                    help="also time every rung by a --cost-only-time run, one at a time, and "
+                         "report that projected wall time: comparable costs even when the full "
+                         "runs shared the machine")
     args = ap.parse_args()
     if args.quick:
         args.modes, args.dps, args.end_time, args.spinup = ["periodic"], [5, 4], 1.0, 0.6
@@ -183,6 +198,13 @@ def main() -> None:
             rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out,
                                 calibrate=args.calibrate, threads=args.threads, fresh=args.fresh,
                                 cost_only=args.cost_only_time if short else None))
+            if args.cost_runs and not short:
+                c = run_one(mode, dp, args.end_time, args.spinup, args.out,
+                            calibrate=False, threads=args.threads, fresh=args.fresh,
+                            cost_only=args.cost_only_time)
+                rows[-1]["wall_shared_s"] = rows[-1]["wall_s"]
+                rows[-1]["wall_s"] = c["wall_s"]
+                rows[-1]["projected_from_s"] = c["projected_from_s"]
             print(rows[-1], flush=True)
     stem = args.stem or ("accuracy_cost_quick" if args.quick else "accuracy_cost")
     write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s, "
