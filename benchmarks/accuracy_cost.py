@@ -119,11 +119,14 @@ def write(rows: list[dict], stem: str, note: str) -> None:
                 else f"~{r['wall_s']:.0f}")
         if r.get("wall_shared_s"):
             wall += f" ({r['wall_shared_s']:.0f})"
+        def pct(v: float, sign: str = "") -> str:
+            return "-" if not np.isfinite(v) else f"{v * 100:{sign}.2f} %"
+
         lines.append(
             f"| {r['mode']} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {wall} | "
-            f"{r['mre_inner'] * 100:.2f} % | {r['mre_main'] * 100:.2f} % | "
-            f"{r['mre_surface'] * 100:.2f} % | {r['depth_mean_error'] * 100:+.2f} % | "
-            f"{r['u_g']:+.4f} | {r['u_g_over_u_star']:+.3f} | {r['gauge_max_error'] * 100:.2f} % |")
+            f"{pct(r['mre_inner'])} | {pct(r['mre_main'])} | {pct(r['mre_surface'])} | "
+            f"{pct(r['depth_mean_error'], '+')} | {r['u_g']:+.4f} | {r['u_g_over_u_star']:+.3f} | "
+            f"{pct(r['gauge_max_error'])} |")
     lines.append("")
     if any(r.get("projected_from_s") for r in rows):
         t = next(r["projected_from_s"] for r in rows if r.get("projected_from_s"))

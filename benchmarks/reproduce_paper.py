@@ -127,7 +127,7 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         "running_mean_rsd": round(float(res.extra.get("running_mean_rsd", float("nan"))), 5),
         "memory_bias": round(float(cal.info.get("memory_bias", float("nan"))), 4),
         "method": cal.method, "runs": len(cal.evaluations) if cal.method != "controller" else 1,
-        "estimate": round(cal.value, 5),
+        "estimate": round(u_g, 5) if u_buf is not None else round(cal.value, 5),
         "end_time": args.end_time,
     }
     folder.mkdir(parents=True, exist_ok=True)
@@ -162,7 +162,8 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     gauges = np.asarray(res["gauge_depth"], dtype=float)
     row = {
         "run": label, "particles": int(res["particles"]), "steps": int(res["steps"]),
-        "wall_s": round(float(sum(float(r[3]["wall_seconds"]) for r in runs)), 1),
+        # The last file listed times the row (a run paused mid-way would inflate a sum).
+        "wall_s": round(len(runs) * float(h5py.File(paths[-1], "r")["results"].attrs["wall_seconds"]), 1),
         "u_g": round(u1, 5), "u_g_over_u_star": round(u1 / u_star, 3), "U_buf": None,
         "U_sim": round(float(res["depth_mean_u"]), 4),
         "U_log": round(theory.depth_mean_velocity(H, s_, ks), 4), "outer_error": round(f1, 4),
@@ -260,12 +261,14 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
     ]
     for r in rows:
         ub = "-" if r["U_buf"] is None else f"{r['U_buf']:.4f}"
+        # (rows stored before the fix carried U_buf as the buffered row's estimate)
+        est = r["u_g"] if r.get("method") == "buffer_controller" else r.get("estimate", r["u_g"])
         m = r.get("memory_bias", float("nan"))
         mem = "-" if not np.isfinite(m) else f"{m * 100:+.1f} %"
         lines.append(
             f"| {r['run']} | {r.get('method', 'controller')} ({r.get('runs', 1)}) | {r['particles']} | "
             f"{r['steps']} | {r['wall_s']:.0f} | {r['u_g']:+.4f} | "
-            f"{r['u_g_over_u_star']:+.3f} | {r.get('estimate', r['u_g']):+.4f} | {ub} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
+            f"{r['u_g_over_u_star']:+.3f} | {est:+.4f} | {ub} | {r['U_sim']:.4f} / {r['U_log']:.4f} | "
             f"{r['outer_error'] * 100:+.1f} % ({mem}) | {r['mre_inner'] * 100:.1f} % | {r['mre_main'] * 100:.2f} % | "
             f"{r['mre_surface'] * 100:.2f} % | {r['tau_ratio']:.2f} | {r['tau_balance_ratio']:.2f} | "
             f"{r['lm_ratio']:.2f} | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
