@@ -176,7 +176,7 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
         "gauge_max_error": round(float(np.max(np.abs(gauges / H - 1))), 5),
         "gauge_tilt": round(gauge_tilt(res["gauge_x"], gauges, H), 5),
         "running_mean_rsd": round(float(res["running_mean_rsd"]), 5),
-        "memory_bias": float("nan"), "method": "secant, stopped", "runs": len(runs),
+        "memory_bias": float("nan"), "method": "secant, by hand", "runs": len(runs),
         "estimate": round(estimate, 5), "end_time": args.end_time,
         "runs_outer_error": " ".join(f"{u:+.4f}:{fo * 100:+.2f}%" for u, fo, _, _ in
                                      sorted(runs, key=lambda r: r[0])),
@@ -245,7 +245,7 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
         "evaluated run nearest the estimate) or by the single-run controller. Buffered row: the "
         "u_g of the periodic dp = 4 mm row, U_buf set by the gauge controller (frozen 1 s "
         "before the averaging window). u_g is that of the reported run, the estimate the "
-        "method's final value; 'secant, stopped' rows were cut to the runs listed in the notes "
+        "method's final value; 'secant, by hand': the secant's runs launched one by one (listed below the table) "
         "below the table. wall: all runs of the row. Paper: u_g = -0.025 m/s "
         "(u_g/u* = -0.798) and U_buf = 0.312 m/s for H50s2ks10, gauges within 0.08 %, MRE < 2 % "
         "in the main and near-surface zones, 8.8 h of CPU for 8 s at dp = 2 mm (31275 + 3753 "
@@ -272,6 +272,10 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
             f"{r['outer_error'] * 100:+.1f} % ({mem}) | {r['mre_inner'] * 100:.1f} % | {r['mre_main'] * 100:.2f} % | "
             f"{r['mre_surface'] * 100:.2f} % | {r['tau_ratio']:.2f} | {r['tau_balance_ratio']:.2f} | "
             f"{r['lm_ratio']:.2f} | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
+    notes = [f"- {r['run']}: runs (u_g [m/s]: signed outer error) {r['runs_outer_error']}"
+             for r in rows if r.get("runs_outer_error")]
+    if notes:
+        lines += ["", *notes]
     text = "\n".join(lines) + "\n"
     (RESULTS / "reproduce_paper.md").write_text(text)
     return text
