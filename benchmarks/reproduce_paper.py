@@ -155,6 +155,8 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
             res = dict(h["results"].attrs)
         runs.append((float(res["ghost_velocity"]),
                      outer_relative_objective(prof["y"], prof["u"], H, s_, ks), prof, res))
+    runs_by_path = dict(zip(paths, runs))
+    best_path = paths[min(range(len(runs)), key=lambda i: abs(runs[i][1]))]
     runs.sort(key=lambda r: abs(r[1]))
     (u1, f1, prof, res), (u2, f2, _, _) = runs[0], runs[1]
     estimate = u1 - f1 * (u1 - u2) / (f1 - f2)
@@ -163,7 +165,7 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     row = {
         "run": label, "particles": int(res["particles"]), "steps": int(res["steps"]),
         # The last file listed times the row (a run paused mid-way would inflate a sum).
-        "wall_s": round(len(runs) * float(h5py.File(paths[-1], "r")["results"].attrs["wall_seconds"]), 1),
+        "wall_s": round(len(runs) * float(runs_by_path[paths[-1]][3]["wall_seconds"]), 1),
         "u_g": round(u1, 5), "u_g_over_u_star": round(u1 / u_star, 3), "U_buf": None,
         "U_sim": round(float(res["depth_mean_u"]), 4),
         "U_log": round(theory.depth_mean_velocity(H, s_, ks), 4), "outer_error": round(f1, 4),
@@ -186,7 +188,6 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     (folder / "row.json").write_text(json.dumps(row, indent=1))
     figs = RESULTS / "reproduce"
     figs.mkdir(parents=True, exist_ok=True)
-    best_path = next(p for p in paths if abs(float(h5py.File(p, "r")["results"].attrs["ghost_velocity"]) - u1) < 1e-12)
     for png in plot_run(best_path, figs):
         shutil.move(png, figs / f"{_safe(label)}-{png.name}")
     return row

@@ -56,6 +56,7 @@ from pathlib import Path
 from typing import Any
 
 from sphflume import calibration, case as case_mod, theory
+from sphflume.probes import gauge_tilt
 from sphflume.runner import RunResult, run_case
 
 
@@ -289,19 +290,6 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
 
 #: "Stable" in the paper: every gauge within 2 % of the target depth (physics.md §11).
 GAUGE_TOLERANCE = 0.02
-
-
-def gauge_tilt(x, depth, H: float) -> float:
-    """(h_last - h_first)/H of the least-squares line through the gauge depths."""
-    import numpy as np
-
-    x = np.asarray(x, dtype=float)
-    d = np.asarray(depth, dtype=float)
-    ok = np.isfinite(d)
-    if ok.sum() < 2:
-        return float("nan")
-    slope = np.polyfit(x[ok], d[ok], 1)[0]
-    return float(slope * (x[ok].max() - x[ok].min()) / H)
 
 
 def periodic_twin(case: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:

@@ -25,6 +25,18 @@ def wendland_c2(r: np.ndarray, h: float) -> np.ndarray:
     return 7.0 / (4.0 * np.pi * h * h) * t**4 * (2.0 * q + 1.0)
 
 
+def gauge_tilt(x: Sequence[float], depth: Sequence[float], H: float) -> float:
+    """(h_last - h_first)/H of the least-squares line through the finite gauge depths; NaN
+    with fewer than two."""
+    x = np.asarray(x, dtype=float)
+    d = np.asarray(depth, dtype=float)
+    ok = np.isfinite(d)
+    if ok.sum() < 2:
+        return float("nan")
+    slope = np.polyfit(x[ok], d[ok], 1)[0]
+    return float(slope * (x[ok].max() - x[ok].min()) / H)
+
+
 def free_surface_elevation(
     position: np.ndarray, mass: np.ndarray, x_gauges: Sequence[float], h: float, rho0: float,
     *, threshold: float = 0.5, resolution: float | None = None, period: float | None = None,

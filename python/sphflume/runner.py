@@ -385,12 +385,7 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
                     # normal velocity at depth H (measured on H50s2ks10(5), 50 H). The
                     # controller lowers its value when the measured quantity is above target,
                     # so it is fed -tilt: a positive tilt raises U_buf.
-                    ok = np.isfinite(elev)
-                    tilt = math.nan
-                    if ok.sum() >= 2:
-                        gxa = np.asarray(gx)[ok]
-                        slope = np.polyfit(gxa, elev[ok], 1)[0]
-                        tilt = float(slope * (gxa.max() - gxa.min()) / H)
+                    tilt = probes.gauge_tilt(gx, elev, H)
                     sim.set_buffer_velocity(buffer_controller.update(sim.time, -tilt))
                 if sim.time >= r["spinup"]:
                     acc.add(snap["position"], snap["velocity"], snap.get("tau_sps_xy"), sim.time)
