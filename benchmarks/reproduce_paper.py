@@ -60,9 +60,11 @@ RUNS = [
 
 
 #: Second secant points: the u_g the single-run controller (12 s, control 5-9 s, gain 0.4)
-#: reached on these cases before the secant runs were introduced. It had not converged on
-#: dp = 3 mm (outer error still -8.4 %) nor on condition I (+9.0 %).
-HINTS = {"H50s2ks10(4) periodic": -0.0201, "H50s2ks10(3) periodic": 0.1112,
+#: reached on these cases before the secant runs were introduced (it had not converged on
+#: condition I, outer error still +9.0 %). dp = 3 mm: midway between the calibrated dp = 4
+#: and 2 mm values; its earlier controller value (+0.111) came from the flume whose
+#: periodic seam had a bed bump (``sphflume.flume``, :func:`lattice_length`).
+HINTS = {"H50s2ks10(4) periodic": -0.0201, "H50s2ks10(3) periodic": 0.006,
          "I: H50s1ks005(4)": 0.1548}
 
 

@@ -158,3 +158,39 @@ def test_calibrate_in_buffers_mode_sets_u_g_then_u_buf(tmp_path, capsys) -> None
     # controller of the periodic step between 1.25 s and its freeze at 2.25 s.
     assert u_buf != pytest.approx(0.3128, abs=1e-6)
     assert u_g != pytest.approx(-0.025, abs=1e-9)
+
+
+def test_calibrate_u_g_in_the_buffered_flume_itself(tmp_path, capsys) -> None:
+    # --ug-flume buffers: the secant runs in the buffered flume, U_buf fixed at the log-law
+    # depth mean; if the gauges of the run it settles on hold H within 2 %, U_buf is kept and
+    # no further run is made. Both calibrations land in that run's HDF5 file.
+    argv = ["calibrate", "H50s2ks10(5)", "--method", "secant", "--max-runs", "2",
+            "--ug-flume", "buffers", "--x1", "0.0", "--out", str(tmp_path / "c"),
+            "--set", "flume.mode=buffers", "--set", "flume.length_H=8",
+            "--set", "run.end_time=0.6", "--set", "run.spinup=0.4", "--set", "output.frames=false"]
+    rc = main(argv)
+    assert rc in (0, 1)  # 2 runs of 0.6 s: the secant need not have converged
+    out = capsys.readouterr().out
+    assert "u_g, in the buffered flume, U_buf fixed:" in out and "calibrated U_buf = " in out
+    runs = sorted((tmp_path / "c" / "buffers-ug").glob("run-*/run.h5"))
+    assert len(runs) == 2 and not (tmp_path / "c" / "periodic").exists()
+    u_gs, stored = [], 0
+    for path in runs:
+        with h5py.File(path) as f:
+            u_gs.append(float(f["results"].attrs["ghost_velocity"]))
+            assert float(f["results"].attrs["buffer_velocity"]) == pytest.approx(0.3128, abs=5e-5)
+            if "calibration_buffer_velocity" in f:  # the run the secant settled on
+                stored += 1
+                assert f["calibration_buffer_velocity"].attrs["method"] == "buffer_kept"
+                assert f["calibration"].attrs["method"] == "secant"
+    assert stored == 1
+    assert u_gs == pytest.approx([-0.025, 0.0], abs=1e-12)
+
+
+def test_calibrate_u_g_flume_choice_is_checked(tmp_path, capsys) -> None:
+    base = ["calibrate", "H50s2ks10(5)", "--out", str(tmp_path / "c"), "--ug-flume", "buffers"]
+    assert main([*base, "--method", "controller", "--set", "flume.mode=buffers"]) == EXIT_BAD_INPUT
+    assert "over runs" in capsys.readouterr().err
+    assert main([*base, "--method", "secant"]) == EXIT_BAD_INPUT  # a periodic case
+    assert "needs a buffered case" in capsys.readouterr().err
+    assert not list((tmp_path / "c").glob("**/run.h5"))

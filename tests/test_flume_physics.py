@@ -105,3 +105,33 @@ def test_bed_time_averaging_smooths_the_bed_density() -> None:
         stats[T] = (v.mean(), v.std(axis=0).mean())
     assert stats[0.05][1] < 0.1 * stats[0.0][1]
     assert stats[0.05][0] == pytest.approx(stats[0.0][0], rel=2e-4)
+
+
+@pytest.mark.parametrize("dp, length_H, columns", [(0.003, 4.0, 67), (0.004, 4.0, 50),
+                                                   (0.002, 4.0, 100), (0.003, 3.96, 66)])
+def test_periodic_seam_joins_the_lattice(dp: float, length_H: float, columns: int) -> None:
+    # A periodic flume is a whole number of dp columns long, so that across the seam
+    # (x_max -> x_min) the bed and the fluid rows keep their spacing dp. 4 H = 200 mm at
+    # dp = 3 mm is 66.7 columns: built as 67 columns, 201 mm, not 67 columns in 200 mm (which
+    # put two bed columns 2 mm apart at the seam).
+    H = 0.05
+    scene = build_flume(H, 0.002, 0.01, dp, length_H=length_H, ghost_velocity=-0.025)
+    L = scene.meta["length"]
+    assert L == pytest.approx(columns * dp, rel=1e-12)
+    assert scene.params["x_max"] - scene.params["x_min"] == pytest.approx(L, rel=1e-12)
+    for kind in (0, 1):
+        x = scene.position[scene.kind == kind][:, 0]
+        row = np.sort(x[np.isclose(scene.position[scene.kind == kind][:, 1],
+                                   scene.position[scene.kind == kind][0, 1])])
+        gaps = np.diff(np.concatenate([row, [row[0] + L]]))  # the last gap crosses the seam
+        assert len(row) == columns
+        assert gaps == pytest.approx(dp, rel=1e-9)
+
+
+def test_lattice_length_keeps_whole_lengths_bit_for_bit() -> None:
+    from sphflume.flume import lattice_length
+
+    assert lattice_length(0.2, 0.004) == 0.2  # 50 columns: unchanged, so old runs reproduce
+    assert lattice_length(2.5, 0.002) == 2.5
+    assert lattice_length(0.2, 0.003) == pytest.approx(0.201, rel=1e-12)
+    assert lattice_length(0.001, 0.003) == pytest.approx(0.003, rel=1e-12)  # at least one column

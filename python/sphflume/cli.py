@@ -135,9 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
     cal = sub.add_parser(
         "calibrate", help="find the ghost velocity u_g that matches the log law (and, in buffers "
                           "mode, the buffer velocity U_buf that holds the gauges at H)",
-        description="Periodic mode: calibrates u_g. Buffers mode: calibrates u_g in the periodic "
-                    "4 H flume of the same case by --method, then U_buf in the buffered flume "
-                    "from the gauges (one run, U_buf adjusted in spin-up and frozen).")
+        description="Periodic mode: calibrates u_g. Buffers mode: calibrates u_g by --method in "
+                    "the periodic 4 H flume of the same case (or, with --ug-flume buffers, in "
+                    "the buffered flume itself), then U_buf in the buffered flume from the "
+                    "gauges (one run, U_buf adjusted in spin-up and frozen).")
     cal.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     cal.add_argument("--method", choices=["brent", "secant", "controller"], default="brent",
@@ -145,6 +146,13 @@ def build_parser() -> argparse.ArgumentParser:
                           "runs (default); secant: root of the signed outer-flow error over "
                           "runs; controller: one run with u_g adjusted during spin-up, then frozen")
     cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/brent")
+    cal.add_argument("--x1", type=float, default=None, metavar="U_G",
+                     help="second starting u_g [m/s] of secant/brent (the first is the case's "
+                          "flume.ghost_velocity; default: the first minus u*/2)")
+    cal.add_argument("--ug-flume", choices=["periodic", "buffers"], default="periodic",
+                     help="buffers mode only: calibrate u_g in the periodic 4 H twin of the case "
+                          "(default, ~10x cheaper) or in the buffered flume itself (the paper's "
+                          "protocol; needs --method secant or brent)")
     cal.add_argument("--gain", type=float, default=0.4,
                      help="controller gain: u_g step per 0.5 s interval, in units of U times "
                           "the signed outer-flow relative error (default 0.4)")

@@ -8,6 +8,13 @@ equation sees their true velocity 0.
 
 The fluid fills 0 < y < H on a lattice of dp streamwise and H/round(H/dp) bed-normal, so that
 the initial depth is exactly H for any dp (H = 50 mm, dp = 4 mm gives 13 rows of 3.85 mm).
+The flume length is a whole number of dp columns (:func:`lattice_length`): the x-seam, where a
+particle leaving at x_max re-enters at x_min, then joins the lattice without a gap or an
+overlap. A length of 4 H = 200 mm at dp = 3 mm (66.7 columns) used to be filled with 67
+columns in 200 mm, so that the periodic bed had two columns 2 mm apart at the seam, a bump
+the flow met once per pass. Measured on the periodic H50s2ks10(3) at u_g = -0.025 m/s, 8 s:
+signed outer-flow error -19.0 % with the bump, -8.8 % in a 66-column (198 mm) flume, which
+puts dp = 3 mm between dp = 4 mm (-0.7 %) and dp = 2 mm (-11.4 %).
 
 Modes:
 * ``periodic``: fully periodic in x, driven by gravity alone, a few H long, no buffers.
@@ -61,6 +68,13 @@ class FlumeDerived:
         ]
 
 
+def lattice_length(length: float, dp: float) -> float:
+    """The flume length actually built for a requested ``length`` [m]: the nearest whole number
+    of dp columns (at least one), ``length`` itself when it already is one (to 1e-9)."""
+    columns = max(1, round(length / dp))
+    return length if abs(columns * dp - length) <= 1e-9 * length else columns * dp
+
+
 def derive(H: float, s: float, ks: float, dp: float, length: float, *, h_over_dp: float = 1.5,
            c0: float | None = None, offset: bool = True, g: float = theory.GRAVITY,
            nu: float = theory.NU) -> FlumeDerived:
@@ -105,7 +119,7 @@ def build_flume(
         raise ValueError(f"mode = {mode!r} is not allowed; choose one of {', '.join(MODES)}")
     if initial not in INITIAL:
         raise ValueError(f"initial = {initial!r} is not allowed; choose one of {', '.join(INITIAL)}")
-    length = length_H * H
+    length = lattice_length(length_H * H, dp)
     d = derive(H, s, ks, dp, length, h_over_dp=h_over_dp, c0=c0, offset=offset, g=g, nu=nu)
     theta = math.atan(s)
     gx, gy = g * math.sin(theta), g * math.cos(theta)

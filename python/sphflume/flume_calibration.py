@@ -305,14 +305,64 @@ def periodic_twin(case: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return periodic
 
 
+UG_FLUMES = ("periodic", "buffers")
+
+
 def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "controller",
-                       max_runs: int = 6, gain: float = 0.4, quiet: bool = False
+                       max_runs: int = 6, gain: float = 0.4, quiet: bool = False,
+                       ug_flume: str = "periodic", x1: float | None = None
                        ) -> tuple[calibration.CalibrationResult, RunResult,
                                   calibration.CalibrationResult, RunResult]:
-    """Buffers mode: u_g in the periodic 4 H flume of the same case (by ``method``), then U_buf
-    from the gauges in the buffered flume.
+    """Buffers mode: u_g (by ``method``), then U_buf from the gauges in the buffered flume.
 
-    Returns (u_g result, its periodic run, U_buf result, buffered run)."""
+    ``ug_flume`` says where u_g is calibrated:
+
+    * ``"periodic"`` (default): in the periodic 4 H flume of the same case, about a tenth of
+      the cost of a buffered run;
+    * ``"buffers"``: in the buffered flume itself, as the paper did, by ``secant`` or
+      ``brent`` over runs with U_buf as given. The two answers differ: the flow leaves the
+      inflow buffer as a plug at U_buf and redevelops over ~40 H, and the developing flow
+      carries more bed stress, so at the same u_g the test section of the 50 H buffered flume
+      runs slower than the periodic flume (depth mean at u_g = -0.025 m/s, 8 s, H50s2ks10:
+      20 % slower at dp = 5 mm, 14 % at dp = 4 mm). If the gauges
+      of the calibrated run already hold H within the paper's 2 %, U_buf is kept as given
+      and no further run is made.
+
+    Returns (u_g result, the run it came from, U_buf result, buffered run)."""
+    if ug_flume not in UG_FLUMES:
+        raise ValueError(f"ug_flume must be one of {UG_FLUMES}, got {ug_flume!r}")
+    if ug_flume == "buffers":
+        if method == "controller":
+            raise ValueError(
+                "u_g in the buffered flume is calibrated over runs (--method secant or brent): "
+                "the test section at 40 H sees a change of u_g only after the flow has crossed "
+                "the flume, which is longer than a spin-up")
+        if not quiet:
+            print(f"step 1: u_g in the buffered flume ({method}, U_buf fixed)", flush=True)
+        cal_ug, res_b = calibrate_runs(case, out_dir / "buffers-ug", method=method,
+                                       maxiter=max_runs, quiet=quiet, x1=x1)
+        H = case["flow"]["H"]
+        import numpy as np
+
+        depths = np.asarray(res_b.gauges_mean, dtype=float)
+        worst = float(np.max(np.abs(depths / H - 1))) if np.isfinite(depths).all() else float("nan")
+        if worst <= GAUGE_TOLERANCE:
+            ub = res_b.case["flume"]["buffer_velocity"]
+            if ub == "auto":
+                ub = theory.depth_mean_velocity(H, case["flow"]["s"], case["flow"]["ks"])
+            cal_ub = calibration.CalibrationResult(
+                value=ub, objective=gauge_tilt(res_b.gauge_x, res_b.gauges_mean, H),
+                converged=True, method="buffer_kept",
+                message=(f"gauges within {worst * 100:.2f} % of H at the starting U_buf (paper's "
+                         f"criterion {GAUGE_TOLERANCE * 100:g} %): kept, no further run"),
+                cost_seconds=0.0)
+            return cal_ug, res_b, cal_ub, res_b
+        if not quiet:
+            print(f"  u_g = {cal_ug.value:+.5f} m/s; gauges off by up to {worst * 100:.2f} %\n"
+                  "step 2: U_buf from the gauges in the buffered flume", flush=True)
+        cal_ub, res = calibrate_buffer_velocity(_with_ug(case, cal_ug.value), out_dir / "buffers",
+                                                quiet=quiet)
+        return cal_ug, res_b, cal_ub, res
     periodic = periodic_twin(case)
     if not quiet:
         print(f"step 1: u_g in the periodic 4 H flume ({method})", flush=True)
@@ -320,7 +370,7 @@ def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method
         cal_ug, res_p = calibrate_controller(periodic, out_dir / "periodic", gain=gain, quiet=quiet)
     else:
         cal_ug, res_p = calibrate_runs(periodic, out_dir / "periodic", method=method,
-                                       maxiter=max_runs, quiet=quiet)
+                                       maxiter=max_runs, quiet=quiet, x1=x1)
     if not quiet:
         print(f"  u_g = {cal_ug.value:+.5f} m/s\nstep 2: U_buf from the gauges in the buffered "
               f"flume", flush=True)
@@ -397,16 +447,24 @@ def buffer_report_lines(case: dict[str, dict[str, Any]], cal: calibration.Calibr
 def calibrate_command(args: Any) -> int:
     case = case_mod.load(args.case, list(args.set))
     out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
+    if getattr(args, "ug_flume", "periodic") == "buffers" and case["flume"]["mode"] != "buffers":
+        raise ValueError("--ug-flume buffers needs a buffered case (flume.mode = 'buffers')")
     out.mkdir(parents=True, exist_ok=True)
     if case["flume"]["mode"] == "buffers":
+        ug_flume = getattr(args, "ug_flume", "periodic")
         cal, res_p, cal_ub, res = calibrate_buffered(case, out, method=args.method,
                                                      max_runs=args.max_runs, gain=args.gain,
-                                                     quiet=args.quiet)
+                                                     quiet=args.quiet, ug_flume=ug_flume,
+                                                     x1=getattr(args, "x1", None))
         store(cal, res_p)
-        store(cal, res)
+        if res is not res_p:
+            store(cal, res)
         store(cal_ub, res, "calibration_buffer_velocity")
-        print("\n".join(["u_g, in the periodic 4 H flume:"]
-                        + ["  " + x for x in report_lines(periodic_twin(case), cal, res_p)]
+        where = ("in the periodic 4 H flume" if ug_flume == "periodic"
+                 else "in the buffered flume, U_buf fixed")
+        print("\n".join([f"u_g, {where}:"]
+                        + ["  " + x for x in report_lines(
+                            periodic_twin(case) if ug_flume == "periodic" else case, cal, res_p)]
                         + ["U_buf, in the buffered flume at that u_g:"]
                         + ["  " + x for x in buffer_report_lines(case, cal_ub, res)]))
         if args.write_case:
@@ -416,7 +474,7 @@ def calibrate_command(args: Any) -> int:
         cal, res = calibrate_controller(case, out, gain=args.gain, quiet=args.quiet)
     else:
         cal, res = calibrate_runs(case, out, method=args.method, maxiter=args.max_runs,
-                                  quiet=args.quiet)
+                                  quiet=args.quiet, x1=getattr(args, "x1", None))
     store(cal, res)
     print("\n".join(report_lines(case, cal, res)))
     if args.write_case:

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from sphflume import __version__, case as case_mod, diagnostics, probes, theory
-from sphflume.flume import build_flume
+from sphflume.flume import build_flume, lattice_length
 from sphflume.scenes import Scene
 from sphflume.simulation import Simulation, config_dict
 
@@ -55,7 +55,7 @@ def x_window(case: dict[str, dict[str, Any]]) -> tuple[float, float]:
     if xw != "auto":
         return (xw[0] * H, xw[1] * H)
     if fl["mode"] == "periodic":
-        return (0.0, fl["length_H"] * H)
+        return (0.0, lattice_length(fl["length_H"] * H, case["numerics"]["dp"]))
     # buffers: the developed test section around x = 40 H (paper §3.1), clipped to the flume
     L = fl["length_H"]
     lo, hi = (35.0, 45.0) if L >= 50 else (0.6 * L, 0.8 * L)
@@ -126,6 +126,10 @@ def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | No
     lines = [f"case {case['case']['name']}: H = {case['flow']['H']} m, s = {case['flow']['s']}, "
              f"ks = {case['flow']['ks']} m, dp = {case['numerics']['dp']} m, "
              f"{case['flume']['mode']} flume {case['flume']['length_H']:g} H long"]
+    built = scene.meta["length"]
+    if abs(built - case["flume"]["length_H"] * case["flow"]["H"]) > 1e-9 * built:
+        lines[0] += (f" (built {built * 1e3:g} mm = {built / case['flow']['H']:.4g} H: a whole "
+                     f"number of dp columns, {round(built / case['numerics']['dp'])})")
     lines += ["  " + s for s in d.lines()]
     lines.append(f"  particles: {scene.n_fluid} fluid + {scene.n_wall} bed = {scene.n_fluid + scene.n_wall}")
     lines.append(f"  ghost velocity u_g = {case['flume']['ghost_velocity']} m/s "
