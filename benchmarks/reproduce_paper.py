@@ -168,7 +168,8 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
         "run": label, "particles": int(res["particles"]), "steps": int(res["steps"]),
         # The last file listed times the row (a run paused mid-way would inflate a sum).
         "wall_s": round(len(runs) * float(runs_by_path[paths[-1]][3]["wall_seconds"]), 1),
-        "u_g": round(u1, 5), "u_g_over_u_star": round(u1 / u_star, 3), "U_buf": None,
+        "u_g": round(u1, 5), "u_g_over_u_star": round(u1 / u_star, 3),
+        "U_buf": round(float(res["buffer_velocity"]), 5) if "buffer_velocity" in res else None,
         "U_sim": round(float(res["depth_mean_u"]), 4),
         "U_log": round(theory.depth_mean_velocity(H, s_, ks), 4), "outer_error": round(f1, 4),
         "mre_inner": round(float(res["mre_inner"]), 4), "mre_main": round(float(res["mre_main"]), 4),

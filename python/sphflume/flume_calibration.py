@@ -46,6 +46,17 @@ log-law depth mean: it drives the surface tilt across the four gauges to zero. A
 the normal velocity at depth H makes the water pile up downstream (measured on
 H50s2ks10(5), 50 H: U_buf 8 % low gave 49.1 mm at 25 H and 51.6 mm at 40 H). The mean depth
 cannot be the signal: with recycling the particle count, hence the mean depth, is fixed.
+
+U_buf does not set the discharge. The buffers force the velocity of whatever fluid is in them,
+not their depth, so the discharge q = U_buf h_buffer adjusts through the buffers' depth.
+Measured on H50s2ks10(4), 50 H, u_g = -0.025 m/s, U_buf = 0.3128 m/s, at 8 s: the depth-mean
+velocity was 0.277-0.285 m/s in every 2 H section from 1 to 49 H, q = 0.0139-0.0142 m^2/s,
+and the buffers held 44.5 mm of water (q / U_buf), not 50. The discharge is set by the bed
+friction, as in the periodic flume; U_buf equal to the flow's own depth mean leaves the
+surface flat, one that is too low dams the outflow (the tilt above). So the gauges tell
+whether U_buf matches the flow, and the test-section profile tells whether u_g matches the
+log law: calibrating u_g in the buffered flume itself (``ug_flume="buffers"``) with U_buf at
+the log-law depth mean targets both at once, the paper's procedure.
 """
 
 from __future__ import annotations
