@@ -151,3 +151,47 @@ def test_buffer_velocity_needs_buffers() -> None:
     assert sim.buffer_velocity is None
     with pytest.raises(ValueError, match="no buffers"):
         sim.set_buffer_velocity(0.3)
+
+
+def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
+    # flume.buffer_profile = "log_law": buffer particles move at U_buf u_log(y)/U_log (the
+    # engine interpolates 101 samples linearly), so their depth mean is U_buf and their
+    # surface speed the log law's u(H); the paper's "uniform" keeps the plug.
+    from sphflume import case as case_mod, theory
+    from sphflume.runner import scene_from_case
+
+    H, s, ks = 0.05, 0.002, 0.01
+    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
+                                          "flume.buffer_profile=log_law"])
+    sim = sphflume.Simulation.from_scene(scene_from_case(case))
+    sim.set_buffer_velocity(0.25)
+    sim.step(3)
+    x, y = sim.field("position")[:, 0], sim.field("position")[:, 1]
+    cfg = sim.config
+    in_buf = sim.is_fluid & ((x < cfg.x_min + cfg.buffer_width) | (x >= cfg.x_max - cfg.buffer_width))
+    u = sim.field("velocity")[in_buf, 0]
+    shape = np.asarray(cfg.buffer_profile)
+    assert len(shape) == 101
+    np.testing.assert_allclose(u, 0.25 * np.interp(y[in_buf], np.linspace(0, H, 101), shape),
+                               rtol=1e-12, atol=1e-15)
+    # against the law itself: within 1 % of U_buf above the lowest row
+    U = theory.depth_mean_velocity(H, s, ks)
+    exact = 0.25 * theory.log_law(y[in_buf], H, s, ks) / U
+    assert np.max(np.abs(u - exact)) < 0.01 * 0.25
+    top = y[in_buf] > 0.9 * H
+    assert u[top].max() > 1.2 * 0.25  # faster than the plug near the surface
+    np.testing.assert_array_equal(sim.field("velocity")[in_buf, 1], 0.0)
+
+
+def test_buffer_profile_is_validated() -> None:
+    from sphflume import case as case_mod
+    from sphflume.runner import scene_from_case
+
+    params = dict(scene_from_case(case_mod.load(
+        "H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])).params)
+    for bad, match in (([1.0], "at least 2 samples"), ([1.0, -0.1], ">= 0"),
+                       ([1.0, float("nan")], "finite")):
+        with pytest.raises(ValueError, match=match):
+            sphflume.make_config({**params, "buffer_profile": bad})
+    with pytest.raises(ValueError, match="buffer_profile"):
+        case_mod.load("H50s2ks10(5)", ["flume.buffer_profile=parabolic"])

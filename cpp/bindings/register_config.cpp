@@ -117,6 +117,10 @@ void register_config(py::module_& m) {
   bool_property(c, keys, "buffers", &Config::buffers);
   real_property(c, keys, "buffer_width", &Config::buffer_width);
   real_property(c, keys, "buffer_velocity", &Config::buffer_velocity);
+  keys.emplace_back("buffer_profile");
+  c.def_property(
+      "buffer_profile", [](const Config& s) { return s.buffer_profile; },
+      [](Config& s, const std::vector<Real>& f) { s.buffer_profile = f; });
   c.def_static("keys", [] { return keys; }, "Names of all settable keys.");
   c.def("validate", &Config::validate, "Raise ValueError if the settings are inconsistent.");
   c.def("combination", [](const Config& s) { return sphflume::pipeline::combination_name(s); });

@@ -127,6 +127,13 @@ void Config::validate() const {
             buffer_width, "buffers must be at least the kernel support 2h = " +
                               std::to_string(2 * h) + " m wide");
     require(finite(buffer_velocity), "buffer_velocity", buffer_velocity, "must be finite");
+    if (buffer_profile.size() == 1) {
+      throw std::invalid_argument("buffer_profile: give at least 2 samples over the depth "
+                                  "(or none for the uniform plug)");
+    }
+    for (Real f : buffer_profile) {
+      require(finite(f) && f >= 0, "buffer_profile", f, "samples must be finite and >= 0");
+    }
   }
 }
 

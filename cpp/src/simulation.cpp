@@ -206,7 +206,9 @@ void Simulation::build_stages() {
     buf.x_min = cfg_.x_min;
     buf.x_max = cfg_.x_max;
     buf.width = cfg_.buffer_width;
+    buf.bed_y = cfg_.bed_y;
     buf.surface_y = cfg_.bed_y + cfg_.depth;
+    buf.profile = cfg_.buffer_profile;
     buf.g_y = std::abs(cfg_.gravity[1]);
     buf.eos = eos;
     after_update_.push_back(Stage{"buffers", [this, buf]() mutable {

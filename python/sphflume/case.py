@@ -38,6 +38,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "ghost_velocity": -0.025,  # u_g of the bed in the shear terms [m/s]; `sphflume calibrate` finds it
         "buffer_velocity": "auto",  # U_buf [m/s]; auto = log-law depth mean; calibrated from the gauges
         "buffer_width_dp": 3.0,  # buffer width in dp (at least the kernel support 2h)
+        "buffer_profile": "uniform",  # velocity in the buffers: uniform (paper) | log_law (log-law shape, depth mean U_buf)
         "initial": "log_law",  # log_law | uniform | rest
     },
     "numerics": {
@@ -85,6 +86,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 
 _CHOICES = {
     ("flume", "mode"): ("periodic", "buffers"),
+    ("flume", "buffer_profile"): ("uniform", "log_law"),
     ("flume", "initial"): ("log_law", "uniform", "rest"),
     ("numerics", "integrator"): ("symplectic", "predictor_corrector"),
     ("numerics", "kernel"): ("wendland_c2", "cubic_spline"),

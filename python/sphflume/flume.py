@@ -20,7 +20,8 @@ Modes:
 * ``periodic``: fully periodic in x, driven by gravity alone, a few H long, no buffers.
 * ``buffers``: the paper's flume, inflow and outflow buffers 3 dp wide where the velocity is
   forced to U_buf and the state to hydrostatic; particles leaving the outflow re-enter at the
-  inflow. The bed extends one kernel support beyond both ends.
+  inflow. The bed extends one kernel support beyond both ends. ``buffer_profile = "log_law"``
+  forces U_buf u_log(y)/U_log instead of the paper's uniform U_buf.
 """
 
 from __future__ import annotations
@@ -35,6 +36,20 @@ from sphflume import theory
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
+BUFFER_PROFILES = ("uniform", "log_law")
+#: Samples of the buffers' log-law shape over the depth (linear between them in the engine).
+PROFILE_SAMPLES = 101
+
+
+def log_law_shape(H: float, s: float, ks: float, *, g: float = theory.GRAVITY,
+                  nu: float = theory.NU, samples: int = PROFILE_SAMPLES) -> list[float]:
+    """u_log(y) / U_log at ``samples`` equally spaced heights over 0 <= y <= H, clipped at 0:
+    the buffers' velocity shape for ``buffer_profile = "log_law"``, whose depth mean is
+    U_buf (the same log law as the initial condition)."""
+    y = np.linspace(0.0, H, samples)
+    y[0] = 1e-3 * H  # the law diverges at the bed; no particle sits below dy/2 anyway
+    u = np.maximum(theory.log_law(y, H, s, ks, g=g, nu=nu), 0.0)
+    return [float(v) for v in u / theory.depth_mean_velocity(H, s, ks, g=g, nu=nu)]
 INITIAL = ("log_law", "uniform", "rest")
 
 
@@ -107,6 +122,7 @@ def build_flume(
     initial: str = "log_law",
     buffer_velocity: float | None = None,
     buffer_width_dp: float = 3.0,
+    buffer_profile: str = "uniform",
     h_over_dp: float = 1.5,
     c0: float | None = None,
     offset: bool = True,
@@ -117,6 +133,9 @@ def build_flume(
     """Particles and engine parameters of a flume; ``params`` override engine keys."""
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r} is not allowed; choose one of {', '.join(MODES)}")
+    if buffer_profile not in BUFFER_PROFILES:
+        raise ValueError(f"buffer_profile = {buffer_profile!r} is not allowed; choose one of "
+                         f"{', '.join(BUFFER_PROFILES)}")
     if initial not in INITIAL:
         raise ValueError(f"initial = {initial!r} is not allowed; choose one of {', '.join(INITIAL)}")
     length = lattice_length(length_H * H, dp)
@@ -155,6 +174,8 @@ def build_flume(
     else:
         p.update(buffers=True, buffer_width=buffer_width_dp * dp,
                  buffer_velocity=d.U_mean if buffer_velocity is None else buffer_velocity)
+        if buffer_profile == "log_law":
+            p["buffer_profile"] = log_law_shape(H, s, ks, g=g, nu=nu)
     p.update(params)
     meta = {
         "H": H, "s": s, "ks": ks, "dp": dp, "mode": mode, "length": length,

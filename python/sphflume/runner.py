@@ -44,7 +44,8 @@ def scene_from_case(case: dict[str, dict[str, Any]]) -> Scene:
         wall_layers=fl["wall_layers"], ghost_velocity=fl["ghost_velocity"],
         initial=fl["initial"],
         buffer_velocity=None if fl["buffer_velocity"] == "auto" else fl["buffer_velocity"],
-        buffer_width_dp=fl["buffer_width_dp"], h_over_dp=n["h_over_dp"],
+        buffer_width_dp=fl["buffer_width_dp"], buffer_profile=fl["buffer_profile"],
+        h_over_dp=n["h_over_dp"],
         c0=None if n["c0"] == "auto" else n["c0"], offset=t["offset"], g=f["g"], nu=f["nu"],
         **engine,
     )
@@ -136,7 +137,9 @@ def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | No
                  f"(u_g/u* = {case['flume']['ghost_velocity'] / d.u_star:.3f})")
     if case["flume"]["mode"] == "buffers":
         ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
-        lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s")
+        shape = ("uniform" if case["flume"]["buffer_profile"] == "uniform"
+                 else "log-law shape, depth mean U_buf")
+        lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s ({shape})")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")

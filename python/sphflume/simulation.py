@@ -37,6 +37,11 @@ def make_config(params: Mapping[str, Any]) -> _core.Config:
                 value = [float(g) for g in value]
             except (TypeError, ValueError):
                 raise ValueError(f"gravity must be two numbers (gx, gy), got {value!r}") from None
+        elif key == "buffer_profile":
+            try:
+                value = [float(f) for f in np.asarray(value, dtype=float).ravel()]
+            except (TypeError, ValueError):
+                raise ValueError(f"buffer_profile must be a sequence of numbers, got {value!r}") from None
         elif isinstance(value, np.generic):
             value = value.item()
         try:

@@ -1,7 +1,8 @@
 // Inflow/outflow buffers with periodic recycling (physics.md §6.4; paper §2.3.1).
 //
 // The flume [x_min, x_max) is inflow buffer | internal fluid | outflow buffer, each buffer
-// `width` wide (3 dp = 2h by default). Fluid particles in a buffer get u = (U_buf, 0) and the
+// `width` wide (3 dp = 2h by default). Fluid particles in a buffer get u = (U_buf f(y), 0), f = 1
+// unless a depth profile is given, and the
 // hydrostatic state p = rho0 |g_y| (y_s - y), rho = rho0 (1 + p/B)^(1/gamma), y_s = bed_y + H
 // (p clipped at 0 above the surface). A particle leaving past x_max re-enters at x - L (and one
 // drifting back past x_min at x + L), y unchanged, so the particle count and mass are constant.
@@ -13,15 +14,30 @@
 #include <sphflume/physics/equation_of_state.hpp>
 
 #include <algorithm>
+#include <vector>
 
 namespace sphflume::boundaries {
 
 struct Buffers {
   Real x_min = 0, x_max = 0, width = 0, velocity = 0;
-  Real surface_y = 0, g_y = 9.81;
+  Real bed_y = 0, surface_y = 0, g_y = 9.81;
   physics::Tait eos;
+  // u = velocity * shape(y): samples at equally spaced heights over [bed_y, surface_y];
+  // empty = uniform plug (the paper's buffers).
+  std::vector<Real> profile;
 
   bool in_buffer(Real x) const { return x < x_min + width || x >= x_max - width; }
+
+  Real shape(Real y) const {
+    const std::size_t n = profile.size();
+    if (n < 2) return 1;
+    const Real s = (y - bed_y) / (surface_y - bed_y) * static_cast<Real>(n - 1);
+    if (s <= 0) return profile.front();
+    if (s >= static_cast<Real>(n - 1)) return profile.back();
+    const auto k = static_cast<std::size_t>(s);
+    const Real w = s - static_cast<Real>(k);
+    return (1 - w) * profile[k] + w * profile[k + 1];
+  }
 
   void apply(const ParticleView& v, [[maybe_unused]] bool parallel) const {
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -30,7 +46,7 @@ struct Buffers {
     for (Index i = 0; i < v.n; ++i) {
       if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
       if (!in_buffer(v.pos[2 * i])) continue;
-      v.vel[2 * i] = velocity;
+      v.vel[2 * i] = velocity * shape(v.pos[2 * i + 1]);
       v.vel[2 * i + 1] = 0;
       const Real p = std::max(Real(0), eos.rho0 * g_y * (surface_y - v.pos[2 * i + 1]));
       v.p[i] = p;

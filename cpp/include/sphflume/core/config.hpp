@@ -75,6 +75,10 @@ struct Config {
   bool buffers = false;
   Real buffer_width = 0;     // [m]
   Real buffer_velocity = 0;  // U_buf [m/s]
+  // Shape of the buffers' velocity over the depth: u(y) = U_buf f(y - bed_y), f sampled at
+  // N equally spaced heights from 0 to depth (linear between samples, held beyond them).
+  // Empty: the paper's uniform plug, f = 1.
+  std::vector<Real> buffer_profile;
 
   void validate() const;  // throws std::invalid_argument
   Real sps_filter() const { return sps_dl > 0 ? sps_dl : dp; }
