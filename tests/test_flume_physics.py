@@ -135,3 +135,32 @@ def test_lattice_length_keeps_whole_lengths_bit_for_bit() -> None:
     assert lattice_length(2.5, 0.002) == 2.5
     assert lattice_length(0.2, 0.003) == pytest.approx(0.201, rel=1e-12)
     assert lattice_length(0.001, 0.003) == pytest.approx(0.003, rel=1e-12)  # at least one column
+
+
+def test_buffered_flume_bed_keeps_its_hydrostatic_pressure_at_the_ends() -> None:
+    # The neighbour search does not cross the buffered flume's seam, so the bed particles at
+    # the outflow end see fluid arriving from one side only. Left to their continuity density
+    # they compressed (515 Pa -> 1e5 Pa in 0.25 s at dp = 5 mm) and lifted the fluid off the
+    # bed; at the inflow end they fell to 0 Pa. The buffers now give the bed under and beyond
+    # them the hydrostatic state. Asserted after 0.3 s: the top bed row under and beyond the
+    # buffers is at rho0 g (H - y); every other one is within 50 % of it (measured: within
+    # 2 % in the interior, up to 32 % in the columns next to the buffers, where the plug meets
+    # the developing flow; the unforced bed reached 100-400 times it).
+    from sphflume import case as case_mod
+    from sphflume.runner import scene_from_case
+
+    H = 0.05
+    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])
+    scene = scene_from_case(case)
+    sim = sphflume.Simulation.from_scene(scene)
+    sim.advance(0.3)
+    pos, p = sim.field("position"), sim.field("pressure")
+    bed = ~sim.is_fluid
+    top = bed & (pos[:, 1] > -0.005)  # the top row sits at -dp/2
+    hydro = 1000.0 * 9.81 * np.cos(np.arctan(0.002)) * (H - pos[top, 1])
+    cfg = sim.config
+    x = pos[:, 0]
+    forced = (x[top] < cfg.x_min + cfg.buffer_width) | (x[top] >= cfg.x_max - cfg.buffer_width)
+    assert forced.sum() == 2 * 6  # 3 columns under each buffer and 3 beyond each end
+    np.testing.assert_allclose(p[top][forced], hydro[forced], rtol=1e-9)
+    assert np.max(np.abs(p[top][~forced] / hydro[~forced] - 1)) < 0.5

@@ -4,7 +4,13 @@
 // `width` wide (3 dp = 2h by default). Fluid particles in a buffer get u = (U_buf f(y), 0), f = 1
 // unless a depth profile is given, and the
 // hydrostatic state p = rho0 |g_y| (y_s - y), rho = rho0 (1 + p/B)^(1/gamma), y_s = bed_y + H
-// (p clipped at 0 above the surface). A particle leaving past x_max re-enters at x - L (and one
+// (p clipped at 0 above the surface). The bed particles under the buffers and beyond the ends
+// get the same hydrostatic state. Their continuity density would otherwise see fluid on one side
+// only (the neighbour search does not cross the seam) and drift: measured on H50s2ks10(5), 50 H,
+// the top bed row at the outflow end rose from 515 Pa to 1e5 Pa in 0.25 s and 8e5 Pa by 3 s,
+// lifting the fluid off the bed there and damming the flow (a surge ran upstream at c - U and
+// the test section at 40 H ran 14 % slow whatever u_g), while the bed at the inflow end fell
+// to 0 Pa. A particle leaving past x_max re-enters at x - L (and one
 // drifting back past x_min at x + L), y unchanged, so the particle count and mass are constant.
 // The neighbour search is not periodic in this mode: the outflow's kernel support does not
 // reach across the seam.
@@ -44,13 +50,13 @@ struct Buffers {
 #pragma omp parallel for schedule(static) if (parallel)
 #endif
     for (Index i = 0; i < v.n; ++i) {
-      if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
       if (!in_buffer(v.pos[2 * i])) continue;
-      v.vel[2 * i] = velocity * shape(v.pos[2 * i + 1]);
-      v.vel[2 * i + 1] = 0;
       const Real p = std::max(Real(0), eos.rho0 * g_y * (surface_y - v.pos[2 * i + 1]));
       v.p[i] = p;
       v.rho[i] = eos.density(p);
+      if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;  // bed: state only
+      v.vel[2 * i] = velocity * shape(v.pos[2 * i + 1]);
+      v.vel[2 * i + 1] = 0;
     }
   }
 };
