@@ -50,13 +50,13 @@ cannot be the signal: with recycling the particle count, hence the mean depth, i
 U_buf does not set the discharge. The buffers force the velocity of whatever fluid is in them,
 not their depth, so the discharge q = U_buf h_buffer adjusts through the buffers' depth.
 Measured on H50s2ks10(4), 50 H, u_g = -0.025 m/s, U_buf = 0.3128 m/s, at 8 s: the depth-mean
-velocity was 0.277-0.285 m/s in every 2 H section from 1 to 49 H, q = 0.0139-0.0142 m^2/s,
-and the buffers held 44.5 mm of water (q / U_buf), not 50. The discharge is set by the bed
-friction, as in the periodic flume; U_buf equal to the flow's own depth mean leaves the
-surface flat, one that is too low dams the outflow (the tilt above). So the gauges tell
-whether U_buf matches the flow, and the test-section profile tells whether u_g matches the
-log law: calibrating u_g in the buffered flume itself (``ug_flume="buffers"``) with U_buf at
-the log-law depth mean targets both at once, the paper's procedure.
+velocity was 0.314-0.320 m/s from 2 to 48 H, and the inflow buffer held 48.6 mm of water, the
+outflow buffer 51.4 mm. The discharge is set by the bed friction, as in the periodic flume;
+U_buf equal to the flow's own depth mean leaves the surface flat, one that is too low dams
+the outflow (the tilt above). So the gauges tell whether U_buf matches the flow, and the
+test-section profile tells whether u_g matches the log law: calibrating u_g in the buffered
+flume itself (``ug_flume="buffers"``) with U_buf at the log-law depth mean targets both at
+once, the paper's procedure.
 """
 
 from __future__ import annotations
@@ -331,11 +331,11 @@ def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method
     * ``"periodic"`` (default): in the periodic 4 H flume of the same case, about a tenth of
       the cost of a buffered run;
     * ``"buffers"``: in the buffered flume itself, as the paper did, by ``secant`` or
-      ``brent`` over runs with U_buf as given. The two answers differ: the flow leaves the
-      inflow buffer as a plug at U_buf and redevelops over ~40 H, and the developing flow
-      carries more bed stress, so at the same u_g the test section of the 50 H buffered flume
-      runs slower than the periodic flume (depth mean at u_g = -0.025 m/s, 8 s, H50s2ks10:
-      20 % slower at dp = 5 mm, 14 % at dp = 4 mm). If the gauges
+      ``brent`` over runs with U_buf as given. The two answers can differ: the flow leaves
+      the inflow buffer as a plug at U_buf and redevelops over ~40 H, so at the same u_g the
+      test section at 35-45 H has a slower surface layer than the periodic flume (signed
+      outer-flow error at u_g = -0.025 m/s, 8 s, H50s2ks10: -4.4 % against +2.5 % at
+      dp = 5 mm, -2.5 % against -0.7 % at dp = 4 mm). If the gauges
       of the calibrated run already hold H within the paper's 2 %, U_buf is kept as given
       and no further run is made.
 

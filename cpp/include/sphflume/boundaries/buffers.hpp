@@ -8,9 +8,9 @@
 // get the same hydrostatic state. Their continuity density would otherwise see fluid on one side
 // only (the neighbour search does not cross the seam) and drift: measured on H50s2ks10(5), 50 H,
 // the top bed row at the outflow end rose from 515 Pa to 1e5 Pa in 0.25 s and 8e5 Pa by 3 s,
-// lifting the fluid off the bed there and damming the flow (a surge ran upstream at c - U and
-// the test section at 40 H ran 14 % slow whatever u_g), while the bed at the inflow end fell
-// to 0 Pa. A particle leaving past x_max re-enters at x - L (and one
+// lifting the fluid off the bed there and damming the flow: a surge ran upstream at c - U,
+// and the outer flow at 40 H was 14 % slow at u_g = -0.025 and +0.03 m/s alike (dp = 4 mm,
+// 8 s; -2.5 % at -0.025 once the bed is held). The bed at the inflow end fell to 0 Pa. A particle leaving past x_max re-enters at x - L (and one
 // drifting back past x_min at x + L), y unchanged, so the particle count and mass are constant.
 // The neighbour search is not periodic in this mode: the outflow's kernel support does not
 // reach across the seam.
