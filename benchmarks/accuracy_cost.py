@@ -66,15 +66,20 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
         cal, res = calibrate_controller(case, folder, quiet=True)
         u_g = cal.value
     else:
-        # Resume an interrupted rung only if its checkpoint holds this very case.
+        # Resume an interrupted rung only if its checkpoint holds this very case; the thread
+        # count may differ (it continues on the threads asked for now).
         cps = [] if fresh else list_checkpoints(folder)
         if cps:
             import h5py
 
             with h5py.File(cps[-1], "r") as f:
                 stored_case = case_mod.loads(f.attrs["case_toml"], str(cps[-1]))
-            resumed = stored_case == case
-        res = run_case(case, folder, quiet=True, resume=resumed)
+
+            def physics(c: dict) -> dict:
+                return {**c, "run": {k: v for k, v in c["run"].items() if k != "threads"}}
+
+            resumed = physics(stored_case) == physics(case)
+        res = run_case(case, folder, quiet=True, resume=resumed, threads=threads)
         u_g = case["flume"]["ghost_velocity"]
     wall = time.perf_counter() - t0
     U_th = theory.depth_mean_velocity(H, S, KS)
@@ -94,6 +99,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
         "threads": threads, "projected_from_s": cost_only,
         # wall_s of a resumed rung counts only the part after the resume
         "resumed": resumed,
+        **({"threads_before_resume": stored_case["run"]["threads"]} if resumed else {}),
     }
     stored.write_text(json.dumps(row, indent=1))
     return row

@@ -51,6 +51,25 @@ def test_restart_is_bitwise_exact(tmp_path) -> None:
     assert len(list_checkpoints(tmp_path / "b")) <= 2
 
 
+def test_resume_on_another_thread_count(tmp_path) -> None:
+    # run_case(resume=True, threads=N) continues a run on N threads, the case stored in the
+    # checkpoint otherwise kept. This flume (250 fluid particles) is below the engine's
+    # parallel threshold, so the thread count cannot change the arithmetic and the resumed
+    # run must end bitwise where the uninterrupted one does.
+    straight = run_case(_case("run.threads=1"), tmp_path / "a", quiet=True)
+    with pytest.raises(RunInterrupted):
+        run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, max_steps=700)
+    resumed = run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, resume=True, threads=2)
+    assert resumed.case["run"]["threads"] == 2 and resumed.steps == straight.steps
+    a, b = _final_state(straight), _final_state(resumed)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
+        assert case_mod.loads(f.attrs["case_toml"])["run"]["threads"] == 2
+    with pytest.raises(ValueError, match="threads = -1"):
+        run_case(_case(), tmp_path / "c", quiet=True, threads=-1)
+
+
 def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
     # A buffered flume with the u_g and the U_buf controllers, stopped mid-spin-up and
     # resumed with fresh controllers: their states, U_buf and the fields continue exactly.

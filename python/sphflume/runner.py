@@ -258,11 +258,13 @@ def _read_checkpoint(path: Path) -> dict[str, Any]:
 def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None, *,
              quiet: bool = False, write: bool = True, resume: bool = False,
              controller: Any = None, buffer_controller: Any = None,
-             max_steps: int | None = None) -> RunResult:
+             max_steps: int | None = None, threads: int | None = None) -> RunResult:
     """Run a resolved case; returns the averaged profiles and their errors.
 
     With ``resume`` the run continues from the newest complete checkpoint in ``out_dir``
-    (the case stored there wins). ``controller`` (a GhostVelocityController) adjusts u_g
+    (the case stored there wins, except for ``threads``: given, it replaces run.threads,
+    so that a run can continue on more cores; the physics is the same, the last bits of
+    the result are not). ``controller`` (a GhostVelocityController) adjusts u_g
     during spin-up; ``buffer_controller`` adjusts U_buf from the gauge tilt (buffers mode).
     Their states are checkpointed; pass controllers again to continue them on resume.
     ``max_steps`` stops after that many steps as if interrupted (tests).
@@ -284,6 +286,10 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
             raise ValueError(f"no complete checkpoint in {str(folder / 'checkpoints')!r} to resume from")
         ckpt = _read_checkpoint(cps[-1])
         case = case_mod.loads(ckpt["case_toml"], str(cps[-1]))
+    if threads is not None:
+        if threads < 0:
+            raise ValueError(f"threads = {threads}: must be >= 0 (0 = all cores)")
+        case = {**case, "run": {**case["run"], "threads": int(threads)}}
     case_toml = case_mod.dumps(case)
     scene = scene_from_case(case)
     r = case["run"]
