@@ -105,7 +105,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     return row
 
 
-def write(rows: list[dict], stem: str, note: str) -> None:
+def write(rows: list[dict], stem: str, note: str, notes: list[str] | None = None) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / f"{stem}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
@@ -148,6 +148,8 @@ def write(rows: list[dict], stem: str, note: str) -> None:
                      f"{best['wall_s']:.0f} s wall for {best['end_time']:g} s simulated.")
     else:
         lines.append("No run reached the paper's accuracy (MRE < 2 % in main and near-surface).")
+    for extra in notes or []:
+        lines += ["", extra]
     (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
     import matplotlib
 
@@ -197,6 +199,9 @@ def main() -> None:
                     help="also time every rung by a --cost-only-time run, one at a time, and "
                          "report that projected wall time: comparable costs even when the full "
                          "runs shared the machine")
+    ap.add_argument("--note", action="append", default=[], metavar="TEXT",
+                    help="a paragraph appended to the markdown table (e.g. why a rung was "
+                         "timed only); repeatable")
     args = ap.parse_args()
     if args.quick:
         args.modes, args.dps, args.end_time, args.spinup = ["periodic"], [5, 4], 1.0, 0.6
@@ -217,7 +222,7 @@ def main() -> None:
             print(rows[-1], flush=True)
     stem = args.stem or ("accuracy_cost_quick" if args.quick else "accuracy_cost")
     write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s, "
-          f"{args.threads or 'all'} thread(s) per run")
+          f"{args.threads or 'all'} thread(s) per run", args.note)
 
 
 if __name__ == "__main__":
