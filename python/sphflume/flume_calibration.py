@@ -274,8 +274,7 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
         raise ValueError("calibrate_buffer_velocity needs flume.mode = 'buffers'")
     H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
     U = theory.depth_mean_velocity(H, s, ks)
-    ub = case["flume"]["buffer_velocity"]
-    ub = U if ub == "auto" else float(ub)
+    ub = starting_buffer_velocity(case)
     spin = case["run"]["spinup"]
     freeze = max(2 * interval, spin - 1.0)  # at least one update before the freeze
     ctrl = calibration.GhostVelocityController(
@@ -283,13 +282,10 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
         initial=ub, freeze_average=min(1.0, freeze / 2))
     t0 = time.perf_counter()
     res = run_case(case, out_dir, quiet=quiet, buffer_controller=ctrl)
-    import numpy as np
-
     tilt = gauge_tilt(res.gauge_x, res.gauges_mean, H)
     # The controller was fed -tilt; the evaluations record the tilt itself.
     hist = [{"t": t, "tilt": -m, "U_buf": u} for t, m, u in ctrl.history]
-    depths = np.asarray(res.gauges_mean, dtype=float)
-    worst = float(np.max(np.abs(depths / H - 1))) if np.isfinite(depths).all() else float("nan")
+    worst = worst_gauge_error(res, H)
     cal = calibration.CalibrationResult(
         value=ctrl.value, objective=tilt, evaluations=hist,
         converged=bool(worst <= GAUGE_TOLERANCE), method="buffer_controller",
@@ -301,6 +297,21 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
 
 #: "Stable" in the paper: every gauge within 2 % of the target depth (physics.md §11).
 GAUGE_TOLERANCE = 0.02
+
+
+def starting_buffer_velocity(case: dict[str, dict[str, Any]]) -> float:
+    """The case's U_buf [m/s]; "auto" is the log-law depth mean."""
+    ub = case["flume"]["buffer_velocity"]
+    f = case["flow"]
+    return theory.depth_mean_velocity(f["H"], f["s"], f["ks"]) if ub == "auto" else float(ub)
+
+
+def worst_gauge_error(res: RunResult, H: float) -> float:
+    """max |h/H - 1| over the gauges of a run (NaN if a gauge saw no water)."""
+    import numpy as np
+
+    depths = np.asarray(res.gauges_mean, dtype=float)
+    return float(np.max(np.abs(depths / H - 1))) if np.isfinite(depths).all() else float("nan")
 
 
 def periodic_twin(case: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -353,14 +364,9 @@ def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method
         cal_ug, res_b = calibrate_runs(case, out_dir / "buffers-ug", method=method,
                                        maxiter=max_runs, quiet=quiet, x1=x1)
         H = case["flow"]["H"]
-        import numpy as np
-
-        depths = np.asarray(res_b.gauges_mean, dtype=float)
-        worst = float(np.max(np.abs(depths / H - 1))) if np.isfinite(depths).all() else float("nan")
+        worst = worst_gauge_error(res_b, H)
         if worst <= GAUGE_TOLERANCE:
-            ub = res_b.case["flume"]["buffer_velocity"]
-            if ub == "auto":
-                ub = theory.depth_mean_velocity(H, case["flow"]["s"], case["flow"]["ks"])
+            ub = starting_buffer_velocity(case)
             cal_ub = calibration.CalibrationResult(
                 value=ub, objective=gauge_tilt(res_b.gauge_x, res_b.gauges_mean, H),
                 converged=True, method="buffer_kept",
