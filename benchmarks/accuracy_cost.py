@@ -39,11 +39,12 @@ H, S, KS = 0.05, 0.002, 0.01
 
 def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, *,
             calibrate: bool = False, threads: int = 0, fresh: bool = False,
-            cost_only: float | None = None) -> dict:
+            cost_only: float | None = None, buffer_profile: str = "uniform") -> dict:
     """One rung. With ``cost_only`` (seconds) the rung runs only that long and its wall time
     and step count are projected linearly to ``end_time`` (the time step of a developed flume
     is steady); its errors are NaN."""
-    folder = out / (f"{mode}-dp{dp_mm:g}" + ("-cal" if calibrate else "")
+    label = mode if buffer_profile == "uniform" else f"{mode}-{buffer_profile.replace('_', '')}"
+    folder = out / (f"{label}-dp{dp_mm:g}" + ("-cal" if calibrate else "")
                     + ("-cost" if cost_only is not None else ""))
     stored = folder / "row.json"
     if stored.exists() and not fresh:
@@ -55,7 +56,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
           f"run.spinup={spinup if cost_only is None else 0.8 * cost_only}", "output.frames=false",
           "run.sample_interval=0.02", f"run.threads={threads}"]
     if mode == "buffers":
-        ov += ["flume.length_H=50"]
+        ov += ["flume.length_H=50", f"flume.buffer_profile={buffer_profile}"]
     case = case_mod.load("H50s2ks10", ov)
     t0 = time.perf_counter()
     resumed = False
@@ -87,6 +88,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     nan = float("nan")
     row = {
         "mode": mode, "dp_mm": dp_mm, "particles": res.particles,
+        **({"buffer_profile": buffer_profile} if mode == "buffers" else {}),
         "steps": int(round(res.steps * scale)), "wall_s": round(wall * scale, 1),
         "mre_inner": res.errors["inner"] if cost_only is None else nan,
         "mre_main": res.errors["main"] if cost_only is None else nan,
@@ -103,6 +105,13 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     }
     stored.write_text(json.dumps(row, indent=1))
     return row
+
+
+def label(r: dict) -> str:
+    """The mode as the table and the figure name it: the buffer profile is named when it is
+    not the paper's uniform plug."""
+    prof = r.get("buffer_profile", "uniform")
+    return r["mode"] if prof == "uniform" else f"{r['mode']}, {prof.replace('_', '-')}"
 
 
 def write(rows: list[dict], stem: str, note: str, notes: list[str] | None = None) -> None:
@@ -129,7 +138,7 @@ def write(rows: list[dict], stem: str, note: str, notes: list[str] | None = None
             return "-" if not np.isfinite(v) else f"{v * 100:{sign}.2f} %"
 
         lines.append(
-            f"| {r['mode']} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {wall} | "
+            f"| {label(r)} | {r['dp_mm']:g} | {r['particles']} | {r['steps']} | {wall} | "
             f"{pct(r['mre_inner'])} | {pct(r['mre_main'])} | {pct(r['mre_surface'])} | "
             f"{pct(r['depth_mean_error'], '+')} | {r['u_g']:+.4f} | {r['u_g_over_u_star']:+.3f} | "
             f"{pct(r['gauge_max_error'])} |")
@@ -144,7 +153,7 @@ def write(rows: list[dict], stem: str, note: str, notes: list[str] | None = None
         lines.append("")
     if best:
         lines.append(f"Cheapest run reaching the paper's accuracy (MRE < 2 % in the main and "
-                     f"near-surface zones): **{best['mode']} at dp = {best['dp_mm']:g} mm**, "
+                     f"near-surface zones): **{label(best)} at dp = {best['dp_mm']:g} mm**, "
                      f"{best['wall_s']:.0f} s wall for {best['end_time']:g} s simulated.")
     else:
         lines.append("No run reached the paper's accuracy (MRE < 2 % in main and near-surface).")
@@ -158,8 +167,8 @@ def write(rows: list[dict], stem: str, note: str, notes: list[str] | None = None
 
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for zone, marker in (("inner", "v"), ("main", "o"), ("surface", "^")):
-        for mode, ls in (("periodic", "-"), ("buffers", "--")):
-            rr = sorted([r for r in rows if r["mode"] == mode and np.isfinite(r["mre_main"])],
+        for mode, ls in (("periodic", "-"), ("buffers", "--"), ("buffers, log-law", ":")):
+            rr = sorted([r for r in rows if label(r) == mode and np.isfinite(r["mre_main"])],
                         key=lambda r: r["wall_s"])
             if rr:
                 ax.plot([r["wall_s"] for r in rr], [max(r[f"mre_{zone}"], 1e-4) * 100 for r in rr],
@@ -202,24 +211,31 @@ def main() -> None:
     ap.add_argument("--note", action="append", default=[], metavar="TEXT",
                     help="a paragraph appended to the markdown table (e.g. why a rung was "
                          "timed only); repeatable")
+    ap.add_argument("--buffer-profiles", nargs="+", default=["uniform"],
+                    choices=["uniform", "log_law"],
+                    help="flume.buffer_profile of the buffered rungs; each one given is a row "
+                         "(default: the paper's uniform plug)")
     args = ap.parse_args()
     if args.quick:
         args.modes, args.dps, args.end_time, args.spinup = ["periodic"], [5, 4], 1.0, 0.6
     rows = []
     for mode in args.modes:
-        for dp in args.dps:
-            short = f"{mode}:{dp:g}" in args.cost_only
-            rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out,
-                                calibrate=args.calibrate, threads=args.threads, fresh=args.fresh,
-                                cost_only=args.cost_only_time if short else None))
-            if args.cost_runs and not short:
-                c = run_one(mode, dp, args.end_time, args.spinup, args.out,
-                            calibrate=False, threads=args.threads, fresh=args.fresh,
-                            cost_only=args.cost_only_time)
-                rows[-1]["wall_shared_s"] = rows[-1]["wall_s"]
-                rows[-1]["wall_s"] = c["wall_s"]
-                rows[-1]["projected_from_s"] = c["projected_from_s"]
-            print(rows[-1], flush=True)
+        for prof in (args.buffer_profiles if mode == "buffers" else ["uniform"]):
+            for dp in args.dps:
+                name = mode if prof == "uniform" else f"{mode}-{prof.replace('_', '')}"
+                short = f"{name}:{dp:g}" in args.cost_only
+                rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out,
+                                    calibrate=args.calibrate, threads=args.threads, fresh=args.fresh,
+                                    cost_only=args.cost_only_time if short else None,
+                                    buffer_profile=prof))
+                if args.cost_runs and not short:
+                    c = run_one(mode, dp, args.end_time, args.spinup, args.out,
+                                calibrate=False, threads=args.threads, fresh=args.fresh,
+                                cost_only=args.cost_only_time, buffer_profile=prof)
+                    rows[-1]["wall_shared_s"] = rows[-1]["wall_s"]
+                    rows[-1]["wall_s"] = c["wall_s"]
+                    rows[-1]["projected_from_s"] = c["projected_from_s"]
+                print(rows[-1], flush=True)
     stem = args.stem or ("accuracy_cost_quick" if args.quick else "accuracy_cost")
     write(rows, stem, f"{args.end_time:g} s simulated, averaged from {args.spinup:g} s, "
           f"{args.threads or 'all'} thread(s) per run", args.note)

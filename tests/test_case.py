@@ -129,6 +129,12 @@ def test_warnings_for_doubtful_cases() -> None:
     assert case_mod.warnings_for(case_mod.load("H50s2ks10(4)")) == []
     w = case_mod.warnings_for(case_mod.load("H100s4ks005(4)"))
     assert any("supercritical" in x and "1.55" in x for x in w)
+    # The plug buffers at the paper's own dp (H/dp = 25) stopped; the log-law shape did not.
+    w = case_mod.warnings_for(case_mod.load("H50s2ks10(2)", ["flume.mode=buffers"]))
+    assert any("uniform plug at H/dp = 25.0" in x for x in w)
+    for ov in (["flume.mode=buffers", "flume.buffer_profile=log_law"], ["flume.mode=periodic"]):
+        assert not any("plug" in x for x in case_mod.warnings_for(case_mod.load("H50s2ks10(2)", ov)))
+    assert case_mod.warnings_for(case_mod.load("H50s2ks10(4)", ["flume.mode=buffers"])) == []
 
 
 @pytest.mark.parametrize(

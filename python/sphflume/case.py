@@ -323,6 +323,17 @@ def warnings_for(case: dict[str, dict[str, Any]]) -> list[str]:
     fr = theory.froude_number(f["H"], f["s"], f["ks"], g=f["g"], nu=f["nu"])
     if fr > 1:
         out.append(f"supercritical flow: Fr = {fr:.2f} > 1 (log-law estimate)")
+    fl = case["flume"]
+    # Measured on H50s2ks10, 50 H, u_g = -0.025 m/s: with the plug the runs at H/dp = 10 and
+    # 12.5 finish, those at H/dp = 16.7 and 25 stop on the density check at t = 6.2 and 3.3 s.
+    # The plug meets near-bed fluid almost at rest just past the inflow buffer and is thrown
+    # upward there; the bed column under that corner compresses without bound.
+    if fl["mode"] == "buffers" and fl["buffer_profile"] == "uniform" and f["H"] / n["dp"] > 15:
+        out.append(
+            f"buffers with the uniform plug at H/dp = {f['H'] / n['dp']:.1f} > 15: in "
+            "H50s2ks10 the plug stopped on the density check next to the inflow buffer at "
+            "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_profile = \"log_law\" "
+            "runs there")
     return out
 
 

@@ -29,6 +29,13 @@ CASES = {
     # Starts from rest and from the log-law profile.
     "start_from_rest": ("H50s2ks10(4)", ["flume.initial=rest"]),
     "start_from_log_law": ("H50s2ks10(4)", ["flume.initial=log_law"]),
+    # The buffered flume (inflow/outflow buffers, recycling, non-periodic neighbour search),
+    # 10 H long in the 8 s run. Its ends once dammed the flow (bed compressed at the outflow)
+    # and, at dp = 2 mm, stopped it on the density check next to the inflow buffer; neither
+    # shows in a periodic flume.
+    "buffered_paper_plug": ("H50s2ks10(4)", ["flume.mode=buffers", "flume.length_H=10"]),
+    "buffered_fine_log_law": ("H50s2ks10(2)", [
+        "flume.mode=buffers", "flume.length_H=10", "flume.buffer_profile=log_law"]),
 }
 
 
