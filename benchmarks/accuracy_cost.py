@@ -211,6 +211,8 @@ def main() -> None:
     ap.add_argument("--note", action="append", default=[], metavar="TEXT",
                     help="a paragraph appended to the markdown table (e.g. why a rung was "
                          "timed only); repeatable")
+    ap.add_argument("--skip", nargs="*", default=[], metavar="MODE:DP",
+                    help="rungs left out of the ladder, e.g. buffers-loglaw:5")
     ap.add_argument("--buffer-profiles", nargs="+", default=["uniform"],
                     choices=["uniform", "log_law"],
                     help="flume.buffer_profile of the buffered rungs; each one given is a row "
@@ -224,6 +226,8 @@ def main() -> None:
             for dp in args.dps:
                 name = mode if prof == "uniform" else f"{mode}-{prof.replace('_', '')}"
                 short = f"{name}:{dp:g}" in args.cost_only
+                if f"{name}:{dp:g}" in args.skip:
+                    continue
                 rows.append(run_one(mode, dp, args.end_time, args.spinup, args.out,
                                     calibrate=args.calibrate, threads=args.threads, fresh=args.fresh,
                                     cost_only=args.cost_only_time if short else None,

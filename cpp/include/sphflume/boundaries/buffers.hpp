@@ -14,6 +14,15 @@
 // drifting back past x_min at x + L), y unchanged, so the particle count and mass are constant.
 // The neighbour search is not periodic in this mode: the outflow's kernel support does not
 // reach across the seam.
+//
+// The depth profile (flume.buffer_profile = log_law: U_buf u_log(y)/U_log) departs from the
+// paper's uniform plug, and is off by default. It exists because the plug fails at fine dp:
+// at H/dp = 25 (H50s2ks10, dp = 2 mm, u_g = -0.025 m/s) the near-bed fluid just past the
+// inflow buffer is almost at rest (u = -0.09..0.06 m/s at y < 2.5 mm), the plug is thrown
+// upward over it (a particle at the corner moving at (0.42, 0.57) m/s), and the bed column
+// under that corner compresses without bound (1071 kg/m^3 at 3.0 s, the run stopped on the
+// density check at 3.24 s in 10 H and 3.31 s in 50 H). With the log-law shape the same 10 H
+// case held that column at 1004 kg/m^3 at 4 s.
 #pragma once
 
 #include <sphflume/core/particles.hpp>
