@@ -37,14 +37,18 @@ RESULTS = Path(__file__).parent / "results"
 H, S, KS = 0.05, 0.002, 0.01
 
 
+def rung_name(mode: str, buffer_profile: str = "uniform") -> str:
+    """The rung's folder stem and its name in --cost-only / --skip, e.g. buffers-loglaw."""
+    return mode if buffer_profile == "uniform" else f"{mode}-{buffer_profile.replace('_', '')}"
+
+
 def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, *,
             calibrate: bool = False, threads: int = 0, fresh: bool = False,
             cost_only: float | None = None, buffer_profile: str = "uniform") -> dict:
     """One rung. With ``cost_only`` (seconds) the rung runs only that long and its wall time
     and step count are projected linearly to ``end_time`` (the time step of a developed flume
     is steady); its errors are NaN."""
-    label = mode if buffer_profile == "uniform" else f"{mode}-{buffer_profile.replace('_', '')}"
-    folder = out / (f"{label}-dp{dp_mm:g}" + ("-cal" if calibrate else "")
+    folder = out / (f"{rung_name(mode, buffer_profile)}-dp{dp_mm:g}" + ("-cal" if calibrate else "")
                     + ("-cost" if cost_only is not None else ""))
     stored = folder / "row.json"
     if stored.exists() and not fresh:
@@ -224,7 +228,7 @@ def main() -> None:
     for mode in args.modes:
         for prof in (args.buffer_profiles if mode == "buffers" else ["uniform"]):
             for dp in args.dps:
-                name = mode if prof == "uniform" else f"{mode}-{prof.replace('_', '')}"
+                name = rung_name(mode, prof)
                 short = f"{name}:{dp:g}" in args.cost_only
                 if f"{name}:{dp:g}" in args.skip:
                     continue
