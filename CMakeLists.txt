@@ -13,7 +13,10 @@ option(SPHFLUME_BUILD_PYTHON "Build the pybind11 extension sphflume._core" OFF)
 option(SPHFLUME_BUILD_TESTS "Build the C++ unit tests (doctest, CTest)" ON)
 option(SPHFLUME_BUILD_BENCHMARKS "Build the C++ benchmark executables" ON)
 option(SPHFLUME_WERROR "Treat compiler warnings as errors" OFF)
-option(SPHFLUME_NATIVE "Compile for this machine's CPU (-march=native); benchmarks only" OFF)
+# -march=native lets the pair loops run four pairs at a time (AVX2) on the machine that builds
+# them; the README's install builds for that machine. Turn it off for a portable build
+# (-DSPHFLUME_NATIVE=OFF, or SKBUILD_CMAKE_DEFINE=SPHFLUME_NATIVE=OFF with pip).
+option(SPHFLUME_NATIVE "Compile for this machine's CPU (-march=native)" ON)
 option(SPHFLUME_OPENMP "Use OpenMP when the compiler has it" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -28,7 +31,10 @@ add_library(sphflume_physics STATIC
 target_include_directories(sphflume_physics PUBLIC cpp/include)
 target_link_libraries(sphflume_physics PUBLIC Eigen3::Eigen)
 # Strict warnings; no -ffast-math anywhere (it would break the NaN diagnostics).
-target_compile_options(sphflume_physics PUBLIC -Wall -Wextra -Wpedantic)
+# -fno-math-errno only stops sqrt from setting errno, which nothing reads: without it every
+# square root in a pair loop carries a branch to the library call, and the loops cannot
+# vectorise. NaN and infinity behave as before.
+target_compile_options(sphflume_physics PUBLIC -Wall -Wextra -Wpedantic -fno-math-errno)
 if(SPHFLUME_WERROR)
   target_compile_options(sphflume_physics PUBLIC -Werror)
 endif()

@@ -113,6 +113,12 @@ void register_simulation(py::module_& m) {
       .def("stable_dt", &Simulation::stable_dt)
       .def("set_buffer_velocity", &Simulation::set_buffer_velocity, py::arg("u"),
            "Set U_buf of the inflow/outflow buffers [m/s] (buffers mode only).")
+      .def_property_readonly("buffer_velocity", [](const Simulation& s) -> py::object {
+             if (!s.has_buffers()) return py::none();
+             return py::float_(s.buffer_velocity());
+           }, "U_buf of the inflow/outflow buffers [m/s]; None without buffers.")
+      .def_property_readonly("list_refreshes", &Simulation::list_refreshes,
+           "Neighbour-list rebuilds before a half step (the skin bound failed).")
       .def("shear_flux", &Simulation::shear_flux, py::arg("edges"), py::arg("x_lo"),
            py::arg("x_hi"), py::call_guard<py::gil_scoped_release>(),
            "Streamwise pair force across each horizontal plane y = edges[k] [N/m].")

@@ -1,3 +1,4 @@
+#include <sphflume/boundaries/wall_particles.hpp>
 #include <sphflume/kernels/cubic_spline.hpp>
 #include <sphflume/kernels/wendland_c2.hpp>
 #include <sphflume/physics/density_diffusion.hpp>
@@ -12,170 +13,127 @@
 namespace sphflume::pipeline {
 namespace {
 
-template <class K>
-K make_kernel(const Config& c) { return K(c.h); }
+template <class... T>
+struct List {};
 
-template <class D>
-D make_diffusion(const Config& c) {
-  D d{};
-  if constexpr (std::is_same_v<D, density_diffusion::Molteni2009>) {
-    d.coef = 2 * c.delta * c.h * c.c0;
-    d.eta2 = c.eta2();
-  } else if constexpr (std::is_same_v<D, density_diffusion::Fourtakas2019>) {
-    d.coef = 2 * c.delta * c.h * c.c0;
-    d.eta2 = c.eta2();
-    d.rho0 = c.rho0;
-    d.g_over_b = c.rho0 * std::abs(c.gravity[1]) / c.tait_b();
-    d.inv_gamma = 1 / c.gamma;
-  }
-  return d;
-}
-
-template <class V>
-V make_viscosity(const Config& c) {
-  V v{};
-  if constexpr (std::is_same_v<V, viscosity::Laminar>) {
-    v.four_nu0 = 4 * c.nu0;
-    v.eta2 = c.eta2();
-  } else if constexpr (std::is_same_v<V, viscosity::LaminarSps>) {
-    v.lam.four_nu0 = 4 * c.nu0;
-    v.lam.eta2 = c.eta2();
-  } else if constexpr (std::is_same_v<V, viscosity::Artificial>) {
-    v.alpha = c.alpha;
-    v.c0 = c.c0;
-    v.h = c.h;
-    v.eta2 = c.eta2();
-  }
-  return v;
-}
+using Kernels = List<kernels::WendlandC2, kernels::CubicSpline>;
+using Diffusions =
+    List<density_diffusion::None, density_diffusion::Molteni2009, density_diffusion::Fourtakas2019>;
+using Viscosities =
+    List<viscosity::None, viscosity::Laminar, viscosity::Artificial, viscosity::LaminarSps>;
+using Pressures = List<pressure_gradient::OverRhoSquared, pressure_gradient::OverRhoProduct>;
 
 template <class K, class D, class V, class P>
-RatesResult rates(const Config& c, const ParticleView& v, const CellGrid& grid) {
-  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<V>(c), P{},
-                          Vec2(c.gravity[0], c.gravity[1]), c.eta2(),
-                          c.wall_pressure == WallPressureKind::dbc,
-                          v.n >= c.min_parallel_particles};
-  return compute_rates(t, v, grid);
+RatesResult rates(const Config& c, const ParticleView& v, const physics::Prepared& pr,
+                  const NeighbourList& nl, bool parallel) {
+  PairTerms<K, D, V, P> t(c);
+  t.parallel = parallel;
+  return compute_rates(t, v, pr, nl);
 }
 
-template <class K, class D, class V, class P>
-void flux(const Config& c, const ParticleView& v, const CellGrid& grid,
-          const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& out) {
-  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<V>(c), P{},
-                          Vec2(c.gravity[0], c.gravity[1]), c.eta2(), true, false};
-  shear_flux(t, v, grid, edges, x_lo, x_hi, out);
+template <class K, class V, class P>
+void flux(const Config& c, const ParticleView& v, const physics::Prepared& pr,
+          const NeighbourList& nl, const std::vector<Real>& edges, Real x_lo, Real x_hi,
+          std::vector<Real>& out) {
+  shear_flux(K(c), V(c), P(c), c.eta2(), v, pr, nl, edges, x_lo, x_hi, out);
 }
 
 template <class K>
-Index sps(const Config& c, const ParticleView& v, const CellGrid& grid) {
+Index sps(const Config& c, const ParticleView& v, const physics::Prepared& pr,
+          const NeighbourList& nl, bool parallel) {
   const turbulence::EddyViscosity eddy(c);
   const Real dl = c.sps_filter();
-  return compute_sps_stress(make_kernel<K>(c), eddy, c.ci * dl * dl, v, grid,
-                            v.n >= c.min_parallel_particles);
+  return compute_sps_stress(K(c), eddy, c.ci * dl * dl, v, pr, nl, parallel);
 }
 
-using Key = std::tuple<std::string, std::string, std::string, std::string>;
+template <class K>
+Index adami(const Config& c, const physics::Tait& eos, const ParticleView& v,
+            physics::Prepared& pr, const NeighbourList& nl, bool parallel) {
+  return boundaries::adami_walls(K(c), eos, c.gravity[0], c.gravity[1],
+                                 c.wall_pressure == WallPressureKind::adami,
+                                 c.no_slip == NoSlipKind::adami, v, pr, nl, parallel);
+}
 
-struct Entry {
-  RatesFn rates;
-  FluxFn flux;
-};
+using Table = std::map<Combination, PairPasses>;
 
 template <class K, class D, class V, class P>
-void add(std::map<Key, Entry>& m) {
-  m[Key{K::name, D::name, V::name, P::name}] = Entry{&rates<K, D, V, P>, &flux<K, D, V, P>};
-}
-template <class K, class D, class V>
-void add_p(std::map<Key, Entry>& m) {
-  add<K, D, V, pressure_gradient::OverRhoSquared>(m);
-  add<K, D, V, pressure_gradient::OverRhoProduct>(m);
-}
-template <class K, class D>
-void add_v(std::map<Key, Entry>& m) {
-  add_p<K, D, viscosity::None>(m);
-  add_p<K, D, viscosity::Laminar>(m);
-  add_p<K, D, viscosity::Artificial>(m);
-  add_p<K, D, viscosity::LaminarSps>(m);
-}
-template <class K>
-void add_d(std::map<Key, Entry>& m) {
-  add_v<K, density_diffusion::None>(m);
-  add_v<K, density_diffusion::Molteni2009>(m);
-  add_v<K, density_diffusion::Fourtakas2019>(m);
+void add(Table& t) {
+  t[Combination{K::kind, D::kind, V::kind, P::kind}] =
+      PairPasses{&rates<K, D, V, P>, &sps<K>, &adami<K>, &flux<K, V, P>};
 }
 
-const std::map<Key, Entry>& table() {
-  static const std::map<Key, Entry> t = [] {
-    std::map<Key, Entry> m;
-    add_d<kernels::WendlandC2>(m);
-    add_d<kernels::CubicSpline>(m);
+// The full product of the lists: every (K, D, V, P).
+template <class K, class D, class V, class... P>
+void add_p(Table& t, List<P...>) { (add<K, D, V, P>(t), ...); }
+template <class K, class D, class... V>
+void add_v(Table& t, List<V...>) { (add_p<K, D, V>(t, Pressures{}), ...); }
+template <class K, class... D>
+void add_d(Table& t, List<D...>) { (add_v<K, D>(t, Viscosities{}), ...); }
+template <class... K>
+void add_k(Table& t, List<K...>) { (add_d<K>(t, Diffusions{}), ...); }
+
+const Table& table() {
+  static const Table t = [] {
+    Table m;
+    add_k(m, Kernels{});
     return m;
   }();
   return t;
 }
 
-Key key_of(const Config& c) {
-  return Key{to_string(c.kernel), to_string(c.diffusion), viscosity_policy(c),
-             to_string(c.pressure_form)};
-}
-
 }  // namespace
 
-std::string viscosity_policy(const Config& c) {
+bool Combination::operator<(const Combination& o) const {
+  return std::tie(kernel, diffusion, viscosity, pressure) <
+         std::tie(o.kernel, o.diffusion, o.viscosity, o.pressure);
+}
+
+std::string Combination::name() const {
+  return std::string(to_string(kernel)) + "/" + to_string(diffusion) + "/" +
+         viscosity::to_string(viscosity) + "/" + to_string(pressure);
+}
+
+Combination combination_of(const Config& c) {
   const bool turb = c.turbulence != TurbulenceKind::none;
+  viscosity::Policy v = viscosity::Policy::none;
   switch (c.viscosity) {
-    case ViscosityKind::none: return turb ? "" : "none";
-    case ViscosityKind::laminar: return turb ? "laminar_sps" : "laminar";
-    case ViscosityKind::artificial: return turb ? "" : "artificial";
+    case ViscosityKind::none: v = viscosity::Policy::none; break;
+    case ViscosityKind::laminar:
+      v = turb ? viscosity::Policy::laminar_sps : viscosity::Policy::laminar;
+      break;
+    case ViscosityKind::artificial: v = viscosity::Policy::artificial; break;
   }
-  return "";
-}
-
-std::string combination_name(const Config& c) {
-  const Key k = key_of(c);
-  return std::get<0>(k) + "/" + std::get<1>(k) + "/" + std::get<2>(k) + "/" + std::get<3>(k);
-}
-
-std::vector<std::string> supported_combinations() {
-  std::vector<std::string> out;
-  for (const auto& [k, fn] : table()) {
-    (void)fn;
-    out.push_back(std::get<0>(k) + "/" + std::get<1>(k) + "/" + std::get<2>(k) + "/" +
-                  std::get<3>(k));
-  }
-  return out;
-}
-
-RatesFn find_rates(const Config& c) {
-  if (viscosity_policy(c).empty()) {
+  if (turb && c.viscosity != ViscosityKind::laminar) {
     throw std::invalid_argument(
         std::string("unsupported effect combination: viscosity = '") + to_string(c.viscosity) +
         "' with turbulence = '" + to_string(c.turbulence) +
         "'; a turbulence model needs viscosity = 'laminar' (the SPS stress is added to the "
         "laminar term)");
   }
-  const auto it = table().find(key_of(c));
+  return Combination{c.kernel, c.diffusion, v, c.pressure_form};
+}
+
+std::string combination_name(const Config& c) { return combination_of(c).name(); }
+
+std::vector<std::string> supported_combinations() {
+  std::vector<std::string> out;
+  for (const auto& [k, passes] : table()) {
+    (void)passes;
+    out.push_back(k.name());
+  }
+  return out;
+}
+
+const PairPasses& find(const Config& c) {
+  const Combination key = combination_of(c);
+  const auto it = table().find(key);
   if (it == table().end()) {
-    std::string msg = "unsupported effect combination '" + combination_name(c) +
+    std::string msg = "unsupported effect combination '" + key.name() +
                       "' (kernel/diffusion/viscosity/pressure_form); supported:";
     for (const auto& s : supported_combinations()) msg += " " + s;
     throw std::invalid_argument(msg);
   }
-  return it->second.rates;
-}
-
-FluxFn find_flux(const Config& c) {
-  (void)find_rates(c);  // same checks and message
-  return table().find(key_of(c))->second.flux;
-}
-
-SpsFn find_sps(const Config& c) {
-  if (c.turbulence == TurbulenceKind::none) return nullptr;
-  switch (c.kernel) {
-    case KernelKind::wendland_c2: return &sps<kernels::WendlandC2>;
-    case KernelKind::cubic_spline: return &sps<kernels::CubicSpline>;
-  }
-  return nullptr;
+  return it->second;
 }
 
 }  // namespace sphflume::pipeline

@@ -5,7 +5,7 @@
 namespace sphflume {
 
 RealField& FieldRegistry::add_real(const std::string& name, int components,
-                                   const std::string& units, bool output) {
+                                   const std::string& units, bool output, bool state) {
   for (auto& f : reals_) {
     if (f.name == name) {
       if (f.components != components)
@@ -13,7 +13,7 @@ RealField& FieldRegistry::add_real(const std::string& name, int components,
       return f;
     }
   }
-  RealField f{name, units, components, output, {}};
+  RealField f{name, units, components, output, state, {}};
   f.data.assign(static_cast<std::size_t>(size_ * components), Real(0));
   reals_.push_back(std::move(f));
   return reals_.back();
@@ -59,19 +59,60 @@ void FieldRegistry::resize(Index n) {
   for (auto& f : ints_) f.data.resize(static_cast<std::size_t>(n), 0);
 }
 
-void FieldRegistry::permute(const std::vector<Index>& order) {
+void FieldRegistry::permute(const std::vector<Index>& order, [[maybe_unused]] bool parallel) {
   const auto n = static_cast<std::size_t>(size_);
-  for (auto& f : reals_) {
-    const auto c = static_cast<std::size_t>(f.components);
-    scratch_real_.assign(f.data.begin(), f.data.end());
-    for (std::size_t i = 0; i < n; ++i) {
-      const auto src = static_cast<std::size_t>(order[i]);
-      for (std::size_t k = 0; k < c; ++k) f.data[i * c + k] = scratch_real_[src * c + k];
+  std::size_t width = 0;  // reals per particle over all state fields
+  for (const auto& f : reals_)
+    if (f.state) width += static_cast<std::size_t>(f.components);
+  scratch_real_.resize(width * n);
+  scratch_int_.resize(ints_.size() * n);
+  Real* sr = scratch_real_.data();
+  std::int64_t* si = scratch_int_.data();
+  // One parallel region, two passes: copy every state field into the scratch block, then
+  // gather it back in the new order (one barrier between them).
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel if (parallel)
+#endif
+  {
+    std::size_t off = 0;
+    for (auto& f : reals_) {
+      if (!f.state) continue;
+      const std::size_t len = n * static_cast<std::size_t>(f.components);
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static) nowait
+#endif
+      for (std::size_t i = 0; i < len; ++i) sr[off + i] = f.data[i];
+      off += len;
     }
-  }
-  for (auto& f : ints_) {
-    scratch_int_.assign(f.data.begin(), f.data.end());
-    for (std::size_t i = 0; i < n; ++i) f.data[i] = scratch_int_[static_cast<std::size_t>(order[i])];
+    for (std::size_t k = 0; k < ints_.size(); ++k) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static) nowait
+#endif
+      for (std::size_t i = 0; i < n; ++i) si[k * n + i] = ints_[k].data[i];
+    }
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp barrier
+#endif
+    off = 0;
+    for (auto& f : reals_) {
+      if (!f.state) continue;
+      const auto c = static_cast<std::size_t>(f.components);
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static) nowait
+#endif
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto src = static_cast<std::size_t>(order[i]);
+        for (std::size_t k = 0; k < c; ++k) f.data[i * c + k] = sr[off + src * c + k];
+      }
+      off += n * c;
+    }
+    for (std::size_t k = 0; k < ints_.size(); ++k) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static) nowait
+#endif
+      for (std::size_t i = 0; i < n; ++i)
+        ints_[k].data[i] = si[k * n + static_cast<std::size_t>(order[i])];
+    }
   }
 }
 

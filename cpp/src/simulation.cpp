@@ -1,8 +1,6 @@
 #include <sphflume/boundaries/buffers.hpp>
 #include <sphflume/boundaries/wall_particles.hpp>
-#include <sphflume/kernels/cubic_spline.hpp>
-#include <sphflume/kernels/wendland_c2.hpp>
-#include <sphflume/physics/equation_of_state.hpp>
+#include <sphflume/integrators/time_step.hpp>
 #include <sphflume/simulation.hpp>
 
 #include <algorithm>
@@ -20,21 +18,36 @@ void check_length(const std::vector<Real>& v, std::size_t expected, const char* 
   }
 }
 
-}  // namespace
-
-namespace {
 const Config& validated(const Config& c) {
   c.validate();  // before the grid, so that errors name the case key
   return c;
 }
+
+// The neighbour list's skin (neighbour_list.hpp): 0.03 h. A fluid particle moves at most
+// |u| dt / 2 <= cfl h |u| / (2 c0) before the half-step evaluation, about 0.006 h in the
+// flumes and 0.014 h in a dam break (|u| < c0 / 7), so the list of a step almost never needs a
+// refresh; the skin adds (1 + 0.03/2)^2 - 1 = 3 % of pairs that contribute an exact zero.
+// A periodic box must still hold 3 cells of the list radius.
+Real list_skin(const Config& c) {
+  const Real support = c.support();
+  Real skin = Real(0.03) * c.h;
+  if (c.periodic_x) skin = std::min(skin, (c.x_max - c.x_min) / 3 * (1 - Real(1e-9)) - support);
+  return std::max(Real(0), skin);
+}
+
+GridSpec grid_spec(const Config& c) {
+  return GridSpec{c.support() + list_skin(c), c.periodic_x, c.x_min, c.x_max};
+}
+
 }  // namespace
 
 Simulation::Simulation(const Config& config, const ParticleInit& init)
     : cfg_(validated(config)),
-      grid_(GridSpec{2 * config.h, config.periodic_x, config.x_min, config.x_max}) {
-  rates_fn_ = pipeline::find_rates(cfg_);
-  sps_fn_ = pipeline::find_sps(cfg_);
-
+      grid_(grid_spec(cfg_)),
+      refresh_grid_(grid_spec(cfg_)),
+      skin_(list_skin(cfg_)),
+      eos_(cfg_.rho0, cfg_.c0, cfg_.gamma),
+      passes_(pipeline::find(cfg_)) {
   const std::size_t n = init.kind.size();
   if (n == 0) throw std::invalid_argument("a simulation needs at least one particle");
   check_length(init.position, 2 * n, "position");
@@ -56,9 +69,13 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
       if (!std::isfinite(init.position[2 * i + k]) || !std::isfinite(init.velocity[2 * i + k]))
         throw std::invalid_argument("position and velocity must be finite at index " +
                                     std::to_string(i));
+      if (!init.wall_velocity.empty() && !std::isfinite(init.wall_velocity[2 * i + k]))
+        throw std::invalid_argument("wall_velocity must be finite at index " + std::to_string(i));
     }
   }
 
+  // State fields carry the run from step to step; the others each step recomputes before it
+  // reads them, so the sort does not permute them.
   FieldRegistry& f = parts_.fields;
   f.add_real("position", 2, "m", true);
   f.add_real("velocity", 2, "m/s", true);
@@ -66,22 +83,24 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   f.add_real("pressure", 1, "Pa", true);
   f.add_real("mass", 1, "kg", true);
   f.add_real("wall_velocity", 2, "m/s", true);
-  f.add_real("acceleration", 2, "m/s^2", false);
-  f.add_real("density_rate", 1, "kg/m^3/s", false);
-  f.add_real("visc_dt", 1, "1/s", false);
-  f.add_real("position_n", 2, "m", false);
-  f.add_real("velocity_n", 2, "m/s", false);
-  f.add_real("density_n", 1, "kg/m^3", false);
+  f.add_real("acceleration", 2, "m/s^2", false, false);
+  f.add_real("density_rate", 1, "kg/m^3/s", false, false);
+  f.add_real("visc_dt", 1, "1/s", false, false);
+  f.add_real("position_n", 2, "m", false, false);
+  f.add_real("velocity_n", 2, "m/s", false, false);
+  f.add_real("density_n", 1, "kg/m^3", false, false);
   f.add_int("kind", "", true);
   f.add_int("id", "", true);
   if (cfg_.wall_average_time > 0) f.add_real("wall_density_mean", 1, "kg/m^3", true);
-  if (cfg_.wall_force) f.add_real("wall_acceleration", 2, "m/s^2", false);
-  if (cfg_.no_slip == NoSlipKind::adami) f.add_real("shear_velocity", 2, "m/s", false);
+  if (cfg_.wall_force) f.add_real("wall_acceleration", 2, "m/s^2", false, false);
+  if (cfg_.no_slip == NoSlipKind::adami) f.add_real("shear_velocity", 2, "m/s", false, false);
   if (cfg_.turbulence != TurbulenceKind::none) {
-    f.add_real("sps_stress", 3, "m^2/s^2/(kg/m^3)", false);
-    f.add_real("eddy_viscosity", 1, "m^2/s", true);
+    f.add_real("sps_stress", 3, "m^2/s^2/(kg/m^3)", false, false);
+    f.add_real("eddy_viscosity", 1, "m^2/s", true, false);
   }
   f.resize(static_cast<Index>(n));
+  view_ = parts_.view();
+  prepared_.resize(n);
   std::copy(init.position.begin(), init.position.end(), f.real("position").data.begin());
   std::copy(init.velocity.begin(), init.velocity.end(), f.real("velocity").data.begin());
   std::copy(init.density.begin(), init.density.end(), f.real("density").data.begin());
@@ -92,20 +111,20 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   std::copy(init.kind.begin(), init.kind.end(), f.integer("kind").data.begin());
   auto& id = f.integer("id").data;
   for (std::size_t i = 0; i < n; ++i) id[i] = static_cast<std::int64_t>(i);
-  // Walls do not move: their true velocity is zero, whatever was passed.
-  ParticleView v = parts_.view();
   if (cfg_.wall_average_time > 0) {
     auto& mean = f.real("wall_density_mean").data;
     std::copy(init.density.begin(), init.density.end(), mean.begin());
   }
-  for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] != 0) v.vel[2 * i] = v.vel[2 * i + 1] = 0;
+  // Walls do not move: their true velocity is zero, whatever was passed.
+  for (Index i = 0; i < view_.n; ++i) {
+    if (view_.kind[i] != 0) view_.vel[2 * i] = view_.vel[2 * i + 1] = 0;
   }
-  build_stages();
+  if (cfg_.buffers) buffers_.emplace(cfg_);
+  build_plan();
 }
 
 integrators::StateArrays Simulation::state_arrays() {
-  ParticleView v = parts_.view();
+  const ParticleView& v = view_;
   integrators::StateArrays s;
   s.n = v.n;
   s.pos = v.pos;
@@ -124,194 +143,170 @@ integrators::StateArrays Simulation::state_arrays() {
   return s;
 }
 
-void Simulation::build_stages() {
+void Simulation::search() {
+  grid_.build(view_.pos, view_.n, order_);
+  parts_.fields.permute(order_, parallel());
+  nlist_.build(grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_, parallel());
+}
+
+void Simulation::refresh_list_if_needed() {
+  // Pairs outside the list were at least support + skin apart at the search; each particle
+  // has since moved at most max|u^n| dt/2 (the predictor's half step; walls are fixed).
+  const Real moved = max_speed_ * dt_ / 2;
+  if (2 * moved < skin_ * (1 - Real(1e-9))) return;
+  // The fields keep their order (the corrector needs the integrator's copies where they are):
+  // a second grid sorts indices only.
+  refresh_grid_.build(view_.pos, view_.n, order_);
+  nlist_.build(refresh_grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_,
+               parallel(), order_.data());
+  ++refreshes_;
+}
+
+void Simulation::build_plan() {
   using pipeline::Stage;
-  const physics::Tait eos(cfg_.rho0, cfg_.c0, cfg_.gamma);
-  const Vec2 g(cfg_.gravity[0], cfg_.gravity[1]);
-
-  search_.push_back(Stage{"neighbour_search", [this] {
-                            grid_.build(parts_.view().pos, parts_.size(), order_);
-                            parts_.fields.permute(order_);
-                            return Index(0);
-                          }});
-
   const bool dbc = cfg_.wall_pressure == WallPressureKind::dbc;
-  rates_.push_back(Stage{"equation_of_state", [this, eos, dbc] {
-                           ParticleView v = parts_.view();
-                           [[maybe_unused]] const bool parallel = v.n >= cfg_.min_parallel_particles;
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) if (parallel)
-#endif
-                           for (Index i = 0; i < v.n; ++i) {
-                             if (v.kind[i] == 0 || dbc) v.p[i] = eos.pressure(v.rho[i]);
-                           }
-                           return Index(0);
-                         }});
   const bool adami_p = cfg_.wall_pressure == WallPressureKind::adami;
   const bool adami_u = cfg_.no_slip == NoSlipKind::adami;
+
+  const Stage search_stage{"neighbour_search", [this] {
+                             search();
+                             return Index(0);
+                           }};
+  const Stage eos_stage{"equation_of_state", [this, dbc] {
+                          physics::update_pressure(eos_, dbc, view_, prepared_, parallel());
+                          return Index(0);
+                        }};
+  std::vector<Stage> rates{eos_stage};
   if (adami_p || adami_u) {
-    rates_.push_back(Stage{"wall_adami", [this, eos, g, adami_p, adami_u] {
-                             const ParticleView v = parts_.view();
-                             if (cfg_.kernel == KernelKind::wendland_c2)
-                               return boundaries::adami_walls(kernels::WendlandC2(cfg_.h), eos, g,
-                                                              adami_p, adami_u, v, grid_, parallel());
-                             return boundaries::adami_walls(kernels::CubicSpline(cfg_.h), eos, g,
-                                                            adami_p, adami_u, v, grid_, parallel());
-                           }});
+    rates.push_back(Stage{"wall_adami", [this] {
+                            return passes_.adami(cfg_, eos_, view_, prepared_, nlist_, parallel());
+                          }});
   }
-  if (sps_fn_ != nullptr) {
-    rates_.push_back(Stage{"sps_strain_rate", [this] {
-                             return sps_fn_(cfg_, parts_.view(), grid_);
-                           }});
+  if (cfg_.turbulence != TurbulenceKind::none) {
+    rates.push_back(Stage{"sps_strain_rate", [this] {
+                            return passes_.sps(cfg_, view_, prepared_, nlist_, parallel());
+                          }});
   }
   const bool diffusion = cfg_.diffusion != DiffusionKind::none;
   const bool laminar = cfg_.viscosity == ViscosityKind::laminar;
   const bool artificial = cfg_.viscosity == ViscosityKind::artificial;
   const bool sps = cfg_.turbulence != TurbulenceKind::none;
-  rates_.push_back(Stage{"pair_forces", [this, diffusion, laminar, artificial, sps] {
-                           const pipeline::RatesResult r = rates_fn_(cfg_, parts_.view(), grid_);
-                           // Per-pair effects are inside the pair loop; count their evaluations
-                           // only where the chosen instantiation contains them.
-                           auto add = [&](const char* name) {
-                             pipeline::Counter& c = counters_[name];
-                             c.calls += 1;
-                             c.pairs += r.fluid_pairs;
-                           };
-                           add("continuity");
-                           add("pressure_gradient");
-                           if (diffusion) add("density_diffusion");
-                           if (laminar) add("laminar_viscosity");
-                           if (artificial) add("artificial_viscosity");
-                           if (sps) add("sps_stress");
-                           return r.fluid_pairs + r.wall_pairs;
-                         }});
+  rates.push_back(Stage{"pair_forces", [this, diffusion, laminar, artificial, sps] {
+                          const pipeline::RatesResult r =
+                              passes_.rates(cfg_, view_, prepared_, nlist_, parallel());
+                          // Per-pair effects are inside the pair loop; count their evaluations
+                          // only where the chosen instantiation contains them.
+                          auto add = [&](const char* name) {
+                            pipeline::Counter& c = counters_[name];
+                            c.calls += 1;
+                            c.pairs += r.fluid_pairs;
+                          };
+                          add("continuity");
+                          add("pressure_gradient");
+                          if (diffusion) add("density_diffusion");
+                          if (laminar) add("laminar_viscosity");
+                          if (artificial) add("artificial_viscosity");
+                          if (sps) add("sps_stress");
+                          return r.fluid_pairs + r.wall_pairs;
+                        }});
+  rates_plan_ = rates;
 
-  time_step_.push_back(Stage{"time_step", [this] {
-                               dt_ = cfg_.fixed_dt > 0 ? cfg_.fixed_dt : stable_dt();
-                               if (steps_ == 0 && dt0_ == 0) dt0_ = dt_;
-                               return Index(0);
-                             }});
-  predictor_.push_back(Stage{"predictor", [this] {
-                               integrators::predict(state_arrays(), dt_);
-                               return Index(0);
-                             }});
+  std::vector<Stage> buffers;
+  if (buffers_) {
+    buffers.push_back(Stage{"buffers", [this] {
+                              buffers_->apply(view_, parallel());
+                              return Index(0);
+                            }});
+  }
   const bool symplectic = cfg_.integrator == IntegratorKind::symplectic;
-  corrector_.push_back(Stage{"corrector", [this, symplectic] {
-                               if (symplectic) integrators::correct_symplectic(state_arrays(), dt_);
-                               else integrators::correct_predictor_corrector(state_arrays(), dt_);
-                               return Index(0);
-                             }});
-  if (cfg_.buffers) {
-    boundaries::Buffers buf;
-    buf.x_min = cfg_.x_min;
-    buf.x_max = cfg_.x_max;
-    buf.width = cfg_.buffer_width;
-    buf.bed_y = cfg_.bed_y;
-    buf.surface_y = cfg_.bed_y + cfg_.depth;
-    buf.profile = cfg_.buffer_profile;
-    buf.g_y = std::abs(cfg_.gravity[1]);
-    buf.eos = eos;
-    after_update_.push_back(Stage{"buffers", [this, buf]() mutable {
-                                    buf.velocity = cfg_.buffer_velocity;  // set_buffer_velocity
-                                    buf.apply(parts_.view(), parallel());
-                                    return Index(0);
-                                  }});
-  }
+
+  plan_.clear();
+  plan_.push_back(search_stage);
+  plan_.insert(plan_.end(), rates.begin(), rates.end());  // rates at t^n
+  plan_.push_back(Stage{"time_step", [this, laminar] {
+                          const integrators::StepBound b = integrators::stable_step(
+                              view_, cfg_.h, cfg_.c0, cfg_.cfl, cfg_.nu0, laminar, parallel());
+                          dt_ = cfg_.fixed_dt > 0 ? cfg_.fixed_dt : b.dt;
+                          max_speed_ = b.max_speed;
+                          if (steps_ == 0 && dt0_ == 0) dt0_ = dt_;
+                          return Index(0);
+                        }});
+  plan_.push_back(Stage{"predictor", [this] {
+                          integrators::predict(state_arrays(), dt_);
+                          return Index(0);
+                        }});
+  plan_.insert(plan_.end(), buffers.begin(), buffers.end());
+  plan_.push_back(Stage{"neighbour_check", [this] {
+                          refresh_list_if_needed();
+                          return Index(0);
+                        }});
+  plan_.insert(plan_.end(), rates.begin(), rates.end());  // rates at t^{n+1/2}
+  plan_.push_back(Stage{"corrector", [this, symplectic] {
+                          if (symplectic) integrators::correct_symplectic(state_arrays(), dt_);
+                          else integrators::correct_predictor_corrector(state_arrays(), dt_);
+                          return Index(0);
+                        }});
+  plan_.insert(plan_.end(), buffers.begin(), buffers.end());
   if (cfg_.wall_average_time > 0) {
-    // rho_mean <- rho_mean + (dt/T)(rho - rho_mean), then the wall carries the mean. The mean
-    // starts at the initial density (set in the constructor).
-    end_of_step_.push_back(Stage{"wall_time_average", [this] {
-                                   ParticleView v = parts_.view();
-                                   Real* mean = parts_.fields.real("wall_density_mean").data.data();
-                                   const Real w = std::min(Real(1), dt_ / cfg_.wall_average_time);
-                                   for (Index i = 0; i < v.n; ++i) {
-                                     if (v.kind[i] == 0) continue;
-                                     mean[i] += w * (v.rho[i] - mean[i]);
-                                     v.rho[i] = mean[i];
-                                   }
-                                   return Index(0);
-                                 }});
+    plan_.push_back(Stage{"wall_time_average", [this] {
+                            boundaries::average_wall_density(
+                                view_, parts_.fields.real("wall_density_mean").data.data(), dt_,
+                                cfg_.wall_average_time);
+                            return Index(0);
+                          }});
   }
-  // Pressure consistent with the new density for output and probes (the pair loop itself
-  // recomputes it at the start of the next step).
-  end_of_step_.push_back(rates_.front());
+  // Pressure consistent with the new density for output and probes.
+  plan_.push_back(eos_stage);
   if (cfg_.periodic_x || cfg_.buffers) {
-    end_of_step_.push_back(Stage{cfg_.buffers ? "buffer_recycling" : "periodic_wrap", [this] {
-                                   boundaries::wrap_x(cfg_.x_min, cfg_.x_max, parts_.view(), parallel());
-                                   return Index(0);
-                                 }});
+    plan_.push_back(Stage{cfg_.buffers ? "buffer_recycling" : "periodic_wrap", [this] {
+                            boundaries::wrap_x(cfg_.x_min, cfg_.x_max, view_, parallel());
+                            return Index(0);
+                          }});
   }
+  // The search that opens rates_plan_ callers (evaluate_rates_now, shear_flux).
+  rates_plan_.insert(rates_plan_.begin(), search_stage);
 }
 
 void Simulation::set_buffer_velocity(Real u) {
-  if (!cfg_.buffers) throw std::invalid_argument("set_buffer_velocity: this simulation has no buffers");
+  if (!buffers_) throw std::invalid_argument("set_buffer_velocity: this simulation has no buffers");
   if (!std::isfinite(u)) throw std::invalid_argument("set_buffer_velocity: U_buf must be finite");
-  cfg_.buffer_velocity = u;
+  buffers_->set_velocity(u);
+}
+
+Real Simulation::buffer_velocity() const {
+  if (!buffers_) throw std::invalid_argument("buffer_velocity: this simulation has no buffers");
+  return buffers_->velocity;
 }
 
 std::vector<std::string> Simulation::stage_names() const {
   std::vector<std::string> out;
-  // The order step() runs them in (the rates list runs twice).
-  for (const auto* list : {&search_, &rates_, &time_step_, &predictor_, &after_update_, &rates_,
-                           &corrector_, &after_update_, &end_of_step_})
-    for (const auto& s : *list) out.push_back(s.name);
+  for (const auto& s : plan_) out.push_back(s.name);
   return out;
 }
 
-void Simulation::run_list(const std::vector<pipeline::Stage>& list) {
-  for (const auto& s : list) pipeline::run_stage(s, counters_);
-}
-
 Real Simulation::stable_dt() const {
-  const ParticleView v = const_cast<Particles&>(parts_).view();
-  Real acc_max = 0, visc_max = 0;
-  for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] != 0) continue;
-    acc_max = std::max(acc_max, std::hypot(v.acc[2 * i], v.acc[2 * i + 1]));
-    visc_max = std::max(visc_max, v.visc_dt[i]);
-  }
-  const Real h = cfg_.h;
-  const Real dt_f = acc_max > 0 ? std::sqrt(h / acc_max) : std::numeric_limits<Real>::infinity();
-  const Real dt_cv = h / (cfg_.c0 + h * visc_max);
-  Real dt = cfg_.cfl * std::min(dt_f, dt_cv);
-  // Viscous diffusion limit dt <= 0.125 h^2 / nu (Morris, Fox & Zhu 1997). Monaghan & Kos
-  // (physics.md §9.3) omit it; it binds only in slow viscous flows such as Poiseuille's.
-  if (cfg_.viscosity == ViscosityKind::laminar) {
-    Real nu_max = cfg_.nu0;
-    if (v.nu_t != nullptr)
-      for (Index i = 0; i < v.n; ++i) nu_max = std::max(nu_max, cfg_.nu0 + v.nu_t[i]);
-    if (nu_max > 0) dt = std::min(dt, Real(0.125) * h * h / nu_max);
-  }
-  return dt;
+  return integrators::stable_step(view_, cfg_.h, cfg_.c0, cfg_.cfl, cfg_.nu0,
+                                  cfg_.viscosity == ViscosityKind::laminar, parallel())
+      .dt;
 }
 
 std::vector<Real> Simulation::shear_flux(const std::vector<Real>& edges, Real x_lo, Real x_hi) {
   for (std::size_t k = 1; k < edges.size(); ++k)
     if (!(edges[k] > edges[k - 1])) throw std::invalid_argument("edges must be increasing");
   // Same state the next step starts from: sorted, pressure and wall/SPS fields current.
-  run_list(search_);
-  for (const auto& s : rates_)
+  for (const auto& s : rates_plan_)
     if (s.name != "pair_forces") pipeline::run_stage(s, counters_);
   std::vector<Real> out;
-  pipeline::find_flux(cfg_)(cfg_, parts_.view(), grid_, edges, x_lo, x_hi, out);
+  passes_.flux(cfg_, view_, prepared_, nlist_, edges, x_lo, x_hi, out);
   return out;
 }
 
 void Simulation::evaluate_rates_now() {
-  run_list(search_);
-  run_list(rates_);
+  for (const auto& s : rates_plan_) pipeline::run_stage(s, counters_);
 }
 
 void Simulation::step() {
-  run_list(search_);
-  run_list(rates_);  // rates at t^n
-  run_list(time_step_);
-  run_list(predictor_);
-  run_list(after_update_);
-  run_list(rates_);  // rates at t^{n+1/2}
-  run_list(corrector_);
-  run_list(after_update_);
-  run_list(end_of_step_);
+  for (const auto& s : plan_) pipeline::run_stage(s, counters_);
   time_ += dt_;
   ++steps_;
 }

@@ -275,34 +275,67 @@ void run_all(const WallMode& mode, bool periodic, Stats& stats) {
 
 }  // namespace
 
+namespace {
+
+// Number of names with a laminar_sps pair viscosity (each runs with 3 eddy models).
+std::size_t sps_entries(const std::vector<std::string>& names) {
+  return static_cast<std::size_t>(std::count_if(names.begin(), names.end(), [](const std::string& n) {
+    return n.find("/laminar_sps/") != std::string::npos;
+  }));
+}
+
+}  // namespace
+
 TEST_CASE("reference: the supported combinations are the full product and parse back") {
   const std::vector<std::string> names = sphflume::pipeline::supported_combinations();
-  // 2 kernels x 3 diffusion x 4 viscosity policies x 2 pressure forms.
-  CHECK(names.size() == 48);
+  // The table is the full product of its axes (kernel x diffusion x viscosity policy x pressure
+  // form): count the distinct words of each axis in the engine's own list.
+  std::set<std::string> axis[4];
+  for (const auto& name : names) {
+    std::size_t start = 0;
+    for (int k = 0; k < 4; ++k) {
+      const std::size_t end = name.find('/', start);
+      axis[k].insert(name.substr(start, end == std::string::npos ? std::string::npos : end - start));
+      start = end + 1;
+    }
+  }
+  CHECK(axis[0].size() == 2);  // both kernels of config.hpp
+  CHECK(axis[1].size() == 3);  // every DiffusionKind
+  CHECK(axis[2].size() == 4);  // none, laminar, artificial, laminar_sps
+  CHECK(axis[3].size() == 2);  // both pressure forms
+  CHECK(names.size() == axis[0].size() * axis[1].size() * axis[2].size() * axis[3].size());
   CHECK(std::set<std::string>(names.begin(), names.end()).size() == names.size());
   for (const auto& name : names) {
     const Parsed p = parse_combination(name, base_config());
     Config c = p.cfg;
     if (p.sps) c.turbulence = sphflume::TurbulenceKind::smagorinsky;
     CHECK_NOTHROW(c.validate());
-    CHECK(static_cast<bool>(sphflume::pipeline::find_rates(c)));
+    const auto& passes = sphflume::pipeline::find(c);
+    CHECK(static_cast<bool>(passes.rates));
+    CHECK(static_cast<bool>(passes.sps));
+    CHECK(static_cast<bool>(passes.adami));
+    CHECK(static_cast<bool>(passes.flux));
+    CHECK(sphflume::pipeline::combination_name(c) == name);
   }
 }
 
 TEST_CASE("reference: every combination matches the brute-force reference (DBC walls, u_g)") {
+  const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   run_all(kWallModes[0], false, s);
-  CHECK(s.runs == 48 + 12 * 2);  // 12 laminar_sps entries run with 3 eddy models each
+  CHECK(s.runs == names.size() + 2 * sps_entries(names));
 }
 
 TEST_CASE("reference: every combination matches the reference with Adami walls (physics.md §6.2)") {
+  const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   for (int m = 1; m < 4; ++m) run_all(kWallModes[m], false, s);
-  CHECK(s.runs == 3 * 72);
+  CHECK(s.runs == 3 * (names.size() + 2 * sps_entries(names)));
 }
 
 TEST_CASE("reference: every combination matches the reference, periodic in x") {
+  const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   for (const auto& mode : kWallModes) run_all(mode, true, s);
-  CHECK(s.runs == 4 * 72);
+  CHECK(s.runs == 4 * (names.size() + 2 * sps_entries(names)));
 }

@@ -1,20 +1,26 @@
-// A simulation owns its particles, grid, chosen effects and stage lists; nothing is global,
-// so several can live in one process.
+// A simulation owns its particles, grid, neighbour list, chosen effects and its step plan;
+// nothing is global, so several can live in one process.
 //
-// One step (both integrators evaluate the rates twice):
-//   neighbour search (sort)  ->  rates at t^n  ->  time step  ->  predictor  ->  buffers
-//   ->  rates at t^{n+1/2}  ->  corrector  ->  buffers  ->  periodic wrap / recycling
-// where "rates" is the list: equation of state, wall pressure (Adami), SPS strain pass,
-// pair forces; only the stages the case needs are in the lists.
+// One step (both integrators evaluate the rates twice), as the plan lists it:
+//   neighbour search (sort, list)  ->  rates at t^n  ->  time step  ->  predictor
+//   ->  buffers  ->  [list refresh]  ->  rates at t^{n+1/2}  ->  corrector  ->  buffers
+//   ->  bed time average  ->  equation of state  ->  periodic wrap / recycling
+// where "rates" is: equation of state, wall pressure (Adami), SPS strain pass, pair forces.
+// Only the stages the case needs are in the plan; step() and stage_names() both read it.
 #pragma once
 
+#include <sphflume/boundaries/buffers.hpp>
 #include <sphflume/core/config.hpp>
 #include <sphflume/core/particles.hpp>
 #include <sphflume/integrators/integrators.hpp>
 #include <sphflume/neighbours/cell_grid.hpp>
+#include <sphflume/neighbours/neighbour_list.hpp>
+#include <sphflume/physics/equation_of_state.hpp>
+#include <sphflume/physics/pair.hpp>
 #include <sphflume/pipeline/dispatch.hpp>
 #include <sphflume/pipeline/stages.hpp>
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -48,32 +54,44 @@ class Simulation {
   void reset_counters() { counters_.reset(); }
   std::vector<std::string> stage_names() const;
   std::string combination() const { return pipeline::combination_name(cfg_); }
-  // Shear-flux probe (pipeline::shear_flux) at the current state; rates must be current.
+  // Shear-flux probe (pipeline::shear_flux) at the current state.
   std::vector<Real> shear_flux(const std::vector<Real>& edges, Real x_lo, Real x_hi);
   // Time step the Monaghan & Kos criterion gives for the rates currently stored.
   Real stable_dt() const;
-  // U_buf of the inflow/outflow buffers, changeable between steps (the gauge controller of
-  // the calibration adjusts it during spin-up). Throws without buffers or for a non-finite
-  // value.
+  // U_buf of the inflow/outflow buffers, changeable between steps. Throws without buffers or
+  // for a non-finite value.
   void set_buffer_velocity(Real u);
+  Real buffer_velocity() const;  // throws without buffers
+  bool has_buffers() const { return buffers_.has_value(); }
+  // Neighbour-list rebuilds before a half step (the skin bound failed); 0 in normal runs.
+  Index list_refreshes() const { return refreshes_; }
 
  private:
-  void build_stages();
-  void run_list(const std::vector<pipeline::Stage>& list);
+  void build_plan();
+  void search();
+  void refresh_list_if_needed();
   integrators::StateArrays state_arrays();
   bool parallel() const { return parts_.size() >= cfg_.min_parallel_particles; }
 
-  Config cfg_;
+  const Config cfg_;
   Particles parts_;
+  ParticleView view_;  // the registry's storage never moves, so one view serves the whole run
   CellGrid grid_;
-  pipeline::RatesFn rates_fn_ = nullptr;
-  pipeline::SpsFn sps_fn_ = nullptr;
+  CellGrid refresh_grid_;
+  NeighbourList nlist_;
+  Real skin_ = 0;  // list radius - support
+  physics::Prepared prepared_;
+  physics::Tait eos_;
+  const pipeline::PairPasses& passes_;
+  std::optional<boundaries::Buffers> buffers_;
   pipeline::Counters counters_;
   std::vector<Index> order_;
-  std::vector<pipeline::Stage> search_, rates_, time_step_, predictor_, corrector_, after_update_,
-      end_of_step_;
+  std::vector<pipeline::Stage> plan_;        // one step, in order
+  std::vector<pipeline::Stage> rates_plan_;  // one rates evaluation (for probes and restarts)
   Real time_ = 0, dt_ = 0, dt0_ = 0;
+  Real max_speed_ = 0;  // of the fluid at t^n, from the time-step stage
   Index steps_ = 0;
+  Index refreshes_ = 0;
 };
 
 }  // namespace sphflume

@@ -25,10 +25,13 @@
 // case held that column at 1004 kg/m^3 at 4 s.
 #pragma once
 
+#include <sphflume/core/config.hpp>
 #include <sphflume/core/particles.hpp>
 #include <sphflume/physics/equation_of_state.hpp>
 
 #include <algorithm>
+#include <cmath>
+#include <stdexcept>
 #include <vector>
 
 namespace sphflume::boundaries {
@@ -40,6 +43,19 @@ struct Buffers {
   // u = velocity * shape(y): samples at equally spaced heights over [bed_y, surface_y];
   // empty = uniform plug (the paper's buffers).
   std::vector<Real> profile;
+
+  Buffers() = default;
+  explicit Buffers(const Config& c)
+      : x_min(c.x_min), x_max(c.x_max), width(c.buffer_width), velocity(c.buffer_velocity),
+        bed_y(c.bed_y), surface_y(c.bed_y + c.depth), g_y(std::abs(c.gravity[1])),
+        eos(c.rho0, c.c0, c.gamma), profile(c.buffer_profile) {}
+
+  // U_buf can change between steps (the gauge controller of the calibration adjusts it during
+  // spin-up); the case's Config keeps the value the run started with.
+  void set_velocity(Real u) {
+    if (!std::isfinite(u)) throw std::invalid_argument("U_buf must be finite");
+    velocity = u;
+  }
 
   bool in_buffer(Real x) const { return x < x_min + width || x >= x_max - width; }
 

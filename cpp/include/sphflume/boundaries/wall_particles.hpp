@@ -1,5 +1,5 @@
-// Wall (bed) particles: pressure by Adami, Hu & Adams (2012) extrapolation, and the velocity
-// the shear terms see (physics.md §6.1-6.2).
+// Wall (bed) particles: pressure by Adami, Hu & Adams (2012) extrapolation, the velocity the
+// shear terms see (physics.md §6.1-6.2), and the time averaging of the bed's DBC density.
 //
 // Adami wall pressure, Shepard-weighted over fluid neighbours f of wall particle w:
 //   p_w = [ sum_f p_f W_wf + (g - a_w) . sum_f rho_f r_wf W_wf ] / sum_f W_wf,  r_wf = r_w - r_f
@@ -10,47 +10,79 @@
 #pragma once
 
 #include <sphflume/core/particles.hpp>
-#include <sphflume/neighbours/cell_grid.hpp>
+#include <sphflume/neighbours/neighbour_list.hpp>
 #include <sphflume/physics/equation_of_state.hpp>
+#include <sphflume/physics/pair.hpp>
+
+#include <algorithm>
+#include <cmath>
 
 namespace sphflume::boundaries {
 
 template <class K>
-Index adami_walls(const K& kernel, const physics::Tait& eos, const Vec2& g, bool pressure,
-                  bool no_slip, const ParticleView& v, const CellGrid& grid,
-                  [[maybe_unused]] bool parallel) {
+Index adami_walls(const K& kernel, const physics::Tait& eos, Real gx, Real gy, bool pressure,
+                  bool no_slip, const ParticleView& v, physics::Prepared& pr,
+                  const NeighbourList& nl, [[maybe_unused]] bool parallel) {
+  const Real r2max = kernel.support * kernel.support;
+  const Real* offsets = nl.image_offsets();
   Index pairs = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(+ : pairs) if (parallel)
+#pragma omp parallel for schedule(dynamic, 64) reduction(+ : pairs) if (parallel)
 #endif
   for (Index w = 0; w < v.n; ++w) {
     if (v.kind[w] == static_cast<std::int64_t>(Kind::fluid)) continue;
-    Real sum_w = 0, sum_pw = 0;
-    Vec2 sum_rho_r = Vec2::Zero(), sum_u = Vec2::Zero();
+    const Real xw = v.pos[2 * w], yw = v.pos[2 * w + 1];
+    const NeighbourList::Entry* row = nl.row(w);
+    const Index count = nl.count(w);  // fluid neighbours only
+    Real sum_w = 0, sum_pw = 0, sum_rx = 0, sum_ry = 0, sum_ux = 0, sum_uy = 0;
     Index np = 0;
-    grid.for_each_neighbour(v.pos, w, kernel.support, [&](Index f, const Vec2& r_wf, Real r2) {
-      if (v.kind[f] != static_cast<std::int64_t>(Kind::fluid)) return;
+    for (Index j = 0; j < count; ++j) {
+      const NeighbourList::Entry e = row[j];
+      const Index f = NeighbourList::index(e);
+      const Real rx = (xw - v.pos[2 * f]) + offsets[NeighbourList::image(e)];
+      const Real ry = yw - v.pos[2 * f + 1];
+      const Real r2 = rx * rx + ry * ry;
+      if (r2 >= r2max) continue;
       const Real wwf = kernel.w(std::sqrt(r2));
       sum_w += wwf;
       sum_pw += v.p[f] * wwf;
-      sum_rho_r += v.rho[f] * wwf * r_wf;
-      sum_u += wwf * Vec2(v.vel[2 * f], v.vel[2 * f + 1]);
+      sum_rx += v.rho[f] * wwf * rx;
+      sum_ry += v.rho[f] * wwf * ry;
+      sum_ux += wwf * v.vel[2 * f];
+      sum_uy += wwf * v.vel[2 * f + 1];
       ++np;
-    });
+    }
     pairs += np;
+    const auto ws = static_cast<std::size_t>(w);
     if (pressure) {
-      const Real p_w = sum_w > 0 ? (sum_pw + g.dot(sum_rho_r)) / sum_w : 0;
+      const Real p_w = sum_w > 0 ? (sum_pw + gx * sum_rx + gy * sum_ry) / sum_w : 0;
       v.p[w] = p_w;
       v.rho[w] = eos.density(p_w);
+      pr.inv_rho[ws] = 1 / v.rho[w];
+      pr.vol[ws] = v.mass[w] * pr.inv_rho[ws];
+      pr.p_rho2[ws] = p_w * pr.inv_rho[ws] * pr.inv_rho[ws];
     }
     if (no_slip) {
+      const Real sum[2] = {sum_ux, sum_uy};
       for (int k = 0; k < 2; ++k) {
-        const Real u_tilde = sum_w > 0 ? sum_u[k] / sum_w : v.wall_vel[2 * w + k];
+        const Real u_tilde = sum_w > 0 ? sum[k] / sum_w : v.wall_vel[2 * w + k];
         v.shear_vel[2 * w + k] = 2 * v.wall_vel[2 * w + k] - u_tilde;
+        pr.ush[2 * ws + static_cast<std::size_t>(k)] = v.shear_vel[2 * w + k];
       }
     }
   }
   return pairs;
+}
+
+// Time averaging of the bed particles' DBC density (paper §3.3: near-bed turbulence makes it
+// noisy): rho_mean <- rho_mean + (dt/T)(rho - rho_mean), then the wall carries the mean.
+inline void average_wall_density(const ParticleView& v, Real* mean, Real dt, Real time_scale) {
+  const Real w = std::min(Real(1), dt / time_scale);
+  for (Index i = 0; i < v.n; ++i) {
+    if (v.kind[i] == static_cast<std::int64_t>(Kind::fluid)) continue;
+    mean[i] += w * (v.rho[i] - mean[i]);
+    v.rho[i] = mean[i];
+  }
 }
 
 }  // namespace sphflume::boundaries

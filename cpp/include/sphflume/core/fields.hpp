@@ -1,10 +1,11 @@
 // Structure-of-arrays field registry.
 //
-// Every per-particle quantity is a named field (name, units, components, output flag).
-// Vector fields are stored N x components row-major, so that NumPy sees a zero-copy (N, 2)
-// view. Sorting permutes every registered field at once; it permutes in place through a
-// scratch buffer so that the storage of a field never moves, and views handed to Python stay
-// valid for the lifetime of the simulation.
+// Every per-particle quantity is a named field (name, units, components, output flag, and
+// whether it is state). Vector fields are stored N x components row-major, so that NumPy sees
+// a zero-copy (N, 2) view. Sorting permutes every state field at once; fields that each step
+// recomputes before reading them (rates, integrator copies, SPS stress) are not permuted. It
+// permutes in place through one scratch buffer, in parallel, so that the storage of a field
+// never moves, and views handed to Python stay valid for the lifetime of the simulation.
 #pragma once
 
 #include <sphflume/core/real.hpp>
@@ -19,6 +20,7 @@ struct RealField {
   std::string units;
   int components = 1;
   bool output = true;
+  bool state = true;  // carried from step to step (permuted by the sort)
   std::vector<Real> data;
 };
 
@@ -33,7 +35,7 @@ class FieldRegistry {
  public:
   // Adds a field (or returns the existing one of the same name and shape).
   RealField& add_real(const std::string& name, int components, const std::string& units,
-                      bool output);
+                      bool output, bool state = true);
   IntField& add_int(const std::string& name, const std::string& units, bool output);
 
   bool has(const std::string& name) const;
@@ -50,8 +52,8 @@ class FieldRegistry {
   Index size() const { return size_; }
   // Only before the first view is handed out: resizing may move storage.
   void resize(Index n);
-  // new[i] = old[order[i]] for every field.
-  void permute(const std::vector<Index>& order);
+  // new[i] = old[order[i]] for every state field.
+  void permute(const std::vector<Index>& order, bool parallel = false);
 
  private:
   Index size_ = 0;

@@ -35,6 +35,9 @@ class CellGrid {
   // After build + permutation: particles of cell c are [cell_start[c], cell_start[c + 1]).
   const std::vector<Index>& cell_start() const { return cell_start_; }
   Index cell_of(Index i) const { return cell_sorted_[static_cast<std::size_t>(i)]; }
+  // Cell of particle i in the order the positions were given to build() (for a grid whose
+  // permutation is not applied to the fields).
+  Index cell_of_input(Index i) const { return cell_of_[static_cast<std::size_t>(i)]; }
 
   // Minimum-image separation r_a - r_b.
   Vec2 separation(const Real* pa, const Real* pb) const {

@@ -6,10 +6,18 @@
 //
 // Fourtakas et al. (2019), hydrostatic part removed, fluid neighbours only:
 //   D_a = 2 delta h c0 sum_b [(rho_a - rho_b) + rho^H_ba] [r_ab . grad_a W_ab/(r^2 + eta^2)] V_b
-//   rho^H_ba = rho0 [ (1 + rho0 |g_y| (y_a - y_b) / B)^(1/gamma) - 1 ]  (~ rho^H_b - rho^H_a)
+//   rho^H_ba = rho0 [ (1 + x)^(1/gamma) - 1 ],  x = rho0 |g_y| (y_a - y_b) / B  (~ rho^H_b - rho^H_a)
 // so a hydrostatic column at rest gives D_a = 0. Units: kg/m^3/s.
+//
+// (1 + x)^a - 1 is summed as its binomial series sum_k C(a, k) x^k (Horner, a fixed 16 terms so
+// that the pair loop keeps no inner loop and vectorises; the coefficients past the ones needed
+// are 0). The terms kept bring the truncation below round-off for the largest |x| of a pair,
+// rho0 |g_y| 2h / B (about 0.02 in the flumes: 9 terms). The per-pair pow it replaces made the
+// flume's effect set 51 % slower than with Molteni (bench_step, 1e5 particles). Where 16 terms
+// would not do (|x| > 0.09, a very small c0) the exact pow is kept.
 #pragma once
 
+#include <sphflume/core/config.hpp>
 #include <sphflume/physics/pair.hpp>
 
 #include <cmath>
@@ -18,33 +26,83 @@ namespace sphflume::density_diffusion {
 
 struct None {
   static constexpr const char* name = "none";
+  static constexpr DiffusionKind kind = DiffusionKind::none;
   static constexpr bool active = false;
+  None() = default;
+  explicit None(const Config&) {}
+  bool exact() const { return false; }
+  template <bool Exact = false>
   Real term(const physics::Pair&) const { return 0; }
 };
 
 struct Molteni2009 {
   static constexpr const char* name = "molteni";
+  static constexpr DiffusionKind kind = DiffusionKind::molteni;
   static constexpr bool active = true;
   Real coef = 0;  // 2 delta h c0
-  Real eta2 = 0;
+  Molteni2009() = default;
+  explicit Molteni2009(const Config& c) : coef(2 * c.delta * c.h * c.c0) {}
+  bool exact() const { return false; }
+  template <bool Exact = false>
   Real term(const physics::Pair& q) const {
-    return coef * (q.rho_a - q.rho_b) * q.rdotgrad / (q.r2 + eta2) * (q.m_b / q.rho_b);
+    return coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
 };
 
 struct Fourtakas2019 {
   static constexpr const char* name = "fourtakas";
+  static constexpr DiffusionKind kind = DiffusionKind::fourtakas;
   static constexpr bool active = true;
+  static constexpr int kMaxTerms = 16;
   Real coef = 0;  // 2 delta h c0
-  Real eta2 = 0;
   Real rho0 = 1000;
   Real g_over_b = 0;  // rho0 |g_y| / B  [1/m]
   Real inv_gamma = 1.0 / 7;
+  int terms = 0;                // series length; 0: use pow
+  Real series[kMaxTerms] = {};  // C(1/gamma, k), k = 1..terms, then 0
+
+  Fourtakas2019() = default;
+  explicit Fourtakas2019(const Config& c)
+      : coef(2 * c.delta * c.h * c.c0), rho0(c.rho0),
+        g_over_b(c.rho0 * std::abs(c.gravity[1]) / c.tait_b()), inv_gamma(1 / c.gamma) {
+    // |x| of a pair within the support (the list's skin pairs have fac = 0 and do not count).
+    const Real x = g_over_b * 2 * c.h * Real(1.05);
+    if (!(x < 0.5)) return;
+    Real ck = 1, xk = 1;
+    for (int k = 1; k <= kMaxTerms; ++k) {
+      ck *= (inv_gamma - (k - 1)) / k;  // C(a, k)
+      series[k - 1] = ck;
+      xk *= x;
+      // Remainder after k terms <= |C(a, k+1)| x^(k+1) / (1 - x) with |C(a, k+1)| <= |C(a, k)|.
+      if (std::abs(ck) * xk * x / (1 - x) <= Real(1e-17) * inv_gamma * x) {
+        terms = k;
+        for (int j = k; j < kMaxTerms; ++j) series[j] = 0;
+        return;
+      }
+    }
+    for (Real& ck_ : series) ck_ = 0;  // not enough terms: exact pow
+  }
+
+  // The pair loop is instantiated for both, and chooses outside the loop (so that the loop
+  // itself has no branch): Exact = true uses pow where the series would not converge.
+  bool exact() const { return terms == 0; }
+
+  // rho^H_ba / rho0 = (1 + x)^(1/gamma) - 1.
+  template <bool Exact>
+  Real hydrostatic(Real x) const {
+    if constexpr (Exact) {
+      return std::pow(1 + x, inv_gamma) - 1;
+    } else {
+      Real s = series[kMaxTerms - 1];
+      for (int k = kMaxTerms - 2; k >= 0; --k) s = series[k] + x * s;
+      return x * s;
+    }
+  }
+
+  template <bool Exact = false>
   Real term(const physics::Pair& q) const {
-    if (!q.b_is_fluid) return 0;
-    const Real rho_h_ba = rho0 * (std::pow(1 + g_over_b * q.r_ab[1], inv_gamma) - 1);
-    return coef * ((q.rho_a - q.rho_b) + rho_h_ba) * q.rdotgrad / (q.r2 + eta2) *
-           (q.m_b / q.rho_b);
+    const Real rho_h_ba = rho0 * hydrostatic<Exact>(g_over_b * q.ry);
+    return q.fluid_b * coef * ((q.rho_a - q.rho_b) + rho_h_ba) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
 };
 

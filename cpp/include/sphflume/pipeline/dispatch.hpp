@@ -1,10 +1,17 @@
-// The one table from the case's words to the precompiled pair-loop instantiations
-// (design.md §3). A combination outside the table is refused at validation with the list of
-// supported ones.
+// The one table from the case's words to the precompiled pair passes (design.md §3).
+//
+// A combination is (kernel, density diffusion, pair viscosity, pressure form), keyed by the
+// Config's enums. Its entry holds every pass that runs over pairs, all instantiated with the
+// same kernel, so the kernel is chosen once: the rates loop, the SPS strain pass, the Adami
+// wall pass and the shear-flux probe (which needs no diffusion and is instantiated over the
+// kernel, viscosity and pressure form only). A combination outside the table is refused at
+// validation with the list of supported ones.
 #pragma once
 
 #include <sphflume/core/config.hpp>
-#include <sphflume/neighbours/cell_grid.hpp>
+#include <sphflume/neighbours/neighbour_list.hpp>
+#include <sphflume/physics/equation_of_state.hpp>
+#include <sphflume/physics/viscosity.hpp>
 #include <sphflume/pipeline/pair_loop.hpp>
 
 #include <string>
@@ -12,19 +19,38 @@
 
 namespace sphflume::pipeline {
 
-using RatesFn = RatesResult (*)(const Config&, const ParticleView&, const CellGrid&);
-using SpsFn = Index (*)(const Config&, const ParticleView&, const CellGrid&);
-using FluxFn = void (*)(const Config&, const ParticleView&, const CellGrid&,
-                        const std::vector<Real>& edges, Real x_lo, Real x_hi,
-                        std::vector<Real>& flux);
+using RatesFn = RatesResult (*)(const Config&, const ParticleView&, const physics::Prepared&,
+                                const NeighbourList&, bool parallel);
+using SpsFn = Index (*)(const Config&, const ParticleView&, const physics::Prepared&,
+                        const NeighbourList&, bool parallel);
+using AdamiFn = Index (*)(const Config&, const physics::Tait&, const ParticleView&,
+                          physics::Prepared&, const NeighbourList&, bool parallel);
+using FluxFn = void (*)(const Config&, const ParticleView&, const physics::Prepared&,
+                        const NeighbourList&, const std::vector<Real>& edges, Real x_lo,
+                        Real x_hi, std::vector<Real>& flux);
 
-// Name of the pair-viscosity policy implied by (viscosity, turbulence), or "" if unsupported.
-std::string viscosity_policy(const Config& c);
-// "kernel/diffusion/viscosity_policy/pressure_form" of this config.
+struct Combination {
+  KernelKind kernel;
+  DiffusionKind diffusion;
+  viscosity::Policy viscosity;
+  PressureForm pressure;
+  bool operator<(const Combination& o) const;
+  std::string name() const;  // "kernel/diffusion/viscosity/pressure_form"
+};
+
+// Every pass over pairs of one combination.
+struct PairPasses {
+  RatesFn rates = nullptr;
+  SpsFn sps = nullptr;      // the SPS strain pass (used with a turbulence model)
+  AdamiFn adami = nullptr;  // Adami wall pressure / no-slip pass (used when chosen)
+  FluxFn flux = nullptr;    // shear-flux probe
+};
+
+// The combination of a config; throws std::invalid_argument for a (viscosity, turbulence)
+// pair no policy implements.
+Combination combination_of(const Config& c);
 std::string combination_name(const Config& c);
-RatesFn find_rates(const Config& c);  // throws std::invalid_argument
-SpsFn find_sps(const Config& c);
-FluxFn find_flux(const Config& c);  // the shear-flux probe of the same combination
+const PairPasses& find(const Config& c);  // throws std::invalid_argument
 std::vector<std::string> supported_combinations();
 
 }  // namespace sphflume::pipeline

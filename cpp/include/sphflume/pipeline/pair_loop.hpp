@@ -1,23 +1,43 @@
 // The one generic neighbour loop of the engine, and the strain-rate pass of the SPS model.
 //
 // Gather only: each particle a sums over its own neighbours b and writes only its own
-// entries, with a static OpenMP schedule, so results are bitwise identical for any number of
-// threads. Options are template policies; a disabled option is an empty type removed by
+// entries. Options are template policies; a disabled option is an empty type removed by
 // `if constexpr` (design.md §3).
 //
 // Fluid a:  drho_a/dt = sum_b m_b u_ab . grad_a W_ab + D_a           (physics.md §4.1)
 //           du_a/dt  = pressure + shear terms + g                     (physics.md §4.2)
 // Wall a (DBC only): drho_a/dt = sum_{b fluid} m_b u_ab . grad_a W_ab, the wall's true
 //           velocity in u_ab, so the bed never leaks mass.
+//
+// Speed (issue: three times DualSPHysics). The loops read the step's neighbour list
+// (neighbour_list.hpp) instead of scanning cells, and the per-particle quantities prepared by
+// the equation-of-state stage (physics::Prepared), so that a pair costs one division and one
+// square root. The inner loop over a particle's list has no branch: beyond the support (the
+// list's skin) the kernel gradient is exactly 0, and so is every term, so `omp simd` runs it
+// four pairs at a time (AVX2). The order of a particle's sum is then fixed by the build (its
+// list and the SIMD width), not by the thread that computes it, so the outer loop may be
+// scheduled dynamically: results stay bitwise identical for any thread count, and a thread
+// that the OS deschedules (a busy second core) no longer holds the others at the barrier for
+// a whole static share.
 #pragma once
 
 #include <sphflume/core/particles.hpp>
-#include <sphflume/neighbours/cell_grid.hpp>
+#include <sphflume/neighbours/neighbour_list.hpp>
 #include <sphflume/physics/pair.hpp>
 #include <sphflume/physics/turbulence_sps.hpp>
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
+
+#if defined(SPHFLUME_HAVE_OPENMP)
+#define SPHFLUME_PRAGMA(x) _Pragma(#x)
+#define SPHFLUME_OMP_FOR(clauses) SPHFLUME_PRAGMA(omp parallel for schedule(dynamic, 64) clauses)
+#define SPHFLUME_SIMD(clauses) SPHFLUME_PRAGMA(omp simd clauses)
+#else
+#define SPHFLUME_OMP_FOR(clauses)
+#define SPHFLUME_SIMD(clauses)
+#endif
 
 namespace sphflume::pipeline {
 
@@ -32,95 +52,165 @@ struct PairTerms {
   D diffusion;
   V viscosity;
   P pressure;
-  Vec2 gravity = Vec2::Zero();
-  Real eta2 = 0;                // singularity guard in the time-step estimate
+  Real gx = 0, gy = 0;          // body force
+  Real eta2 = 0;                // singularity guard
   bool wall_continuity = true;  // DBC: walls carry the continuity equation
   bool parallel = true;         // run the loop on all OpenMP threads
+
+  PairTerms() = default;
+  explicit PairTerms(const Config& c)
+      : kernel(c), diffusion(c), viscosity(c), pressure(c), gx(c.gravity[0]), gy(c.gravity[1]),
+        eta2(c.eta2()), wall_continuity(c.wall_pressure == WallPressureKind::dbc) {}
 };
 
-// The neighbour part of a pair (the target's part, rho_a, p_a, sps_a, is set once per a).
-// Shared by the rates loop and the stress-flux probe, so both see exactly the same pair.
+// The target's part of a pair (a's own quantities), read once per a.
+struct Target {
+  Real x, y, ux, uy, rho, inv_rho, p, p_rho2, txx = 0, txy = 0, tyy = 0;
+};
+
+template <class V>
+inline Target target_of(const ParticleView& v, const physics::Prepared& pr, Index a) {
+  Target t{};
+  t.x = v.pos[2 * a];
+  t.y = v.pos[2 * a + 1];
+  t.ux = v.vel[2 * a];
+  t.uy = v.vel[2 * a + 1];
+  t.rho = v.rho[a];
+  t.inv_rho = pr.inv_rho[static_cast<std::size_t>(a)];
+  t.p = v.p[a];
+  t.p_rho2 = pr.p_rho2[static_cast<std::size_t>(a)];
+  if constexpr (V::sps) {
+    t.txx = v.sps[3 * a];
+    t.txy = v.sps[3 * a + 1];
+    t.tyy = v.sps[3 * a + 2];
+  }
+  return t;
+}
+
+// Everything a pair term sees of pair (a, b), r_ab given (minimum image). Shared by the rates
+// loop and the stress-flux probe, so both see exactly the same pair. Built field by field
+// inside the loop (no copy of a whole struct), which keeps the loop vectorisable.
 template <class V, class K>
-inline void fill_pair(physics::Pair& q, const K& kernel, const ParticleView& v, const Vec2& u_a,
-                      Index b, const Vec2& r_ab, Real r2) {
-  q.r_ab = r_ab;
-  q.r2 = r2;
-  q.grad_w_ab = kernel.fac(std::sqrt(r2)) * r_ab;
-  q.rdotgrad = r_ab.dot(q.grad_w_ab);
+inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const ParticleView& v,
+                      const physics::Prepared& pr, const Target& a, Index b, Real rx, Real ry) {
+  const auto bs = static_cast<std::size_t>(b);
+  q.rx = rx;
+  q.ry = ry;
+  q.r2 = rx * rx + ry * ry;
+  const Real fac = kernel.fac(std::sqrt(q.r2));
+  q.gx = fac * rx;
+  q.gy = fac * ry;
+  q.rdotgrad = fac * q.r2;
   q.m_b = v.mass[b];
+  q.rho_a = a.rho;
+  q.inv_rho_a = a.inv_rho;
+  q.p_a = a.p;
+  q.p_rho2_a = a.p_rho2;
   q.rho_b = v.rho[b];
+  q.vol_b = pr.vol[bs];
   q.p_b = v.p[b];
-  q.b_is_fluid = v.kind[b] == static_cast<std::int64_t>(Kind::fluid);
-  q.u_ab = u_a - Vec2(v.vel[2 * b], v.vel[2 * b + 1]);
-  // A wall neighbour shows the shear terms its ghost (shear) velocity.
-  q.u_ab_shear = q.b_is_fluid ? q.u_ab : Vec2(u_a - Vec2(v.shear_vel[2 * b], v.shear_vel[2 * b + 1]));
-  if constexpr (V::sps) q.sps_b = v.sps + 3 * b;
+  q.p_rho2_b = pr.p_rho2[bs];
+  q.fluid_b = pr.fluid[bs];
+  // One division for both reciprocals: d = 1 / ((rho_a + rho_b)(r^2 + eta^2)).
+  const Real rho_sum = q.rho_a + q.rho_b, r2eta = q.r2 + eta2;
+  const Real d = 1 / (rho_sum * r2eta);
+  q.inv_r2eta = rho_sum * d;
+  q.inv_rho_sum = r2eta * d;
+  q.uabx = a.ux - v.vel[2 * b];
+  q.uaby = a.uy - v.vel[2 * b + 1];
+  q.usx = a.ux - pr.ush[2 * bs];
+  q.usy = a.uy - pr.ush[2 * bs + 1];
+  if constexpr (V::sps) {
+    q.txx_a = a.txx;
+    q.txy_a = a.txy;
+    q.tyy_a = a.tyy;
+    q.txx_b = v.sps[3 * b];
+    q.txy_b = v.sps[3 * b + 1];
+    q.tyy_b = v.sps[3 * b + 2];
+  }
 }
 
 template <class K, class D, class V, class P>
 RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
-                          const CellGrid& grid) {
+                          const physics::Prepared& pr, const NeighbourList& nl) {
   const Index n = v.n;
-  const Real radius = t.kernel.support;
+  const Real r2max = t.kernel.support * t.kernel.support;
+  const Real* offsets = nl.image_offsets();
   Index fluid_pairs = 0, wall_pairs = 0;
   [[maybe_unused]] const bool parallel = t.parallel;
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(+ : fluid_pairs, wall_pairs) if (parallel)
-#endif
+  SPHFLUME_OMP_FOR(reduction(+ : fluid_pairs, wall_pairs) if (parallel))
   for (Index a = 0; a < n; ++a) {
-    const bool a_fluid = v.kind[a] == static_cast<std::int64_t>(Kind::fluid);
-    const Vec2 u_a(v.vel[2 * a], v.vel[2 * a + 1]);
-    const Real rho_a = v.rho[a];
-    if (!a_fluid) {
+    const NeighbourList::Entry* row = nl.row(a);
+    const Index count = nl.count(a);
+    const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
+    const Real uax = v.vel[2 * a], uay = v.vel[2 * a + 1];
+    if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
       v.acc[2 * a] = 0;
       v.acc[2 * a + 1] = 0;
       if (v.wall_acc != nullptr) v.wall_acc[2 * a] = v.wall_acc[2 * a + 1] = 0;
       v.visc_dt[a] = 0;
       Real drho = 0;
+      Index np = 0;
       if (t.wall_continuity) {
-        Index np = 0;
-        grid.for_each_neighbour(v.pos, a, radius, [&](Index b, const Vec2& r_ab, Real r2) {
-          if (v.kind[b] != static_cast<std::int64_t>(Kind::fluid)) return;
-          const Real r = std::sqrt(r2);
-          const Vec2 grad = t.kernel.fac(r) * r_ab;
-          const Vec2 u_ab = u_a - Vec2(v.vel[2 * b], v.vel[2 * b + 1]);
-          drho += v.mass[b] * u_ab.dot(grad);
-          ++np;
-        });
+        // The list of a wall holds fluid neighbours only.
+        SPHFLUME_SIMD(reduction(+ : drho, np))
+        for (Index j = 0; j < count; ++j) {
+          const NeighbourList::Entry e = row[j];
+          const Index b = NeighbourList::index(e);
+          const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
+          const Real ry = ya - v.pos[2 * b + 1];
+          const Real r2 = rx * rx + ry * ry;
+          const Real fac = t.kernel.fac(std::sqrt(r2));
+          drho += v.mass[b] * ((uax - v.vel[2 * b]) * rx + (uay - v.vel[2 * b + 1]) * ry) * fac;
+          np += r2 < r2max ? 1 : 0;
+        }
         wall_pairs += np;
       }
       v.drho[a] = drho;
       continue;
     }
-    physics::Pair q;
-    q.rho_a = rho_a;
-    q.p_a = v.p[a];
-    if constexpr (V::sps) q.sps_a = v.sps + 3 * a;
-    Vec2 acc = t.gravity;
-    Vec2 acc_wall = Vec2::Zero();  // part of acc due to wall neighbours (bed force probe)
-    Real drho = 0, diff = 0, visc_dt = 0;
+    const Target ta = target_of<V>(v, pr, a);
+    Real ax = 0, ay = 0, wax = 0, way = 0;
+    Real drho = 0, diff = 0, visc = 0;
     Index np = 0;
-    grid.for_each_neighbour(v.pos, a, radius, [&](Index b, const Vec2& r_ab, Real r2) {
-      fill_pair<V>(q, t.kernel, v, u_a, b, r_ab, r2);
-      drho += q.m_b * q.u_ab.dot(q.grad_w_ab);
-      if constexpr (D::active) diff += t.diffusion.term(q);
-      Vec2 da = t.pressure.acc(q);
-      if constexpr (V::active) da += t.viscosity.acc(q);
-      acc += da;
-      if (!q.b_is_fluid) acc_wall += da;
-      const Real vr = std::abs(q.u_ab.dot(r_ab)) / (r2 + t.eta2);
-      visc_dt = std::max(visc_dt, vr);
-      ++np;
-    });
+    // The inner loop, instantiated for the diffusion's two forms (density_diffusion.hpp) and
+    // chosen here, so that the loop itself has no branch.
+    auto sum_pairs = [&](auto exact) {
+      constexpr bool kExact = decltype(exact)::value;
+      SPHFLUME_SIMD(reduction(+ : ax, ay, wax, way, drho, diff, np) reduction(max : visc))
+      for (Index j = 0; j < count; ++j) {
+        const NeighbourList::Entry e = row[j];
+        const Index b = NeighbourList::index(e);
+        const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
+        const Real ry = ya - v.pos[2 * b + 1];
+        physics::Pair q;
+        fill_pair<V>(q, t.kernel, t.eta2, v, pr, ta, b, rx, ry);
+        const Real inside = q.r2 < r2max ? Real(1) : Real(0);
+        drho += q.m_b * (q.uabx * q.gx + q.uaby * q.gy);
+        if constexpr (D::active) diff += t.diffusion.template term<kExact>(q);
+        const Real s = t.pressure.coef(q);
+        Real dax = s * q.gx, day = s * q.gy;
+        if constexpr (V::active) t.viscosity.add(q, dax, day);
+        ax += dax;
+        ay += day;
+        const Real wall_b = 1 - q.fluid_b;
+        wax += wall_b * dax;
+        way += wall_b * day;
+        visc = std::max(visc, inside * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta);
+        np += q.r2 < r2max ? 1 : 0;
+      }
+    };
+    if (t.diffusion.exact()) sum_pairs(std::true_type{});
+    else sum_pairs(std::false_type{});
     fluid_pairs += np;
-    v.acc[2 * a] = acc[0];
-    v.acc[2 * a + 1] = acc[1];
+    v.acc[2 * a] = t.gx + ax;
+    v.acc[2 * a + 1] = t.gy + ay;
     if (v.wall_acc != nullptr) {
-      v.wall_acc[2 * a] = acc_wall[0];
-      v.wall_acc[2 * a + 1] = acc_wall[1];
+      v.wall_acc[2 * a] = wax;
+      v.wall_acc[2 * a + 1] = way;
     }
     v.drho[a] = drho + diff;
-    v.visc_dt[a] = visc_dt;
+    v.visc_dt[a] = visc;
   }
   return {fluid_pairs, wall_pairs};
 }
@@ -131,34 +221,41 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
 // [x_lo, x_hi). Divided by the window length this is the stress the discrete momentum
 // equation transmits (Irving & Kirkwood 1950, configurational part); with the advective part
 // -<u'v'> it must balance the driving force, u*^2 (1 - y/H) in uniform open-channel flow.
-// Serial: it is a probe, called at sampling times only. Units: N/m per unit width.
-template <class K, class D, class V, class P>
-void shear_flux(const PairTerms<K, D, V, P>& t, const ParticleView& v, const CellGrid& grid,
+// Serial: it is a probe, called at sampling times only. It needs no density diffusion, so it
+// is instantiated over the kernel, shear and pressure policies only. Units: N/m per unit width.
+template <class K, class V, class P>
+void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta2,
+                const ParticleView& v, const physics::Prepared& pr, const NeighbourList& nl,
                 const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& flux) {
   flux.assign(edges.size(), Real(0));
-  const Real radius = t.kernel.support;
+  const Real r2max = kernel.support * kernel.support;
+  const Real* offsets = nl.image_offsets();
   for (Index a = 0; a < v.n; ++a) {
     if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) continue;
     const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
     if (xa < x_lo || xa >= x_hi) continue;
-    physics::Pair q;
-    q.rho_a = v.rho[a];
-    q.p_a = v.p[a];
-    if constexpr (V::sps) q.sps_a = v.sps + 3 * a;
-    const Vec2 u_a(v.vel[2 * a], v.vel[2 * a + 1]);
-    grid.for_each_neighbour(v.pos, a, radius, [&](Index b, const Vec2& r_ab, Real r2) {
-      const Real yb = ya - r_ab[1];
-      if (!(yb < ya)) return;
-      fill_pair<V>(q, t.kernel, v, u_a, b, r_ab, r2);
-      Vec2 da = t.pressure.acc(q);
-      if constexpr (V::active) da += t.viscosity.acc(q);
+    const Target ta = target_of<V>(v, pr, a);
+    const NeighbourList::Entry* row = nl.row(a);
+    for (Index j = 0; j < nl.count(a); ++j) {
+      const NeighbourList::Entry e = row[j];
+      const Index b = NeighbourList::index(e);
+      const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
+      const Real ry = ya - v.pos[2 * b + 1];
+      if (rx * rx + ry * ry >= r2max) continue;
+      const Real yb = ya - ry;
+      if (!(yb < ya)) continue;
+      physics::Pair q;
+      fill_pair<V>(q, kernel, eta2, v, pr, ta, b, rx, ry);
+      const Real s = pressure.coef(q);
+      Real dax = s * q.gx, day = s * q.gy;
+      if constexpr (V::active) viscosity.add(q, dax, day);
       // The force on a from b crosses every plane between them: b below pushes on a above,
       // so the stress below -> above is minus the force on the upper particle.
-      const Real f = -v.mass[a] * da[0];
+      const Real f = -v.mass[a] * dax;
       auto k0 = std::upper_bound(edges.begin(), edges.end(), yb) - edges.begin();
       for (auto k = static_cast<std::size_t>(k0); k < edges.size() && edges[k] <= ya; ++k)
         flux[k] += f;
-    });
+    }
   }
 }
 
@@ -166,12 +263,15 @@ void shear_flux(const PairTerms<K, D, V, P>& t, const ParticleView& v, const Cel
 // enter with their shear velocity; walls themselves carry no stress.
 template <class K>
 Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy, Real ci_dl2,
-                         const ParticleView& v, const CellGrid& grid, [[maybe_unused]] bool parallel) {
+                         const ParticleView& v, const physics::Prepared& pr,
+                         const NeighbourList& nl, [[maybe_unused]] bool parallel) {
   const Index n = v.n;
+  const Real r2max = kernel.support * kernel.support;
+  const Real* offsets = nl.image_offsets();
+  const Real* ush = pr.ush.data();
+  const Real* vol = pr.vol.data();
   Index pairs = 0;
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(+ : pairs) if (parallel)
-#endif
+  SPHFLUME_OMP_FOR(reduction(+ : pairs) if (parallel))
   for (Index a = 0; a < n; ++a) {
     Real* out = v.sps + 3 * a;
     if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
@@ -179,25 +279,32 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
       v.nu_t[a] = 0;
       continue;
     }
+    const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
     const Real ua = v.vel[2 * a], va = v.vel[2 * a + 1];
+    const NeighbourList::Entry* row = nl.row(a);
+    const Index count = nl.count(a);
     Real dudx = 0, dudy = 0, dvdx = 0, dvdy = 0;
     Index np = 0;
-    grid.for_each_neighbour(v.pos, a, kernel.support, [&](Index b, const Vec2& r_ab, Real r2) {
-      const bool b_fluid = v.kind[b] == static_cast<std::int64_t>(Kind::fluid);
-      const Real* ub = b_fluid ? v.vel + 2 * b : v.shear_vel + 2 * b;
-      const Real f = kernel.fac(std::sqrt(r2)) * v.mass[b] / v.rho[b];
-      const Real gx = f * r_ab[0], gy = f * r_ab[1];
-      const Real du = ub[0] - ua, dv = ub[1] - va;
+    SPHFLUME_SIMD(reduction(+ : dudx, dudy, dvdx, dvdy, np))
+    for (Index j = 0; j < count; ++j) {
+      const NeighbourList::Entry e = row[j];
+      const Index b = NeighbourList::index(e);
+      const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
+      const Real ry = ya - v.pos[2 * b + 1];
+      const Real r2 = rx * rx + ry * ry;
+      const Real f = kernel.fac(std::sqrt(r2)) * vol[b];
+      const Real gx = f * rx, gy = f * ry;
+      const Real du = ush[2 * b] - ua, dv = ush[2 * b + 1] - va;
       dudx += du * gx;
       dudy += du * gy;
       dvdx += dv * gx;
       dvdy += dv * gy;
-      ++np;
-    });
+      np += r2 < r2max ? 1 : 0;
+    }
     pairs += np;
     const Real sxx = dudx, syy = dvdy, two_sxy = dudy + dvdx;
     const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
-    const Real nu_t = eddy.nu_t(s_abs, v.pos[2 * a + 1]);
+    const Real nu_t = eddy.nu_t(s_abs, ya);
     v.nu_t[a] = nu_t;
     turbulence::sps_stress(dudx, dudy, dvdx, dvdy, v.rho[a], nu_t, ci_dl2, out);
   }
