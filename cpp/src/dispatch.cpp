@@ -39,7 +39,7 @@ void flux(const Config& c, const ParticleView& v, const physics::Prepared& pr,
 }
 
 template <class K>
-Index sps(const Config& c, const ParticleView& v, const physics::Prepared& pr,
+Index sps(const Config& c, const ParticleView& v, physics::Prepared& pr,
           const NeighbourList& nl, bool parallel) {
   const turbulence::EddyViscosity eddy(c);
   const Real dl = c.sps_filter();

@@ -53,21 +53,24 @@ Index adami_walls(const K& kernel, const physics::Tait& eos, Real gx, Real gy, b
       ++np;
     }
     pairs += np;
-    const auto ws = static_cast<std::size_t>(w);
     if (pressure) {
       const Real p_w = sum_w > 0 ? (sum_pw + gx * sum_rx + gy * sum_ry) / sum_w : 0;
       v.p[w] = p_w;
       v.rho[w] = eos.density(p_w);
-      pr.inv_rho[ws] = 1 / v.rho[w];
-      pr.vol[ws] = v.mass[w] * pr.inv_rho[ws];
-      pr.p_rho2[ws] = p_w * pr.inv_rho[ws] * pr.inv_rho[ws];
+      using C = physics::Prepared::Col;
+      Real* r = pr.row(w);
+      r[C::rho] = v.rho[w];
+      r[C::inv_rho] = 1 / v.rho[w];
+      r[C::vol] = v.mass[w] * r[C::inv_rho];
+      r[C::p] = p_w;
+      r[C::p_rho2] = p_w * r[C::inv_rho] * r[C::inv_rho];
     }
     if (no_slip) {
       const Real sum[2] = {sum_ux, sum_uy};
       for (int k = 0; k < 2; ++k) {
         const Real u_tilde = sum_w > 0 ? sum[k] / sum_w : v.wall_vel[2 * w + k];
         v.shear_vel[2 * w + k] = 2 * v.wall_vel[2 * w + k] - u_tilde;
-        pr.ush[2 * ws + static_cast<std::size_t>(k)] = v.shear_vel[2 * w + k];
+        pr.row(w)[physics::Prepared::ushx + static_cast<std::size_t>(k)] = v.shear_vel[2 * w + k];
       }
     }
   }

@@ -69,7 +69,8 @@ class NeighbourList {
 #pragma omp parallel for schedule(static) reduction(max : longest) if (parallel)
 #endif
       for (Index a = 0; a < n; ++a) {
-        const Index c = scan(grid, pos, kind, a, radius * radius, L, order);
+        const Index c = order == nullptr ? scan<false>(grid, pos, kind, a, radius * radius, order)
+                                         : scan<true>(grid, pos, kind, a, radius * radius, order);
         count_[static_cast<std::size_t>(a)] = c;
         longest = std::max(longest, c);
       }
@@ -79,46 +80,55 @@ class NeighbourList {
   }
 
  private:
-  // Fills row a (up to stride entries) and returns the number of neighbours found.
+  // Fills row a (up to stride entries) and returns the number of neighbours found. The 3 cells
+  // of a row of the grid are contiguous in the sorted order (x varies fastest), so each row is
+  // one or two ranges of candidates; a range across the periodic seam carries the image code of
+  // its cell, which for any pair within the radius (< L/3) is the minimum image.
+  template <bool kIndirect>
   Index scan(const CellGrid& grid, const Real* pos, const std::int64_t* kind, Index a, Real r2max,
-             Real L, const Index* order) {
+             const Index* order) {
     const Index nx = grid.nx(), ny = grid.ny();
     const bool periodic = grid.spec().periodic_x;
     const auto& start = grid.cell_start();
-    const Index cell = order == nullptr ? grid.cell_of(a) : grid.cell_of_input(a);
+    const Index cell = kIndirect ? grid.cell_of_input(a) : grid.cell_of(a);
     const Index cx = cell % nx, cy = cell / nx;
     const bool a_wall = kind[a] != 0;
     const Real xa = pos[2 * a], ya = pos[2 * a + 1];
     Entry* out = entries_.data() + a * stride_;
+    const Index last = stride_ - 1;  // a row that overflows keeps writing its last entry
     Index k = 0;
+    // Candidates [s0, s1) of the sorted order, image code `code`.
+    auto range = [&](Index s0, Index s1, unsigned code) {
+      const Real off = offsets_[code];
+      const Entry tag = Entry(code) << kShiftBits;
+      for (Index slot = s0; slot < s1; ++slot) {
+        const Index b = kIndirect ? order[slot] : slot;
+        const Real rx = (xa - pos[2 * b]) + off;
+        const Real ry = ya - pos[2 * b + 1];
+        // Appended without a branch (a third of the candidates are neighbours, so a branch
+        // here mispredicts often); a rejected candidate is overwritten by the next one.
+        const bool keep = rx * rx + ry * ry < r2max && b != a && !(a_wall && kind[b] != 0);
+        out[std::min(k, last)] = static_cast<Entry>(b) | tag;
+        k += keep ? 1 : 0;
+      }
+    };
+    auto cells = [&](Index row, Index x0, Index x1, unsigned code) {  // cells x0..x1 of a row
+      range(start[static_cast<std::size_t>(row * nx + x0)],
+            start[static_cast<std::size_t>(row * nx + x1 + 1)], code);
+    };
     for (Index dy = -1; dy <= 1; ++dy) {
       const Index y = cy + dy;
       if (y < 0 || y >= ny) continue;
-      for (Index dx = -1; dx <= 1; ++dx) {
-        Index x = cx + dx;
-        if (periodic) {
-          if (x < 0) x += nx;
-          else if (x >= nx) x -= nx;
-        } else if (x < 0 || x >= nx) {
-          continue;
-        }
-        const Index c = y * nx + x;
-        const Index end = start[static_cast<std::size_t>(c + 1)];
-        for (Index slot = start[static_cast<std::size_t>(c)]; slot < end; ++slot) {
-          const Index b = order == nullptr ? slot : order[slot];
-          if (b == a || (a_wall && kind[b] != 0)) continue;
-          Real rx = xa - pos[2 * b];
-          unsigned code = 0;
-          if (periodic) {
-            if (rx > L / 2) code = 1;
-            else if (rx < -L / 2) code = 2;
-            rx += offsets_[code];
-          }
-          const Real ry = ya - pos[2 * b + 1];
-          if (rx * rx + ry * ry >= r2max) continue;
-          if (k < stride_) out[k] = static_cast<Entry>(b) | (Entry(code) << kShiftBits);
-          ++k;
-        }
+      if (!periodic) {
+        cells(y, std::max<Index>(cx - 1, 0), std::min(cx + 1, nx - 1), 0);
+      } else if (cx == 0) {
+        cells(y, nx - 1, nx - 1, 2);  // across the seam: b near x_max, r_x + L
+        cells(y, 0, 1, 0);
+      } else if (cx == nx - 1) {
+        cells(y, nx - 2, nx - 1, 0);
+        cells(y, 0, 0, 1);            // across the seam: b near x_min, r_x - L
+      } else {
+        cells(y, cx - 1, cx + 1, 0);
       }
     }
     return k;

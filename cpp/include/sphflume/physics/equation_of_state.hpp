@@ -30,26 +30,35 @@ struct Tait {
 };
 
 // The equation-of-state stage: pressure from density (fluid, and walls with DBC), then the
-// per-particle quantities the pair passes read (pair.hpp): 1/rho, V = m/rho, p/rho^2 and the
-// velocity each particle shows the shear terms (a wall its ghost velocity). Runs before every
-// rates evaluation, and at the end of a step for output.
+// per-particle quantities the pair passes read (pair.hpp): position, 1/rho, V = m/rho,
+// p/rho^2 and the velocity each particle shows the shear terms (a wall its ghost velocity).
+// Runs before every rates evaluation, and at the end of a step for output.
 inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleView& v,
                             Prepared& pr, [[maybe_unused]] bool parallel) {
+  using C = Prepared::Col;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
 #endif
   for (Index i = 0; i < v.n; ++i) {
-    const auto s = static_cast<std::size_t>(i);
+    Real* r = pr.row(i);
     const bool fluid = v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
     if (fluid || wall_pressure) v.p[i] = eos.pressure(v.rho[i]);
     const Real inv_rho = 1 / v.rho[i];
-    pr.inv_rho[s] = inv_rho;
-    pr.vol[s] = v.mass[i] * inv_rho;
-    pr.p_rho2[s] = v.p[i] * inv_rho * inv_rho;
-    pr.fluid[s] = fluid ? 1 : 0;
+    r[C::x] = v.pos[2 * i];
+    r[C::y] = v.pos[2 * i + 1];
     const Real* u = fluid ? v.vel + 2 * i : v.shear_vel + 2 * i;
-    pr.ush[2 * s] = u[0];
-    pr.ush[2 * s + 1] = u[1];
+    r[C::ushx] = u[0];
+    r[C::ushy] = u[1];
+    r[C::m] = v.mass[i];
+    r[C::rho] = v.rho[i];
+    r[C::vol] = v.mass[i] * inv_rho;
+    r[C::p] = v.p[i];
+    r[C::p_rho2] = v.p[i] * inv_rho * inv_rho;
+    r[C::fluid] = fluid ? 1 : 0;
+    r[C::inv_rho] = inv_rho;
+    r[C::ux] = v.vel[2 * i];
+    r[C::uy] = v.vel[2 * i + 1];
+    if (v.sps == nullptr || !fluid) r[C::txx] = r[C::txy] = r[C::tyy] = 0;
   }
 }
 

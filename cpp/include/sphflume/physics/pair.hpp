@@ -9,6 +9,7 @@
 
 #include <sphflume/core/real.hpp>
 
+#include <cstdint>
 #include <vector>
 
 namespace sphflume::physics {
@@ -30,21 +31,37 @@ struct Pair {
   Real txx_b, txy_b, tyy_b;  // tau/rho^2 at b (0 for walls)
 };
 
-// Per-particle quantities every pair pass reads, refreshed after each change of density or
-// pressure (equation of state, Adami walls). Vectors of n (n x 2 for ush).
+// Per-particle quantities every pair pass reads, refreshed after each change of position,
+// density or pressure (equation of state, Adami walls, SPS pass), packed 16 to a particle: the
+// pair loops gather a neighbour's data from two cache lines instead of a dozen arrays
+// (measured on the DualSPHysics-comparable case: see benchmarks/results/bench_step.md).
 struct Prepared {
-  std::vector<Real> inv_rho;   // 1/rho
-  std::vector<Real> vol;       // m/rho
-  std::vector<Real> p_rho2;    // p/rho^2
-  std::vector<Real> ush;       // velocity shown to the shear terms: fluid u, wall its ghost velocity
-  std::vector<Real> fluid;     // 1.0 fluid, 0.0 wall
+  enum Col : std::size_t {
+    x, y,        // position
+    ushx, ushy,  // velocity shown to the shear terms: fluid u, wall its ghost (shear) velocity
+    m, rho, vol, p,
+    p_rho2,      // p / rho^2
+    fluid,       // 1.0 fluid, 0.0 wall
+    txx, txy, tyy,  // SPS tau / rho^2 (0 for walls and without a turbulence model)
+    inv_rho,     // 1 / rho
+    ux, uy,      // true velocity (walls: 0)
+    width
+  };
+  static constexpr std::size_t kAlign = 64;
+
   void resize(std::size_t n) {
-    inv_rho.resize(n);
-    vol.resize(n);
-    p_rho2.resize(n);
-    ush.resize(2 * n);
-    fluid.resize(n);
+    storage_.assign(n * width + kAlign / sizeof(Real), Real(0));
+    auto addr = reinterpret_cast<std::uintptr_t>(storage_.data());
+    const std::size_t skip = ((kAlign - addr % kAlign) % kAlign) / sizeof(Real);
+    base_ = storage_.data() + skip;
   }
+  Real* row(Index i) { return base_ + static_cast<std::size_t>(i) * width; }
+  const Real* row(Index i) const { return base_ + static_cast<std::size_t>(i) * width; }
+  const Real* data() const { return base_; }
+
+ private:
+  std::vector<Real> storage_;
+  Real* base_ = nullptr;
 };
 
 }  // namespace sphflume::physics

@@ -21,7 +21,7 @@ namespace sphflume::pipeline {
 
 using RatesFn = RatesResult (*)(const Config&, const ParticleView&, const physics::Prepared&,
                                 const NeighbourList&, bool parallel);
-using SpsFn = Index (*)(const Config&, const ParticleView&, const physics::Prepared&,
+using SpsFn = Index (*)(const Config&, const ParticleView&, physics::Prepared&,
                         const NeighbourList&, bool parallel);
 using AdamiFn = Index (*)(const Config&, const physics::Tait&, const ParticleView&,
                           physics::Prepared&, const NeighbourList&, bool parallel);

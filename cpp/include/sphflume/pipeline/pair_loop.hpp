@@ -68,21 +68,24 @@ struct Target {
   Real x, y, ux, uy, rho, inv_rho, p, p_rho2, txx = 0, txy = 0, tyy = 0;
 };
 
+using Col = physics::Prepared::Col;
+
 template <class V>
-inline Target target_of(const ParticleView& v, const physics::Prepared& pr, Index a) {
+inline Target target_of(const physics::Prepared& pr, Index a) {
+  const Real* r = pr.row(a);
   Target t{};
-  t.x = v.pos[2 * a];
-  t.y = v.pos[2 * a + 1];
-  t.ux = v.vel[2 * a];
-  t.uy = v.vel[2 * a + 1];
-  t.rho = v.rho[a];
-  t.inv_rho = pr.inv_rho[static_cast<std::size_t>(a)];
-  t.p = v.p[a];
-  t.p_rho2 = pr.p_rho2[static_cast<std::size_t>(a)];
+  t.x = r[Col::x];
+  t.y = r[Col::y];
+  t.ux = r[Col::ux];
+  t.uy = r[Col::uy];
+  t.rho = r[Col::rho];
+  t.inv_rho = r[Col::inv_rho];
+  t.p = r[Col::p];
+  t.p_rho2 = r[Col::p_rho2];
   if constexpr (V::sps) {
-    t.txx = v.sps[3 * a];
-    t.txy = v.sps[3 * a + 1];
-    t.tyy = v.sps[3 * a + 2];
+    t.txx = r[Col::txx];
+    t.txy = r[Col::txy];
+    t.tyy = r[Col::tyy];
   }
   return t;
 }
@@ -91,9 +94,9 @@ inline Target target_of(const ParticleView& v, const physics::Prepared& pr, Inde
 // loop and the stress-flux probe, so both see exactly the same pair. Built field by field
 // inside the loop (no copy of a whole struct), which keeps the loop vectorisable.
 template <class V, class K>
-inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const ParticleView& v,
-                      const physics::Prepared& pr, const Target& a, Index b, Real rx, Real ry) {
-  const auto bs = static_cast<std::size_t>(b);
+inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const physics::Prepared& pr,
+                      const Target& a, Index b, Real rx, Real ry) {
+  const Real* rb = pr.row(b);
   q.rx = rx;
   q.ry = ry;
   q.r2 = rx * rx + ry * ry;
@@ -101,33 +104,75 @@ inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const Partic
   q.gx = fac * rx;
   q.gy = fac * ry;
   q.rdotgrad = fac * q.r2;
-  q.m_b = v.mass[b];
+  q.m_b = rb[Col::m];
   q.rho_a = a.rho;
   q.inv_rho_a = a.inv_rho;
   q.p_a = a.p;
   q.p_rho2_a = a.p_rho2;
-  q.rho_b = v.rho[b];
-  q.vol_b = pr.vol[bs];
-  q.p_b = v.p[b];
-  q.p_rho2_b = pr.p_rho2[bs];
-  q.fluid_b = pr.fluid[bs];
+  q.rho_b = rb[Col::rho];
+  q.vol_b = rb[Col::vol];
+  q.p_b = rb[Col::p];
+  q.p_rho2_b = rb[Col::p_rho2];
+  q.fluid_b = rb[Col::fluid];
   // One division for both reciprocals: d = 1 / ((rho_a + rho_b)(r^2 + eta^2)).
   const Real rho_sum = q.rho_a + q.rho_b, r2eta = q.r2 + eta2;
   const Real d = 1 / (rho_sum * r2eta);
   q.inv_r2eta = rho_sum * d;
   q.inv_rho_sum = r2eta * d;
-  q.uabx = a.ux - v.vel[2 * b];
-  q.uaby = a.uy - v.vel[2 * b + 1];
-  q.usx = a.ux - pr.ush[2 * bs];
-  q.usy = a.uy - pr.ush[2 * bs + 1];
+  q.uabx = a.ux - rb[Col::ux];
+  q.uaby = a.uy - rb[Col::uy];
+  q.usx = a.ux - rb[Col::ushx];
+  q.usy = a.uy - rb[Col::ushy];
   if constexpr (V::sps) {
     q.txx_a = a.txx;
     q.txy_a = a.txy;
     q.tyy_a = a.tyy;
-    q.txx_b = v.sps[3 * b];
-    q.txy_b = v.sps[3 * b + 1];
-    q.tyy_b = v.sps[3 * b + 2];
+    q.txx_b = rb[Col::txx];
+    q.txy_b = rb[Col::txy];
+    q.tyy_b = rb[Col::tyy];
   }
+}
+
+struct FluidSums {
+  Real ax = 0, ay = 0, wax = 0, way = 0, drho = 0, diff = 0, visc = 0;
+  Index np = 0;
+};
+
+// The sums of one fluid target over its neighbour list: the vectorised inner loop.
+template <bool kExact, class K, class D, class V, class P>
+FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
+                          const physics::Prepared& pr, const NeighbourList& nl, Index a,
+                          const Target& ta) {
+  const Real r2max = t.kernel.support * t.kernel.support;
+  const Real* offsets = nl.image_offsets();
+  const NeighbourList::Entry* row = nl.row(a);
+  const Index count = nl.count(a);
+  Real ax = 0, ay = 0, wax = 0, way = 0, drho = 0, diff = 0, visc = 0;
+  Index np = 0;
+  SPHFLUME_SIMD(reduction(+ : ax, ay, wax, way, drho, diff, np) reduction(max : visc))
+  for (Index j = 0; j < count; ++j) {
+    const NeighbourList::Entry e = row[j];
+    const Index b = NeighbourList::index(e);
+    const Real* rb = pr.row(b);
+    const Real rx = (ta.x - rb[Col::x]) + offsets[NeighbourList::image(e)];
+    const Real ry = ta.y - rb[Col::y];
+    physics::Pair q;
+    fill_pair<V>(q, t.kernel, t.eta2, pr, ta, b, rx, ry);
+    const Real inside = q.r2 < r2max ? Real(1) : Real(0);
+    drho += q.m_b * (q.uabx * q.gx + q.uaby * q.gy);
+    if constexpr (D::active) diff += t.diffusion.template term<kExact>(q);
+    const Real s = t.pressure.coef(q);
+    Real dax = s * q.gx, day = s * q.gy;
+    if constexpr (V::active) t.viscosity.add(q, dax, day);
+    ax += dax;
+    ay += day;
+    const Real wall_b = 1 - q.fluid_b;
+    wax += wall_b * dax;
+    way += wall_b * day;
+    visc = std::max(visc, inside * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta);
+    np += q.r2 < r2max ? 1 : 0;
+  }
+  return {ax, ay, wax, way, drho, diff, visc, np};
 }
 
 template <class K, class D, class V, class P>
@@ -157,11 +202,12 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
         for (Index j = 0; j < count; ++j) {
           const NeighbourList::Entry e = row[j];
           const Index b = NeighbourList::index(e);
-          const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
-          const Real ry = ya - v.pos[2 * b + 1];
+          const Real* rb = pr.row(b);
+          const Real rx = (xa - rb[Col::x]) + offsets[NeighbourList::image(e)];
+          const Real ry = ya - rb[Col::y];
           const Real r2 = rx * rx + ry * ry;
           const Real fac = t.kernel.fac(std::sqrt(r2));
-          drho += v.mass[b] * ((uax - v.vel[2 * b]) * rx + (uay - v.vel[2 * b + 1]) * ry) * fac;
+          drho += rb[Col::m] * ((uax - rb[Col::ux]) * rx + (uay - rb[Col::uy]) * ry) * fac;
           np += r2 < r2max ? 1 : 0;
         }
         wall_pairs += np;
@@ -169,39 +215,14 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
       v.drho[a] = drho;
       continue;
     }
-    const Target ta = target_of<V>(v, pr, a);
-    Real ax = 0, ay = 0, wax = 0, way = 0;
-    Real drho = 0, diff = 0, visc = 0;
-    Index np = 0;
-    // The inner loop, instantiated for the diffusion's two forms (density_diffusion.hpp) and
-    // chosen here, so that the loop itself has no branch.
-    auto sum_pairs = [&](auto exact) {
-      constexpr bool kExact = decltype(exact)::value;
-      SPHFLUME_SIMD(reduction(+ : ax, ay, wax, way, drho, diff, np) reduction(max : visc))
-      for (Index j = 0; j < count; ++j) {
-        const NeighbourList::Entry e = row[j];
-        const Index b = NeighbourList::index(e);
-        const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
-        const Real ry = ya - v.pos[2 * b + 1];
-        physics::Pair q;
-        fill_pair<V>(q, t.kernel, t.eta2, v, pr, ta, b, rx, ry);
-        const Real inside = q.r2 < r2max ? Real(1) : Real(0);
-        drho += q.m_b * (q.uabx * q.gx + q.uaby * q.gy);
-        if constexpr (D::active) diff += t.diffusion.template term<kExact>(q);
-        const Real s = t.pressure.coef(q);
-        Real dax = s * q.gx, day = s * q.gy;
-        if constexpr (V::active) t.viscosity.add(q, dax, day);
-        ax += dax;
-        ay += day;
-        const Real wall_b = 1 - q.fluid_b;
-        wax += wall_b * dax;
-        way += wall_b * day;
-        visc = std::max(visc, inside * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta);
-        np += q.r2 < r2max ? 1 : 0;
-      }
-    };
-    if (t.diffusion.exact()) sum_pairs(std::true_type{});
-    else sum_pairs(std::false_type{});
+    const Target ta = target_of<V>(pr, a);
+    // The diffusion's two forms (density_diffusion.hpp) are chosen here, outside the loop, so
+    // that the loop itself has no branch.
+    const FluidSums r = t.diffusion.exact() ? sum_fluid_pairs<true>(t, pr, nl, a, ta)
+                                            : sum_fluid_pairs<false>(t, pr, nl, a, ta);
+    const Index np = r.np;
+    const Real ax = r.ax, ay = r.ay, wax = r.wax, way = r.way, drho = r.drho, diff = r.diff,
+               visc = r.visc;
     fluid_pairs += np;
     v.acc[2 * a] = t.gx + ax;
     v.acc[2 * a + 1] = t.gy + ay;
@@ -234,7 +255,7 @@ void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta
     if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) continue;
     const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
     if (xa < x_lo || xa >= x_hi) continue;
-    const Target ta = target_of<V>(v, pr, a);
+    const Target ta = target_of<V>(pr, a);
     const NeighbourList::Entry* row = nl.row(a);
     for (Index j = 0; j < nl.count(a); ++j) {
       const NeighbourList::Entry e = row[j];
@@ -245,7 +266,7 @@ void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta
       const Real yb = ya - ry;
       if (!(yb < ya)) continue;
       physics::Pair q;
-      fill_pair<V>(q, kernel, eta2, v, pr, ta, b, rx, ry);
+      fill_pair<V>(q, kernel, eta2, pr, ta, b, rx, ry);
       const Real s = pressure.coef(q);
       Real dax = s * q.gx, day = s * q.gy;
       if constexpr (V::active) viscosity.add(q, dax, day);
@@ -263,24 +284,24 @@ void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta
 // enter with their shear velocity; walls themselves carry no stress.
 template <class K>
 Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy, Real ci_dl2,
-                         const ParticleView& v, const physics::Prepared& pr,
+                         const ParticleView& v, physics::Prepared& pr,
                          const NeighbourList& nl, [[maybe_unused]] bool parallel) {
   const Index n = v.n;
   const Real r2max = kernel.support * kernel.support;
   const Real* offsets = nl.image_offsets();
-  const Real* ush = pr.ush.data();
-  const Real* vol = pr.vol.data();
   Index pairs = 0;
   SPHFLUME_OMP_FOR(reduction(+ : pairs) if (parallel))
   for (Index a = 0; a < n; ++a) {
     Real* out = v.sps + 3 * a;
+    Real* ra = pr.row(a);
     if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
       out[0] = out[1] = out[2] = 0;
+      ra[Col::txx] = ra[Col::txy] = ra[Col::tyy] = 0;
       v.nu_t[a] = 0;
       continue;
     }
-    const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
-    const Real ua = v.vel[2 * a], va = v.vel[2 * a + 1];
+    const Real xa = ra[Col::x], ya = ra[Col::y];
+    const Real ua = ra[Col::ux], va = ra[Col::uy];
     const NeighbourList::Entry* row = nl.row(a);
     const Index count = nl.count(a);
     Real dudx = 0, dudy = 0, dvdx = 0, dvdy = 0;
@@ -288,13 +309,13 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
     SPHFLUME_SIMD(reduction(+ : dudx, dudy, dvdx, dvdy, np))
     for (Index j = 0; j < count; ++j) {
       const NeighbourList::Entry e = row[j];
-      const Index b = NeighbourList::index(e);
-      const Real rx = (xa - v.pos[2 * b]) + offsets[NeighbourList::image(e)];
-      const Real ry = ya - v.pos[2 * b + 1];
+      const Real* rb = pr.row(NeighbourList::index(e));
+      const Real rx = (xa - rb[Col::x]) + offsets[NeighbourList::image(e)];
+      const Real ry = ya - rb[Col::y];
       const Real r2 = rx * rx + ry * ry;
-      const Real f = kernel.fac(std::sqrt(r2)) * vol[b];
+      const Real f = kernel.fac(std::sqrt(r2)) * rb[Col::vol];
       const Real gx = f * rx, gy = f * ry;
-      const Real du = ush[2 * b] - ua, dv = ush[2 * b + 1] - va;
+      const Real du = rb[Col::ushx] - ua, dv = rb[Col::ushy] - va;
       dudx += du * gx;
       dudy += du * gy;
       dvdx += dv * gx;
@@ -306,7 +327,10 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
     const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
     const Real nu_t = eddy.nu_t(s_abs, ya);
     v.nu_t[a] = nu_t;
-    turbulence::sps_stress(dudx, dudy, dvdx, dvdy, v.rho[a], nu_t, ci_dl2, out);
+    turbulence::sps_stress(dudx, dudy, dvdx, dvdy, ra[Col::rho], nu_t, ci_dl2, out);
+    ra[Col::txx] = out[0];
+    ra[Col::txy] = out[1];
+    ra[Col::tyy] = out[2];
   }
   return pairs;
 }
