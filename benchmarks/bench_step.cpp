@@ -3,15 +3,16 @@
 //
 // Scene: a lattice of fluid of depth H = 25 dp on 3 layers of DBC wall particles (bed top at
 // y = 0), periodic in x, driven by gravity (g sin(theta), -g cos(theta)) with slope
-// s = tan(theta) = 0.002. The spacing is fixed (dp = 0.004 m) and the channel length is chosen
-// so that fluid + wall particles ~ the requested N. Density is hydrostatic, c0 = 10 sqrt(g H),
+// s = tan(theta) = 0.002. The spacing is --dp (default 0.004 m) and the channel length is
+// chosen so that fluid + wall particles ~ the requested N (DualSPHysics' own benchmark
+// geometry, 5 cm deep and 1 m long, is --dp 0.002 --particles 14000). Density is hydrostatic, c0 = 10 sqrt(g H),
 // and the fluid starts with a small 1/7-power-law velocity profile (U = 0.05 m/s at the
 // surface) so that the shear terms and the SPS strain rate see non-zero gradients.
 //
 // Output: one JSON line on stdout per run (see print_json). Diagnostics go to stderr.
 //
 //   bench_step [--particles N] [--threads T] [--steps S] [--warmup W] [--repeats R]
-//              [--h-over-dp X] [--delta D] [--integrator symplectic|predictor_corrector]
+//              [--dp DP] [--h-over-dp X] [--delta D] [--integrator symplectic|predictor_corrector]
 //              [--diffusion none|molteni|fourtakas] [--viscosity none|laminar|artificial]
 //              [--turbulence none|smagorinsky|mixing_length] [--wall-pressure dbc|adami]
 //              [--no-slip prescribed|adami]
@@ -34,6 +35,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 namespace {
 
 using sphflume::Index;
@@ -45,6 +48,7 @@ struct Options {
   Index steps = 20;
   Index warmup = 3;
   int repeats = 3;
+  Real dp = 0.004;
   Real h_over_dp = 1.5;
   Real delta = 0.1;
   std::string integrator = "symplectic";
@@ -58,7 +62,7 @@ struct Options {
 [[noreturn]] void usage(const std::string& msg) {
   std::cerr << "bench_step: " << msg << "\n"
             << "usage: bench_step [--particles N] [--threads T] [--steps S] [--warmup W]\n"
-            << "                  [--repeats R] [--h-over-dp X] [--delta D]\n"
+            << "                  [--repeats R] [--dp DP] [--h-over-dp X] [--delta D]\n"
             << "                  [--integrator symplectic|predictor_corrector]\n"
             << "                  [--diffusion none|molteni|fourtakas]\n"
             << "                  [--viscosity none|laminar|artificial]\n"
@@ -105,6 +109,7 @@ Options parse(int argc, char** argv) {
     else if (key == "--warmup") o.warmup = parse_int(key, val, 0);
     else if (key == "--repeats") o.repeats = static_cast<int>(parse_int(key, val, 1));
     else if (key == "--h-over-dp") o.h_over_dp = parse_real(key, val);
+    else if (key == "--dp") o.dp = parse_real(key, val);
     else if (key == "--delta") o.delta = parse_real(key, val);
     else if (key == "--integrator") o.integrator = val;
     else if (key == "--diffusion") o.diffusion = val;
@@ -117,7 +122,6 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-constexpr Real kDp = 0.004;     // particle spacing [m]
 constexpr int kDepthRows = 25;  // H = 25 dp
 constexpr int kWallLayers = 3;
 constexpr Real kSlope = 0.002;  // s = tan(theta)
@@ -144,7 +148,8 @@ Scene build_scene(const Options& o) {
   sphflume::from_string("wall_pressure", o.wall_pressure, c.wall_pressure);
   sphflume::from_string("no_slip", o.no_slip, c.no_slip);
 
-  const Real dp = kDp;
+  if (!(o.dp > 0)) usage("--dp must be positive");
+  const Real dp = o.dp;
   const Real depth = kDepthRows * dp;
   const Real theta = std::atan(kSlope);
   const Real gx = kG * std::sin(theta), gy = -kG * std::cos(theta);
@@ -325,6 +330,8 @@ int run(const Options& o) {
     << ", \"warmup\": " << o.warmup << ", \"dp\": " << num(c.dp)
     << ", \"depth\": " << num(c.depth) << ", \"length\": " << num(scene.length)
     << ", \"dt\": " << num(sim.dt())
+    << ", \"omp_wait_policy\": " << json_string(std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "")
+    << ", \"list_refreshes\": " << sim.list_refreshes()
     << ", \"setup_seconds\": " << num(std::chrono::duration<double>(tb1 - tb0).count())
     << ", \"state_finite\": " << (finite ? "true" : "false")
     << ", \"stage_seconds_fraction\": {" << stages.str() << "}}";
@@ -339,6 +346,14 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // The engine's wait policy (README, Performance): OpenMP threads that wait at a barrier sleep
+  // instead of spinning, so that a busy second core does not stall every parallel region. The
+  // OpenMP runtime reads it when it loads, so the benchmark sets it and starts itself again.
+  if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    execv("/proc/self/exe", argv);
+    std::cerr << "bench_step: could not restart with OMP_WAIT_POLICY=PASSIVE; continuing\n";
+  }
   try {
     return run(parse(argc, argv));
   } catch (const std::exception& e) {

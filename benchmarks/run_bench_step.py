@@ -7,12 +7,18 @@ Tables:
   (b) effect cost at 1e5 particles, 2 threads: the full set (laminar + mixing-length SPS +
       Fourtakas + DBC), each effect switched off (or replaced) in turn, and Molteni instead
       of Fourtakas;
-  (c) the DualSPHysics-comparable case: 14,000 particles, 2 threads, symplectic, Wendland
-      h = 1.414 dp, laminar + SPS (Smagorinsky), Molteni delta = 0.1, DBC.
+  (c) the DualSPHysics-comparable case: 14,000 particles, 1 and 2 threads, symplectic,
+      Wendland h = 1.414 dp, laminar + SPS (Smagorinsky), Molteni delta = 0.1, DBC, at
+      dp = 4 mm (0.1 m deep, 2 m long) and at DualSPHysics' own geometry (dp = 2 mm, 5 cm
+      deep, 1 m long);
+  (d) with --baseline-exe: the previous engine built side by side, run A B A B on the
+      DualSPHysics-comparable case (1 and 2 threads) and the flume's effect set (1e5, 2
+      threads): medians and per-round ratios;
+  (e) a busy second core: 1 and 2 threads while another process spins on one core.
 
 Usage:
   python3 benchmarks/run_bench_step.py [--exe PATH] [--build-dir DIR] [--results-dir DIR]
-                                       [--quick]
+                                       [--baseline-exe PATH] [--rounds R] [--quick]
 
 Without --exe the script configures and builds the `bench_step` target in build/bench.
 Standard library only.
@@ -33,7 +39,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DUALSPH_REFERENCE = 1.51e6  # DualSPHysics 5.4 on this machine, particle-steps/s
+DUALSPH_REFERENCE = 1.51e6  # DualSPHysics 5.4 on this machine, 2 threads, particle-steps/s
+DUALSPH_REFERENCE_1T = 0.86e6  # the same, 1 thread
 
 # Timing parameters per size: (steps per timed block, warm-up steps, repeats).
 SIZES = {
@@ -143,15 +150,24 @@ RETRY_DEADLINE = 330.0  # no re-runs once the suite has taken this long [s]
 SUITE_START = time.monotonic()
 
 
-def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
-            timing: tuple[int, int, int], effects: dict[str, str],
-            h_over_dp: float = 1.5, delta: float = 0.1) -> dict:
+def bench_cmd(exe: Path, particles: int, threads: int, timing: tuple[int, int, int],
+              effects: dict[str, str], h_over_dp: float = 1.5, delta: float = 0.1,
+              dp: float | None = None) -> list[str]:
     steps, warmup, repeats = timing
     cmd = [str(exe), "--particles", str(particles), "--threads", str(threads),
            "--steps", str(steps), "--warmup", str(warmup), "--repeats", str(repeats),
            "--h-over-dp", repr(h_over_dp), "--delta", repr(delta)]
+    if dp is not None:
+        cmd += ["--dp", repr(dp)]
     for key, value in effects.items():
         cmd += [f"--{key}", value]
+    return cmd
+
+
+def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
+            timing: tuple[int, int, int], effects: dict[str, str],
+            h_over_dp: float = 1.5, delta: float = 0.1, dp: float | None = None) -> dict:
+    cmd = bench_cmd(exe, particles, threads, timing, effects, h_over_dp, delta, dp)
     best: dict | None = None
     for attempt in range(MAX_ATTEMPTS):
         rec = _run_cmd(cmd)
@@ -184,13 +200,15 @@ def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
     return best
 
 
-def _run_cmd(cmd: list[str]) -> dict:
-    idle_before = WAITER.wait()
+def _run_cmd(cmd: list[str], wait: bool = True) -> dict:
+    idle_before = WAITER.wait() if wait else None
     load = loadavg()
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     c0 = cpu_ticks()
     t0 = time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    env = dict(os.environ)
+    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # the engine's default (README, Performance)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
     wall = time.monotonic() - t0
     c1 = cpu_ticks()
     ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -246,8 +264,9 @@ def bg(rec: dict) -> str:
     return "?" if b is None else f"{100 * b:.0f} %"
 
 
-def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: dict,
-             total_seconds: float) -> str:
+def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: list[dict],
+             total_seconds: float, versus: dict | None = None,
+             busy: list[dict] | None = None) -> str:
     out: list[str] = []
     now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     out.append("# bench_step results\n")
@@ -268,7 +287,7 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: di
     out.append("- a step = `Simulation::step()`: neighbour search + sort, 2 force evaluations "
                "(symplectic), integrator, periodic wrap; double precision")
     out.append(f"- whole suite: {total_seconds:.0f} s")
-    every = scaling + [r for _l, _k, r in effects] + [dual]
+    every = scaling + [r for _l, _k, r in effects] + dual
     noisy = [r for r in every if (r.get("background_cpu_fraction") or 0) > RETRY_BACKGROUND]
     if noisy:
         out.append(f"- **warning: {len(noisy)} of {len(every)} runs had other jobs using more "
@@ -309,24 +328,55 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: di
     out.append("")
 
     out.append("## (c) DualSPHysics-comparable configuration\n")
-    ratio = dual["particle_steps_per_second"] / DUALSPH_REFERENCE
-    out.append(f"{dual['particles']:,} particles, {dual['threads']} threads, symplectic, "
-               f"Wendland h = {dual['h_over_dp']:.3f} dp, laminar + SPS (Smagorinsky), "
-               f"Molteni δ = {dual['effects']['delta']}, DBC: "
-               f"**{dual['particle_steps_per_second'] / 1e6:.3f} M particle-steps/s** "
-               f"({dual['ns_per_particle_step']:.0f} ns per particle-step, "
-               f"{dual['neighbours_per_particle']:.1f} neighbours/particle) vs DualSPHysics 5.4 "
-               f"on this machine 1.51 M particle-steps/s: ratio {ratio:.2f} "
-               f"({'faster' if ratio >= 1 else 'slower'}). "
-               f"(bg CPU {bg(dual)}). "
-               "DualSPHysics computes in single precision, sphflume in double.\n")
+    out.append("14,000 particles, symplectic, Wendland h = 1.414 dp, laminar + SPS "
+               "(Smagorinsky), Molteni δ = 0.1, DBC. DualSPHysics 5.4 on this machine: "
+               f"{DUALSPH_REFERENCE / 1e6:.2f} M particle-steps/s on 2 threads, "
+               f"{DUALSPH_REFERENCE_1T / 1e6:.3f} M on 1 thread (single precision; sphflume "
+               "computes in double).\n")
+    out.append("| geometry | threads | M particle-steps/s | ns per particle-step | "
+               "neighbours/particle | × DualSPHysics | bg CPU | largest stages |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---|")
+    for r in dual:
+        ref = DUALSPH_REFERENCE if r["threads"] >= 2 else DUALSPH_REFERENCE_1T
+        geom = (f"dp = {r['dp'] * 1e3:g} mm, {r['depth'] * 100:g} cm deep, "
+                f"{r['length']:g} m long")
+        out.append(f"| {geom} | {r['threads']} | {r['particle_steps_per_second'] / 1e6:.3f} | "
+                   f"{r['ns_per_particle_step']:.0f} | {r['neighbours_per_particle']:.1f} | "
+                   f"{r['particle_steps_per_second'] / ref:.2f} | {bg(r)} | {top_stages(r)} |")
+    out.append("")
+    if versus:
+        out.append("## (d) Against the previous engine, built side by side\n")
+        out.append(f"Runs A B A B (A = previous engine `{versus['baseline']}`, B = this one), "
+                   f"{versus['rounds']} rounds each; the ratio of every round is B/A in "
+                   "particle-steps/s, measured back to back.\n")
+        out.append("| case | threads | previous [M/s] | this [M/s] | median ratio | "
+                   "per-round ratios |")
+        out.append("|---|---:|---:|---:|---:|---|")
+        for row in versus["rows"]:
+            out.append(f"| {row['label']} | {row['threads']} | {row['a_median'] / 1e6:.3f} | "
+                       f"{row['b_median'] / 1e6:.3f} | {row['ratio_median']:.2f} | "
+                       + ", ".join(f"{x:.2f}" for x in row["ratios"]) + " |")
+        out.append("")
+    if busy:
+        out.append("## (e) A busy second core\n")
+        out.append("Another process spins on one core during each run (a Python busy loop). "
+                   "OpenMP threads wait passively (OMP_WAIT_POLICY=PASSIVE, the engine's "
+                   "default) and the pair loops are scheduled dynamically; ACTIVE is the "
+                   "spinning wait for comparison.\n")
+        out.append("| case | wait policy | 1 thread [M/s] | 2 threads [M/s] | 2 / 1 |")
+        out.append("|---|---|---:|---:|---:|")
+        for row in busy:
+            out.append(f"| {row['label']} | {row['policy']} | {row['one'] / 1e6:.3f} | "
+                       f"{row['two'] / 1e6:.3f} | {row['two'] / row['one']:.2f} |")
+        out.append("")
 
     out.append("## Stage fractions of the step time\n")
     out.append("| run | " + " | ".join(STAGE_COLUMNS) + " |")
     out.append("|---|" + "---:|" * len(STAGE_COLUMNS))
     rows = [(f"scaling {r['particles']:,} × {r['threads']}", r) for r in scaling]
     rows += [(f"effects: {label}", r) for label, _k, r in effects]
-    rows += [("DualSPHysics-comparable", dual)]
+    rows += [(f"DualSPHysics-comparable dp = {r['dp'] * 1e3:g} mm × {r['threads']}", r)
+             for r in dual]
     for name, r in rows:
         fr = r.get("stage_seconds_fraction", {})
         cells = [f"{100 * fr[s]:.1f}" if s in fr else "–" for s in STAGE_COLUMNS]
@@ -336,7 +386,56 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: di
 
 
 STAGE_COLUMNS = ["neighbour_search", "equation_of_state", "wall_adami", "sps_strain_rate",
-                 "pair_forces", "time_step", "predictor", "corrector", "periodic_wrap", "other"]
+                 "pair_forces", "time_step", "predictor", "neighbour_check", "corrector",
+                 "periodic_wrap", "other"]
+
+DUAL_EFFECTS = dict(DEFAULT_EFFECTS, diffusion="molteni", turbulence="smagorinsky")
+
+
+def ab_rounds(base: Path, exe: Path, rounds: int, timing) -> dict:
+    """The previous engine (A) against this one (B), back to back, `rounds` times."""
+    cases = [("DualSPHysics-comparable (dp = 4 mm)", 14_000, 1, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
+             ("DualSPHysics-comparable (dp = 4 mm)", 14_000, 2, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
+             ("flume effect set, 1e5 particles", 100_000, 2, FULL_EFFECTS, 1.5, SIZES[100_000])]
+    rows = []
+    for label, n, threads, eff, hdp, t in cases:
+        a_runs, b_runs, ratios = [], [], []
+        for _ in range(rounds):
+            ra = _run_cmd(bench_cmd(base, n, threads, timing(t), eff, hdp), wait=False)
+            rb = _run_cmd(bench_cmd(exe, n, threads, timing(t), eff, hdp), wait=False)
+            a_runs.append(ra["particle_steps_per_second"])
+            b_runs.append(rb["particle_steps_per_second"])
+            ratios.append(b_runs[-1] / a_runs[-1])
+        log(f"  A/B {label} T={threads}: {statistics.median(a_runs) / 1e6:.3f} -> "
+            f"{statistics.median(b_runs) / 1e6:.3f} M/s, ratio {statistics.median(ratios):.2f}")
+        rows.append({"label": label, "threads": threads, "a_median": statistics.median(a_runs),
+                     "b_median": statistics.median(b_runs),
+                     "ratio_median": statistics.median(ratios), "ratios": ratios})
+    return {"baseline": str(base), "rounds": rounds, "rows": rows}
+
+
+def busy_core(exe: Path, timing) -> list[dict]:
+    """1 and 2 threads while a second process keeps one core busy."""
+    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    out = []
+    try:
+        for label, n, eff, hdp, t in [
+                ("DualSPHysics-comparable (dp = 4 mm)", 14_000, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
+                ("flume effect set, 1e5 particles", 100_000, FULL_EFFECTS, 1.5, SIZES[100_000])]:
+            for policy in ("PASSIVE", "ACTIVE"):
+                os.environ["OMP_WAIT_POLICY"] = policy
+                one = _run_cmd(bench_cmd(exe, n, 1, timing(t), eff, hdp), wait=False)
+                two = _run_cmd(bench_cmd(exe, n, 2, timing(t), eff, hdp), wait=False)
+                out.append({"label": label, "policy": policy,
+                            "one": one["particle_steps_per_second"],
+                            "two": two["particle_steps_per_second"]})
+                log(f"  busy core {label} {policy}: 1 thread {out[-1]['one'] / 1e6:.3f}, "
+                    f"2 threads {out[-1]['two'] / 1e6:.3f} M/s")
+    finally:
+        os.environ.pop("OMP_WAIT_POLICY", None)
+        spin.kill()
+        spin.wait()
+    return out
 
 
 def main() -> int:
@@ -350,6 +449,10 @@ def main() -> int:
                     help="seconds to wait per run for other jobs to leave the CPUs idle")
     ap.add_argument("--max-total-wait", type=float, default=90.0,
                     help="total budget of such waits [s]")
+    ap.add_argument("--baseline-exe", type=Path,
+                    help="bench_step of the previous engine, for the A/B section (d)")
+    ap.add_argument("--rounds", type=int, default=5, help="A/B rounds of section (d)")
+    ap.add_argument("--no-busy", action="store_true", help="skip section (e), the busy core")
     args = ap.parse_args()
     global WAITER
     WAITER = QuietWaiter(0.25, args.max_wait, args.max_total_wait)
@@ -382,21 +485,36 @@ def main() -> int:
         records.append(r)
 
     log("(c) DualSPHysics-comparable")
-    dual = run_one(exe, "dualsph", "DualSPHysics-comparable", 14_000, 2, timing(DUALSPH_TIMING),
-                   dict(DEFAULT_EFFECTS, diffusion="molteni", turbulence="smagorinsky"),
-                   h_over_dp=1.414, delta=0.1)
-    records.append(dual)
+    dual = []
+    for dp in (0.004, 0.002):
+        for threads in (1, 2):
+            r = run_one(exe, "dualsph", f"DualSPHysics-comparable dp = {dp * 1e3:g} mm", 14_000,
+                        threads, timing(DUALSPH_TIMING), DUAL_EFFECTS, h_over_dp=1.414,
+                        delta=0.1, dp=dp)
+            dual.append(r)
+            records.append(r)
 
+    versus = None
+    if args.baseline_exe is not None:
+        log("(d) against the previous engine")
+        versus = ab_rounds(args.baseline_exe.resolve(), exe, 1 if args.quick else args.rounds,
+                           timing)
+    busy = None
+    if not args.no_busy:
+        log("(e) a busy second core")
+        busy = busy_core(exe, timing)
     total = time.monotonic() - t_start
     args.results_dir.mkdir(parents=True, exist_ok=True)
     jsonl = args.results_dir / "bench_step.jsonl"
     md = args.results_dir / "bench_step.md"
     jsonl.write_text("".join(json.dumps(r) + "\n" for r in records))
-    md.write_text(markdown(scaling, effects, dual, total))
+    md.write_text(markdown(scaling, effects, dual, total, versus, busy))
     log(f"wrote {jsonl} and {md} (suite {total:.0f} s)")
-    ratio = dual["particle_steps_per_second"] / DUALSPH_REFERENCE
-    log(f"DualSPHysics-comparable: {dual['particle_steps_per_second'] / 1e6:.3f} M "
-        f"particle-steps/s, {ratio:.2f} x DualSPHysics 5.4 (1.51 M)")
+    for r in dual:
+        ref = DUALSPH_REFERENCE if r["threads"] >= 2 else DUALSPH_REFERENCE_1T
+        log(f"DualSPHysics-comparable dp = {r['dp'] * 1e3:g} mm, {r['threads']} thread(s): "
+            f"{r['particle_steps_per_second'] / 1e6:.3f} M particle-steps/s, "
+            f"{r['particle_steps_per_second'] / ref:.2f} x DualSPHysics 5.4")
     med = statistics.median(r["ns_per_particle_step"] for r in scaling if r["threads"] == 1)
     log(f"median single-thread cost over sizes: {med:.0f} ns per particle-step")
     return 0
