@@ -6,7 +6,15 @@ integration; this package builds scenes and flumes, runs cases and extracts prof
 
 from __future__ import annotations
 
-from sphflume._core import __version__ as _core_version
+import os as _os
+
+# OpenMP threads that wait at a barrier sleep rather than spin: with the other core busy, a
+# spinning 2-thread run fell to a third of a 1-thread run, a passive one stays ahead of it
+# (benchmarks/results/bench_step.md, busy second core). The runtime reads this when the engine
+# loads, so it is set before the import; a value set by the user wins.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from sphflume._core import __version__ as _core_version  # noqa: E402
 from sphflume.scenes import Scene, poiseuille_channel, still_tank
 from sphflume.simulation import Simulation, make_config
 
