@@ -94,9 +94,11 @@ inline Target target_of(const physics::Prepared& pr, Index a) {
 // loop and the stress-flux probe, so both see exactly the same pair. Built field by field
 // inside the loop (no copy of a whole struct), which keeps the loop vectorisable.
 template <class V, class K>
-inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const physics::Prepared& pr,
-                      const Target& a, Index b, Real rx, Real ry) {
-  const Real* rb = pr.row(b);
+inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const Target& a,
+                      const Real* base, Index ib, Real rx, Real ry) {
+  // rb[c] written as base[ib + c], an offset from one base pointer, which the vectoriser turns
+  // into gathers (through a row pointer it does not).
+  const auto rb = [base, ib](std::size_t c) { return base[ib + static_cast<Index>(c)]; };
   q.rx = rx;
   q.ry = ry;
   q.r2 = rx * rx + ry * ry;
@@ -104,32 +106,32 @@ inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const physic
   q.gx = fac * rx;
   q.gy = fac * ry;
   q.rdotgrad = fac * q.r2;
-  q.m_b = rb[Col::m];
+  q.m_b = rb(Col::m);
   q.rho_a = a.rho;
   q.inv_rho_a = a.inv_rho;
   q.p_a = a.p;
   q.p_rho2_a = a.p_rho2;
-  q.rho_b = rb[Col::rho];
-  q.vol_b = rb[Col::vol];
-  q.p_b = rb[Col::p];
-  q.p_rho2_b = rb[Col::p_rho2];
-  q.fluid_b = rb[Col::fluid];
+  q.rho_b = rb(Col::rho);
+  q.vol_b = rb(Col::vol);
+  q.p_b = rb(Col::p);
+  q.p_rho2_b = rb(Col::p_rho2);
+  q.fluid_b = rb(Col::fluid);
   // One division for both reciprocals: d = 1 / ((rho_a + rho_b)(r^2 + eta^2)).
   const Real rho_sum = q.rho_a + q.rho_b, r2eta = q.r2 + eta2;
   const Real d = 1 / (rho_sum * r2eta);
   q.inv_r2eta = rho_sum * d;
   q.inv_rho_sum = r2eta * d;
-  q.uabx = a.ux - rb[Col::ux];
-  q.uaby = a.uy - rb[Col::uy];
-  q.usx = a.ux - rb[Col::ushx];
-  q.usy = a.uy - rb[Col::ushy];
+  q.uabx = a.ux - rb(Col::ux);
+  q.uaby = a.uy - rb(Col::uy);
+  q.usx = a.ux - rb(Col::ushx);
+  q.usy = a.uy - rb(Col::ushy);
   if constexpr (V::sps) {
     q.txx_a = a.txx;
     q.txy_a = a.txy;
     q.tyy_a = a.tyy;
-    q.txx_b = rb[Col::txx];
-    q.txy_b = rb[Col::txy];
-    q.tyy_b = rb[Col::tyy];
+    q.txx_b = rb(Col::txx);
+    q.txy_b = rb(Col::txy);
+    q.tyy_b = rb(Col::tyy);
   }
 }
 
@@ -147,23 +149,34 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
   const Real* offsets = nl.image_offsets();
   const NeighbourList::Entry* row = nl.row(a);
   const Index count = nl.count(a);
+  // Everything the loop reads besides the neighbour rows is a local, so that the vectoriser
+  // sees plain gathers from one base pointer.
+  const Real* base = pr.data();
+  const Target tl = ta;
+  const K kernel = t.kernel;
+  const D diffusion = t.diffusion;
+  const V viscosity = t.viscosity;
+  const P pressure = t.pressure;
+  const Real eta2 = t.eta2;
+  const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
   Real ax = 0, ay = 0, wax = 0, way = 0, drho = 0, diff = 0, visc = 0;
   Index np = 0;
   SPHFLUME_SIMD(reduction(+ : ax, ay, wax, way, drho, diff, np) reduction(max : visc))
   for (Index j = 0; j < count; ++j) {
     const NeighbourList::Entry e = row[j];
-    const Index b = NeighbourList::index(e);
-    const Real* rb = pr.row(b);
-    const Real rx = (ta.x - rb[Col::x]) + offsets[NeighbourList::image(e)];
-    const Real ry = ta.y - rb[Col::y];
+    const Index ib = NeighbourList::index(e) * Index(physics::Prepared::width);
+    const unsigned code = NeighbourList::image(e);
+    const Real off = code == 0 ? off0 : (code == 1 ? off1 : off2);
+    const Real rx = (tl.x - base[ib + Col::x]) + off;
+    const Real ry = tl.y - base[ib + Col::y];
     physics::Pair q;
-    fill_pair<V>(q, t.kernel, t.eta2, pr, ta, b, rx, ry);
+    fill_pair<V>(q, kernel, eta2, tl, base, ib, rx, ry);
     const Real inside = q.r2 < r2max ? Real(1) : Real(0);
     drho += q.m_b * (q.uabx * q.gx + q.uaby * q.gy);
-    if constexpr (D::active) diff += t.diffusion.template term<kExact>(q);
-    const Real s = t.pressure.coef(q);
+    if constexpr (D::active) diff += diffusion.template term<kExact>(q);
+    const Real s = pressure.coef(q);
     Real dax = s * q.gx, day = s * q.gy;
-    if constexpr (V::active) t.viscosity.add(q, dax, day);
+    if constexpr (V::active) viscosity.add(q, dax, day);
     ax += dax;
     ay += day;
     const Real wall_b = 1 - q.fluid_b;
@@ -198,16 +211,21 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
       Index np = 0;
       if (t.wall_continuity) {
         // The list of a wall holds fluid neighbours only.
+        const Real* base = pr.data();
+        const K kernel = t.kernel;
+        const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
         SPHFLUME_SIMD(reduction(+ : drho, np))
         for (Index j = 0; j < count; ++j) {
           const NeighbourList::Entry e = row[j];
-          const Index b = NeighbourList::index(e);
-          const Real* rb = pr.row(b);
-          const Real rx = (xa - rb[Col::x]) + offsets[NeighbourList::image(e)];
-          const Real ry = ya - rb[Col::y];
+          const Index ib = NeighbourList::index(e) * Index(physics::Prepared::width);
+          const unsigned code = NeighbourList::image(e);
+          const Real off = code == 0 ? off0 : (code == 1 ? off1 : off2);
+          const Real rx = (xa - base[ib + Col::x]) + off;
+          const Real ry = ya - base[ib + Col::y];
           const Real r2 = rx * rx + ry * ry;
-          const Real fac = t.kernel.fac(std::sqrt(r2));
-          drho += rb[Col::m] * ((uax - rb[Col::ux]) * rx + (uay - rb[Col::uy]) * ry) * fac;
+          const Real fac = kernel.fac(std::sqrt(r2));
+          drho += base[ib + Col::m] *
+                  ((uax - base[ib + Col::ux]) * rx + (uay - base[ib + Col::uy]) * ry) * fac;
           np += r2 < r2max ? 1 : 0;
         }
         wall_pairs += np;
@@ -266,7 +284,7 @@ void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta
       const Real yb = ya - ry;
       if (!(yb < ya)) continue;
       physics::Pair q;
-      fill_pair<V>(q, kernel, eta2, pr, ta, b, rx, ry);
+      fill_pair<V>(q, kernel, eta2, ta, pr.data(), b * Index(physics::Prepared::width), rx, ry);
       const Real s = pressure.coef(q);
       Real dax = s * q.gx, day = s * q.gy;
       if constexpr (V::active) viscosity.add(q, dax, day);
@@ -289,9 +307,12 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
   const Index n = v.n;
   const Real r2max = kernel.support * kernel.support;
   const Real* offsets = nl.image_offsets();
+  const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
+  const Real* base = pr.data();
   Index pairs = 0;
   SPHFLUME_OMP_FOR(reduction(+ : pairs) if (parallel))
   for (Index a = 0; a < n; ++a) {
+    const K kern = kernel;
     Real* out = v.sps + 3 * a;
     Real* ra = pr.row(a);
     if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
@@ -309,13 +330,15 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
     SPHFLUME_SIMD(reduction(+ : dudx, dudy, dvdx, dvdy, np))
     for (Index j = 0; j < count; ++j) {
       const NeighbourList::Entry e = row[j];
-      const Real* rb = pr.row(NeighbourList::index(e));
-      const Real rx = (xa - rb[Col::x]) + offsets[NeighbourList::image(e)];
-      const Real ry = ya - rb[Col::y];
+      const Index ib = NeighbourList::index(e) * Index(physics::Prepared::width);
+      const unsigned code = NeighbourList::image(e);
+      const Real off = code == 0 ? off0 : (code == 1 ? off1 : off2);
+      const Real rx = (xa - base[ib + Col::x]) + off;
+      const Real ry = ya - base[ib + Col::y];
       const Real r2 = rx * rx + ry * ry;
-      const Real f = kernel.fac(std::sqrt(r2)) * rb[Col::vol];
+      const Real f = kern.fac(std::sqrt(r2)) * base[ib + Col::vol];
       const Real gx = f * rx, gy = f * ry;
-      const Real du = rb[Col::ushx] - ua, dv = rb[Col::ushy] - va;
+      const Real du = base[ib + Col::ushx] - ua, dv = base[ib + Col::ushy] - va;
       dudx += du * gx;
       dudy += du * gy;
       dvdx += dv * gx;
