@@ -17,6 +17,7 @@ namespace sphflume::physics {
 struct Pair {
   Real rx, ry;            // r_ab = r_a - r_b (minimum image)
   Real r2;                // |r_ab|^2
+  Real fac;               // fac_ab = W'(r)/r
   Real gx, gy;            // grad_a W_ab = fac_ab r_ab
   Real rdotgrad;          // r_ab . grad_a W_ab  (<= 0)
   Real inv_r2eta;         // 1 / (r^2 + eta^2)

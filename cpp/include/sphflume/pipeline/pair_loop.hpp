@@ -103,6 +103,7 @@ inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const Target
   q.ry = ry;
   q.r2 = rx * rx + ry * ry;
   const Real fac = kernel.fac(std::sqrt(q.r2));
+  q.fac = fac;
   q.gx = fac * rx;
   q.gy = fac * ry;
   q.rdotgrad = fac * q.r2;
