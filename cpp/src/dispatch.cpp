@@ -31,15 +31,13 @@ D make_diffusion(const Config& c) {
   return d;
 }
 
-template <class V>
+template <class K, class V>
 V make_viscosity(const Config& c) {
   V v{};
   if constexpr (std::is_same_v<V, viscosity::Laminar>) {
-    v.four_nu0 = 4 * c.nu0;
-    v.eta2 = c.eta2();
+    v.coef = 4 * c.nu0 / viscosity::lattice_second_moment(make_kernel<K>(c), c.dp);
   } else if constexpr (std::is_same_v<V, viscosity::LaminarSps>) {
-    v.lam.four_nu0 = 4 * c.nu0;
-    v.lam.eta2 = c.eta2();
+    v.lam.coef = 4 * c.nu0 / viscosity::lattice_second_moment(make_kernel<K>(c), c.dp);
   } else if constexpr (std::is_same_v<V, viscosity::Artificial>) {
     v.alpha = c.alpha;
     v.c0 = c.c0;
@@ -51,7 +49,7 @@ V make_viscosity(const Config& c) {
 
 template <class K, class D, class V, class P>
 RatesResult rates(const Config& c, const ParticleView& v, const CellGrid& grid) {
-  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<V>(c), P{},
+  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<K, V>(c), P{},
                           Vec2(c.gravity[0], c.gravity[1]), c.eta2(),
                           c.wall_pressure == WallPressureKind::dbc,
                           v.n >= c.min_parallel_particles};
@@ -61,7 +59,7 @@ RatesResult rates(const Config& c, const ParticleView& v, const CellGrid& grid) 
 template <class K, class D, class V, class P>
 void flux(const Config& c, const ParticleView& v, const CellGrid& grid,
           const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& out) {
-  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<V>(c), P{},
+  PairTerms<K, D, V, P> t{make_kernel<K>(c), make_diffusion<D>(c), make_viscosity<K, V>(c), P{},
                           Vec2(c.gravity[0], c.gravity[1]), c.eta2(), true, false};
   shear_flux(t, v, grid, edges, x_lo, x_hi, out);
 }

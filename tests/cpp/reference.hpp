@@ -64,6 +64,20 @@ inline Real kernel_dwdr(const Config& c, Real r) {
   return -0.75 * alpha / h * std::pow(2 - q, 2);
 }
 
+// Second moment of the laminar term on the square lattice of spacing dp (viscosity.hpp):
+// kappa = -(1/2) sum_{b != a} dp^2 r dW/dr; the laminar term uses nu0 / kappa.
+inline Real laminar_kappa(const Config& c) {
+  const int n = static_cast<int>(std::ceil(2 * c.h / c.dp));
+  Real s = 0;
+  for (int i = -n; i <= n; ++i)
+    for (int j = -n; j <= n; ++j) {
+      if (i == 0 && j == 0) continue;
+      const Real r = c.dp * std::sqrt(Real(i * i + j * j));
+      s += r * kernel_dwdr(c, r);
+    }
+  return -0.5 * c.dp * c.dp * s;
+}
+
 inline Real tait_pressure(const Config& c, Real rho) {
   const Real b = c.c0 * c.c0 * c.rho0 / c.gamma;
   return b * (std::pow(rho / c.rho0, c.gamma) - 1);
@@ -103,7 +117,7 @@ inline Output rates(const Config& c, const Input& in) {
   using sphflume::DiffusionKind;
   using sphflume::ViscosityKind;
   const std::size_t n = in.size();
-  const Real h = c.h, eta2 = c.eta2_factor * h * h;
+  const Real h = c.h, eta2 = c.eta2_factor * h * h, kappa = laminar_kappa(c);
   const Real gx = c.gravity[0], gy = c.gravity[1];
   const bool dbc = c.wall_pressure == sphflume::WallPressureKind::dbc;
   auto fluid = [&](std::size_t i) { return in.kind[i] == 0; };
@@ -274,7 +288,8 @@ inline Output rates(const Config& c, const Input& in) {
       for (int k = 0; k < 2; ++k) acc_p[k] += -m_b * pf * grad[k];
       // Shear terms (wall b with its shear velocity).
       if (c.viscosity == ViscosityKind::laminar) {
-        const Real t = m_b * 4 * c.nu0 * rdotgrad / ((rho_a + rho_b) * (r2 + eta2));
+        // No eta^2 guard in the laminar term (viscosity.hpp): r . grad W / r^2 is regular.
+        const Real t = m_b * 4 * c.nu0 / kappa * rdotgrad / ((rho_a + rho_b) * r2);
         for (int k = 0; k < 2; ++k) acc_l[k] += t * ush[k];
         if (sps) {
           Real txx = o.sps[3 * a], txy = o.sps[3 * a + 1], tyy = o.sps[3 * a + 2];

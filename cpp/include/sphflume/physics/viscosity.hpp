@@ -1,7 +1,19 @@
 // Shear terms of the momentum equation (physics.md §4.2, §5.1).
 //
 // Laminar (Lo & Shao 2002; Morris et al. 1997), equal to nu0 lap(u):
-//   sum_b m_b [4 nu0 (r_ab . grad_a W_ab) / ((rho_a + rho_b)(r^2 + eta^2))] u_ab
+//   sum_b m_b [4 (nu0 / kappa) (r_ab . grad_a W_ab) / ((rho_a + rho_b) r^2)] u_ab
+// Two departures from the usual form, both measured on plane Poiseuille flow (30 particles
+// across, h = 1.5 dp, Adami no-slip; tests/test_scenes_physics.py):
+// - no eta^2 guard: r_ab . grad_a W_ab / r^2 is the kernel's fac(r) = W'(r)/r, which is regular
+//   at r = 0 for both kernels, so the guard only biased the operator. With eta^2 = 0.01 h^2 it
+//   weakened the laminar term by 1.25 % on the lattice (2.2 % for the nearest neighbours) and
+//   made the whole profile 1.3 % of u_max too fast at every resolution (1.9 / 1.3 / 1.2 % at
+//   15 / 30 / 60 across);
+// - kappa, the operator's discrete second moment on the initial square lattice (below): the
+//   lattice sum of the Laplacian of a quadratic is kappa times the exact one (0.99740 for
+//   Wendland C2 at h = 1.5 dp, 1.00672 for the cubic spline), a resolution-independent error
+//   of nu that dividing by kappa removes. With both, the Poiseuille error is 0.83 / 0.23 /
+//   0.07 % at 15 / 30 / 60 across (second order, the Adami extrapolation's).
 // Artificial (Monaghan 1992), only for approaching pairs (u_ab . r_ab < 0):
 //   -sum_b m_b Pi_ab grad_a W_ab,  Pi_ab = -alpha c0 mu_ab / rho_bar,  mu_ab = h u_ab.r_ab/(r^2+eta^2)
 // SPS stress (Dalrymple & Rogers 2006), tau stored as tau/rho^2, b part only for fluid b:
@@ -11,7 +23,24 @@
 
 #include <sphflume/physics/pair.hpp>
 
+#include <cmath>
+
 namespace sphflume::viscosity {
+
+// kappa = -(1/2) sum_{b != a} dp^2 r_ab . grad_a W_ab over the square lattice of spacing dp
+// (2D): the second moment the laminar term sees; its continuous value is 1.
+template <class K>
+Real lattice_second_moment(const K& kernel, Real dp) {
+  const int n = static_cast<int>(std::ceil(kernel.support / dp));
+  Real s = 0;
+  for (int i = -n; i <= n; ++i)
+    for (int j = -n; j <= n; ++j) {
+      if (i == 0 && j == 0) continue;
+      const Real r2 = Real(i * i + j * j) * dp * dp;
+      s += r2 * kernel.fac(std::sqrt(r2));
+    }
+  return -Real(0.5) * dp * dp * s;
+}
 
 struct None {
   static constexpr const char* name = "none";
@@ -24,10 +53,10 @@ struct Laminar {
   static constexpr const char* name = "laminar";
   static constexpr bool active = true;
   static constexpr bool laminar = true, artificial = false, sps = false;
-  Real four_nu0 = 0;
-  Real eta2 = 0;
+  Real coef = 0;  // 4 nu0 / kappa
   Vec2 acc(const physics::Pair& q) const {
-    return q.m_b * four_nu0 * q.rdotgrad / ((q.rho_a + q.rho_b) * (q.r2 + eta2)) * q.u_ab_shear;
+    const Real fac = q.r2 > 0 ? q.rdotgrad / q.r2 : Real(0);  // W'(r)/r; 0 for coincident pairs
+    return q.m_b * coef * fac / (q.rho_a + q.rho_b) * q.u_ab_shear;
   }
 };
 
