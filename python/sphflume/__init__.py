@@ -7,7 +7,7 @@ integration; this package builds scenes and flumes, runs cases and extracts prof
 from __future__ import annotations
 
 from sphflume._core import __version__ as _core_version
-from sphflume.scenes import Scene, poiseuille_channel, still_tank
+from sphflume.scenes import Scene, couette_channel, poiseuille_channel, still_tank
 from sphflume.simulation import Simulation, make_config
 
 __version__ = "0.1.0"
@@ -17,6 +17,7 @@ __all__ = [
     "Simulation",
     "__version__",
     "make_config",
+    "couette_channel",
     "poiseuille_channel",
     "still_tank",
 ]

@@ -32,9 +32,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _run_scene(args: argparse.Namespace) -> int:
     import sphflume
-    from sphflume.scenes import poiseuille_profile
+    from sphflume.scenes import couette_profile, poiseuille_profile
 
-    builders = {"still_tank": sphflume.still_tank, "poiseuille_channel": sphflume.poiseuille_channel}
+    builders = {"still_tank": sphflume.still_tank, "poiseuille_channel": sphflume.poiseuille_channel,
+                "couette_channel": sphflume.couette_channel}
     scene = builders[args.scene]()
     print(scene.summary())
     sim = sphflume.Simulation.from_scene(scene, threads=args.threads)
@@ -53,6 +54,13 @@ def _run_scene(args: argparse.Namespace) -> int:
         u = sim.field("velocity")[f][:, 0]
         err = np.sqrt(np.mean((u - poiseuille_profile(y, m["width"], m["body_force"], m["nu"])) ** 2))
         print(f"L2 error against the Poiseuille parabola: {err / m['u_max']:.4f} of u_max")
+    elif args.scene == "couette_channel":
+        m = scene.meta
+        y = sim.field("position")[f][:, 1]
+        u = sim.field("velocity")[f][:, 0]
+        ref = couette_profile(y, m["width"], m["wall_speed"], m["nu"], t=sim.time)
+        err = np.sqrt(np.mean((u - ref) ** 2))
+        print(f"L2 error against the Couette solution at t: {err / m['wall_speed']:.4f} of U0")
     else:
         speed = np.hypot(*sim.field("velocity")[f].T).max()
         print(f"max fluid speed {speed:.4g} m/s")
@@ -120,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("info", help="version, OpenMP threads, compiled effect combinations")
     r = sub.add_parser("run", help="run a case file (or the embedded default case) or a scene")
     r.add_argument("case", nargs="?", help="TOML case file or paper-style name (e.g. H50s2ks10(4))")
-    r.add_argument("--scene", choices=["still_tank", "poiseuille_channel"],
+    r.add_argument("--scene", choices=["still_tank", "poiseuille_channel", "couette_channel"],
                    help="run a basic scene instead of a flume case")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case key (repeatable), e.g. --set run.end_time=2")

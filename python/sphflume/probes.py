@@ -39,18 +39,61 @@ def gauge_tilt(x: Sequence[float], depth: Sequence[float], H: float) -> float:
 
 def free_surface_elevation(
     position: np.ndarray, mass: np.ndarray, x_gauges: Sequence[float], h: float, rho0: float,
-    *, threshold: float = 0.5, resolution: float | None = None, period: float | None = None,
+    *, density: np.ndarray | None = None, width: float | None = None, bed: float = 0.0,
+    period: float | None = None, method: str = "volume", threshold: float = 0.5,
+    resolution: float | None = None,
 ) -> np.ndarray:
-    """Free-surface elevation at each gauge x by a kernel mass threshold.
+    """Free-surface elevation at each gauge x.
 
-    Along the vertical through the gauge, the kernel-summed density sum_b m_b W(|r - r_b|, h)
-    is evaluated every ``resolution`` (default h/8); the elevation is the highest point where
-    it is at least ``threshold`` rho0 (linear interpolation between samples). With a full
-    kernel below and none above, the half-mass point of a flat surface is the surface itself.
+    ``method="volume"`` (default): the elevation is ``bed`` plus the fluid volume per unit
+    length of a vertical strip of ``width`` (default 4h) centred on the gauge, each particle
+    counted with its volume V_b = m_b/rho_b (``density``; rho0 when it is not given) as a
+    square cell of side sqrt(V_b) and weighted by the share of the cell inside the strip:
+
+        d(x_g) = (1/width) sum_b V_b |[x_b - s_b/2, x_b + s_b/2] ∩ [x_g - width/2, x_g + width/2]| / s_b
+
+    For particles whose cells tile the column (the initial lattice) this is the depth exactly,
+    whatever the strip's phase; for a disordered column it is the mean depth over the strip,
+    unbiased. The weight is continuous in the particle positions (no jumps as particles cross
+    the strip's edges). The kernel mass threshold read a still flume ~0.1 dp high once the
+    lattice disordered: the surface particles spread while their m/rho stays the same. A smooth
+    kernel in place of the cell weight is not exact on a lattice: the 1D lattice sum of a
+    Wendland C2 weight of half-width R misses 1 by up to (dp/R)^4 (1e-3 at R = 4 dp).
+    It counts all fluid above the bed in the strip, so it assumes a single-valued surface
+    over a fluid column that starts at ``bed`` (a flume: the fluid lattice starts at the
+    numerical bed).
+
+    ``method="threshold"``: along the vertical through the gauge, the kernel-summed density
+    sum_b m_b W(|r - r_b|, h) is evaluated every ``resolution`` (default h/8); the elevation is
+    the highest point where it is at least ``threshold`` rho0 (linear interpolation between
+    samples). With a full kernel below and none above, the half-mass point of a flat lattice
+    surface is the surface itself.
+
     ``period`` makes x periodic. NaN where no fluid is found.
     """
     pos = np.asarray(position, dtype=float)
     m = np.asarray(mass, dtype=float)
+    if method == "volume":
+        w = 4.0 * h if width is None else float(width)
+        if not (np.isfinite(w) and w > 0):
+            raise ValueError(f"width = {width!r} is not allowed: must be a positive length")
+        rho = np.full(len(m), float(rho0)) if density is None else np.asarray(density, float)
+        vol = m / rho
+        side = np.sqrt(vol)
+        out = np.full(len(x_gauges), np.nan)
+        for gi, xg in enumerate(x_gauges):
+            dx = pos[:, 0] - float(xg)
+            if period is not None:
+                dx -= period * np.round(dx / period)
+            # Overlap of [dx - s/2, dx + s/2] with [-w/2, w/2].
+            overlap = np.clip(np.minimum(dx + side / 2, w / 2) - np.maximum(dx - side / 2, -w / 2),
+                              0.0, None)
+            if not overlap.any():
+                continue
+            out[gi] = bed + float(np.sum(vol * overlap / side)) / w
+        return out
+    if method != "threshold":
+        raise ValueError(f"method = {method!r} is not allowed: 'volume' or 'threshold'")
     res = h / 8.0 if resolution is None else resolution
     pts = pos.copy()
     if period is not None:

@@ -369,7 +369,9 @@ def run_case(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None,
             if sim.time >= loop.next_sample - 1e-12:
                 snap = probes.snapshot(sim)
                 elev = probes.free_surface_elevation(snap["position"], snap["mass"], gx, h,
-                                                     1000.0, period=period)
+                                                     1000.0, period=period,
+                                                     density=snap["density"],
+                                                     width=dp * round(4 * h / dp))
                 sel = (snap["position"][:, 0] >= xw[0]) & (snap["position"][:, 0] < xw[1])
                 umean = float(np.mean(snap["velocity"][sel, 0])) if sel.any() else math.nan
                 loop.gauge_rows.append(elev)

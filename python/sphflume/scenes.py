@@ -201,6 +201,77 @@ def poiseuille_channel(
     return _assemble("poiseuille_channel", p, fluid, walls, rho_f, rho_w, dp, meta=meta)
 
 
-def poiseuille_profile(y: np.ndarray, width: float, body_force: float, nu: float) -> np.ndarray:
-    """Steady plane Poiseuille profile u(y) = F/(2 nu) y (L - y)."""
-    return body_force / (2 * nu) * y * (width - y)
+def couette_channel(
+    width: float = 1e-3,
+    n_across: int = 30,
+    *,
+    wall_speed: float = 2.5e-5,
+    nu: float = 1e-6,
+    length_cells: int = 12,
+    wall_layers: int = 3,
+    h_over_dp: float = 1.5,
+    c0: float | None = None,
+    **params: Any,
+) -> Scene:
+    """Plane Couette flow started from rest: the wall y = width moves at ``wall_speed`` from
+    t = 0 (its particles carry it as their prescribed velocity; Adami no-slip), the wall y = 0
+    is at rest, periodic in x, no body force. Geometry and defaults as
+    :func:`poiseuille_channel` (Morris, Fox & Zhu 1997 use U0 = 2.5e-5 m/s). Solution:
+    :func:`couette_profile`. c0 defaults to 10 U0.
+    """
+    wall_speed = _positive("wall_speed", wall_speed)
+    c0 = 10.0 * wall_speed if c0 is None else _positive("c0", c0)
+    scene = poiseuille_channel(width, n_across, body_force=1.0, nu=nu, length_cells=length_cells,
+                               wall_layers=wall_layers, h_over_dp=h_over_dp, c0=c0, **params)
+    scene.name = "couette_channel"
+    scene.params["gravity"] = [0.0, 0.0]
+    top = (scene.kind == WALL) & (scene.position[:, 1] > width)
+    scene.wall_velocity[top, 0] = wall_speed
+    scene.meta = {"width": width, "dp": scene.meta["dp"], "wall_speed": wall_speed, "nu": nu,
+                  "c0": c0, "length": scene.meta["length"]}
+    return scene
+
+
+def poiseuille_profile(y: np.ndarray, width: float, body_force: float, nu: float,
+                       t: float | None = None, terms: int = 200) -> np.ndarray:
+    """Plane Poiseuille profile: steady u(y) = F/(2 nu) y (L - y), or with ``t`` the start
+    from rest (Morris, Fox & Zhu 1997, eq. 23):
+    u = F/(2 nu) y (L - y) - sum_{k odd} 4 F L^2/(nu pi^3 k^3) sin(k pi y/L) exp(-k^2 pi^2 nu t/L^2).
+    """
+    y = np.asarray(y, dtype=float)
+    u = body_force / (2 * nu) * y * (width - y)
+    if t is not None:
+        for k in range(1, 2 * terms, 2):
+            lam = k * np.pi / width
+            u = u - 4 * body_force / (nu * width * lam**3) * np.sin(lam * y) * np.exp(-nu * lam**2 * t)
+    return u
+
+
+def couette_profile(y: np.ndarray, width: float, wall_speed: float, nu: float,
+                    t: float | None = None, terms: int = 400) -> np.ndarray:
+    """Plane Couette profile: steady u = U0 y/L, or with ``t`` the start from rest,
+    u = U0 y/L + sum_{n>=1} 2 U0 (-1)^n/(n pi) sin(n pi y/L) exp(-n^2 pi^2 nu t/L^2)."""
+    y = np.asarray(y, dtype=float)
+    u = wall_speed * y / width
+    if t is not None:
+        for n in range(1, terms):
+            lam = n * np.pi / width
+            u = u + 2 * wall_speed * (-1) ** n / (n * np.pi) * np.sin(lam * y) * np.exp(-nu * lam**2 * t)
+    return u
+
+
+def film_profile(y: np.ndarray, depth: float, g_slope: float, nu: float,
+                 t: float | None = None, terms: int = 200) -> np.ndarray:
+    """Laminar open channel (a film of depth H on a slope, no slip at y = 0, no stress at
+    y = H), driven by the along-slope gravity G: steady u = G/nu (H y - y^2/2), or with ``t``
+    the start from rest,
+    u = G/nu (H y - y^2/2) - sum_{n>=0} 2 G/(nu H l_n^3) sin(l_n y) exp(-nu l_n^2 t),
+    l_n = (2n + 1) pi/(2H).
+    """
+    y = np.asarray(y, dtype=float)
+    u = g_slope / nu * (depth * y - y * y / 2)
+    if t is not None:
+        for n in range(terms):
+            lam = (2 * n + 1) * np.pi / (2 * depth)
+            u = u - 2 * g_slope / (nu * depth * lam**3) * np.sin(lam * y) * np.exp(-nu * lam**2 * t)
+    return u
