@@ -21,9 +21,13 @@ def test_free_surface_of_a_flat_block(depth: float) -> None:
     pos = _block(depth, 0.1, dp)
     depth = pos[:, 1].max() + dp / 2
     mass = np.full(len(pos), 1000.0 * dp * dp)
-    elev = probes.free_surface_elevation(pos, mass, [0.02, 0.05, 0.08], 1.5 * dp, 1000.0,
-                                         period=0.1)
+    gx = [0.02, 0.05, 0.0813]
+    elev = probes.free_surface_elevation(pos, mass, gx, 1.5 * dp, 1000.0, period=0.1)
+    # The cells of a lattice tile each strip: the volume gauge is exact to rounding.
+    assert np.abs(elev - depth).max() < 1e-12
     # The half-mass point of a lattice surface lies within a tenth of a spacing of it.
+    elev = probes.free_surface_elevation(pos, mass, gx, 1.5 * dp, 1000.0, period=0.1,
+                                         method="threshold")
     assert np.abs(elev - depth).max() < 0.1 * dp
 
 
@@ -33,7 +37,71 @@ def test_free_surface_follows_a_step() -> None:
     pos = pos[~((pos[:, 0] > 0.05) & (pos[:, 1] > 0.03))]  # right half is 30 mm deep
     mass = np.full(len(pos), 1000.0 * dp * dp)
     elev = probes.free_surface_elevation(pos, mass, [0.02, 0.08], 1.5 * dp, 1000.0)
+    assert elev == pytest.approx([0.04, 0.03], abs=1e-12)
+    elev = probes.free_surface_elevation(pos, mass, [0.02, 0.08], 1.5 * dp, 1000.0,
+                                         method="threshold")
     assert elev == pytest.approx([0.04, 0.03], abs=0.1 * dp)
+
+
+def _flume_column(H: float, L: float, dp: float, c0: float, rng, amplitude: float):
+    """The flume's fluid lattice (dp streamwise, H/round(H/dp) bed-normal) with hydrostatic
+    densities and m = rho V, each particle moved by up to ``amplitude`` dp in x and y: the
+    fluid volume sum(m/rho) is L H exactly, whatever the disorder."""
+    dy = H / round(H / dp)
+    xs = (np.arange(round(L / dp)) + 0.5) * dp
+    ys = (np.arange(round(H / dy)) + 0.5) * dy
+    X, Y = np.meshgrid(xs, ys)
+    pos = np.column_stack([X.ravel(), Y.ravel()])
+    rho = 1000.0 * (1 + 1000.0 * 9.81 * (H - pos[:, 1]) / (c0 * c0 * 1000.0 / 7)) ** (1 / 7)
+    mass = rho * dp * dy
+    pos = pos + amplitude * dp * rng.uniform(-1, 1, pos.shape)
+    return pos, mass, rho
+
+
+@pytest.mark.parametrize("dp", [0.004, 0.003, 0.002])
+def test_volume_gauge_of_a_still_disordered_column(dp: float) -> None:
+    # The validation flume's column (H = 50 mm, 4 H periodic, c0 = 7 m/s: densities 1 %
+    # above rho0 at the bed), dy = 4.17 mm against dx = 4 mm at dp = 4 mm.
+    H, h = 0.05, 1.5 * dp
+    width = dp * round(4 * h / dp)
+    L = width * round(0.2 / width)  # a whole number of strips (and of columns)
+    rng = np.random.default_rng(7)
+    # On the lattice every gauge reads H to rounding, at any phase of the strip.
+    pos, mass, rho = _flume_column(H, L, dp, 7.0, rng, 0.0)
+    gx = rng.uniform(0, L, 12)
+    elev = probes.free_surface_elevation(pos, mass, gx, h, 1000.0, density=rho, width=width,
+                                         period=L)
+    assert np.abs(elev / H - 1).max() < 1e-12
+    # Disordered by up to 0.3 dp: strips that tile the period hold all the fluid, so their
+    # mean is the exact depth; each strip is off by the cells that cross its edges, with a
+    # standard deviation sqrt(2 n_rows / 3) 0.3 dp dy / width of H (0.9 % at dp = 4 mm,
+    # 0.5 % at 2 mm), and the errors have zero mean.
+    errors = []
+    for _ in range(20):
+        pos, mass, rho = _flume_column(H, L, dp, 7.0, rng, 0.3)
+        phase = rng.uniform(0, width)
+        gx = phase + width * np.arange(round(L / width))
+        elev = probes.free_surface_elevation(pos, mass, gx, h, 1000.0, density=rho,
+                                             width=width, period=L)
+        assert abs(elev.mean() / H - 1) < 1e-12
+        errors.append(elev / H - 1)
+    errors = np.concatenate(errors)
+    n_rows = round(H / (H / round(H / dp)))
+    sd = np.sqrt(2 * n_rows / 3) * 0.3 * dp * (H / n_rows) / width / H
+    assert errors.std() == pytest.approx(sd, rel=0.25)
+    # Without the densities (m/rho0) the volume is the column's mass over rho0: 0.5 % more.
+    elev = probes.free_surface_elevation(pos, mass, gx, h, 1000.0, width=width, period=L)
+    assert elev.mean() / H - 1 == pytest.approx(float(np.mean(rho / 1000.0 - 1)), rel=0.05)
+
+
+def test_volume_gauge_checks_its_input() -> None:
+    pos = _block(0.01, 0.02, 0.002)
+    mass = np.full(len(pos), 4e-3)
+    with pytest.raises(ValueError, match="width"):
+        probes.free_surface_elevation(pos, mass, [0.01], 0.003, 1000.0, width=0.0)
+    with pytest.raises(ValueError, match="method"):
+        probes.free_surface_elevation(pos, mass, [0.01], 0.003, 1000.0, method="mass")
+    assert np.isnan(probes.free_surface_elevation(pos, mass, [0.5], 0.003, 1000.0)).all()
 
 
 def test_profile_of_a_known_shear_flow() -> None:
