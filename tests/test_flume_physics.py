@@ -10,35 +10,56 @@ import sphflume
 from sphflume import case as case_mod, probes, theory
 from sphflume.flume import build_flume
 from sphflume.runner import run_case
+from sphflume.scenes import film_profile
 
 
 def test_laminar_open_channel_half_parabola() -> None:
     # A viscous film (nu = 4e-4 m^2/s) 10 mm deep on a slope of 0.01: u_max = g s H^2/(2 nu)
     # = 0.012 m/s, Re = 0.3, laminar. Turbulence off, u_g = 0 (Adami no-slip u_w = 2 u_g - u~).
+    # Compared with the start-from-rest series (scenes.film_profile).
     H, s, nu = 0.01, 0.01, 4e-4
     dp = H / 20
     scene = build_flume(H, s, 5e-5, dp, length_H=12 * dp / H, ghost_velocity=0.0,
                         initial="rest", turbulence="none", nu=nu, c0=10 * np.sqrt(9.81 * H),
                         no_slip="adami")
     sim = sphflume.Simulation.from_scene(scene)
-    # The slowest mode of the start from rest decays like exp(-(pi/2)^2 nu t / H^2): 5e-5
-    # of u_max after 1 s.
-    sim.advance(1.0)
-    f = sim.is_fluid
-    y = sim.field("position")[f][:, 1]
-    u = sim.field("velocity")[f][:, 0]
     g_s = 9.81 * np.sin(np.arctan(s))
-    u_theory = g_s / nu * (H * y - y * y / 2)
     u_max = g_s * H * H / (2 * nu)
-    err = np.abs(u - u_theory).max() / u_max
-    assert err < 0.03, f"max deviation {err:.4f} of u_max"
+
+    def error() -> np.ndarray:
+        f = sim.is_fluid
+        y = sim.field("position")[f][:, 1]
+        return (sim.field("velocity")[f][:, 0] - film_profile(y, H, g_s, nu, sim.time)) / u_max
+
+    # Early transient (measured L2 0.09 % and 0.33 %). Later (0.1-0.25 s) the rows near the
+    # bed have slid past each other by a spacing and the profile deviates by 1.5-2 % L2 at
+    # 10, 20 and 40 across alike; with g_y ten times smaller it is 0.3 % at 0.1 s, so this is
+    # the pressure term across sliding rows, not the viscous operator (README, Tests).
+    for t, bound in ((0.025, 0.002), (0.05, 0.005)):
+        sim.advance(t)
+        assert np.sqrt(np.mean(error() ** 2)) < bound, t
+    # Steady: the slowest mode decays like exp(-(pi/2)^2 nu t / H^2), 4e-4 of u_max at 0.8 s.
+    # The row means over 0.8-1.0 s (measured L2 0.29 %, worst row 0.55 %; the same rows
+    # fluctuate by about 1 % as they slide).
+    rows_sum, samples = np.zeros(20), 0
+    for t in np.arange(0.8, 1.0001, 0.01):
+        sim.advance(t)
+        f = sim.is_fluid
+        rows = np.clip(np.round(sim.field("position")[f][:, 1] / dp - 0.5).astype(int), 0, 19)
+        rows_sum += np.bincount(rows, weights=error(), minlength=20) / np.bincount(rows, minlength=20)
+        samples += 1
+    mean_error = rows_sum / samples
+    assert np.sqrt(np.mean(mean_error**2)) < 0.005, mean_error
+    assert np.abs(mean_error).max() < 0.01, mean_error
+    assert np.abs(error()).max() < 0.02
+    f = sim.is_fluid
     # Uniform flow: the bed-normal velocity (acoustic residue) is small against the profile
-    # tolerance, and the depth is kept.
+    # tolerance, and the depth is kept: the volume gauge reads H to 1e-3 (measured -6e-5).
     assert np.abs(sim.field("velocity")[f][:, 1]).max() < 0.01 * u_max
     surface = probes.free_surface_elevation(sim.field("position")[f], sim.field("mass")[f],
                                             [0.5 * 12 * dp], 1.5 * dp, 1000.0,
-                                            period=12 * dp)[0]
-    assert abs(surface / H - 1) < 0.02
+                                            density=sim.field("density")[f], period=12 * dp)[0]
+    assert abs(surface / H - 1) < 1e-3
 
 
 def _rough_periodic(tmp_path, end_time: float, spinup: float):
