@@ -4,6 +4,7 @@
 
 #include <sphflume/kernels/cubic_spline.hpp>
 #include <sphflume/kernels/wendland_c2.hpp>
+#include <sphflume/physics/viscosity.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -156,6 +157,8 @@ TEST_CASE_TEMPLATE("kernels: lattice moments for h = 1.5 dp and h = 1.2 dp", K, 
     // Independent double-precision evaluation of the same sum: agreement to rounding.
     CHECK(std::abs(s.zeroth - row.zeroth) <= 1e-12);
     CHECK(std::abs(s.second_xx - row.second) <= 1e-12);
+    // The laminar term's kappa (viscosity.hpp) is the same moment: -(1/2) sum fac r^2 dp^2.
+    CHECK(std::abs(sphflume::viscosity::lattice_second_moment(k, dp) - row.second) <= 1e-12);
     // First moment vanishes by the lattice's point symmetry; each term is <= 2h W(0) dp^2 ~ 1e-2
     // times h, and the cancellation leaves rounding only (~1e-17 m), so 1e-12 * h is generous.
     CHECK(std::abs(s.first_x) <= 1e-12 * k.h);
