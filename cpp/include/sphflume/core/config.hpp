@@ -61,7 +61,8 @@ struct Config {
   IntegratorKind integrator = IntegratorKind::symplectic;
   Real cfl = 0.2;
   Real fixed_dt = 0;  // > 0: constant step instead of Monaghan & Kos
-  Real eta2_factor = 0.01;  // eta^2 = eta2_factor h^2
+  Real eta2_factor = 0.01;  // eta^2 = eta2_factor h^2 (diffusion, artificial viscosity, time
+                            // step; the laminar term needs none, viscosity.hpp)
   // Loops run on all OpenMP threads only from this many particles on. Below it a step is a few
   // hundred microseconds and each of its ~10 barriers can wait a whole scheduler slice when
   // another process holds a core: measured on this 2-core machine under load, a 375-particle
