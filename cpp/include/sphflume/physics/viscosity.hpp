@@ -13,7 +13,9 @@
 //   lattice sum of the Laplacian of a quadratic is kappa times the exact one (0.99740 for
 //   Wendland C2 at h = 1.5 dp, 1.00672 for the cubic spline), a resolution-independent error
 //   of nu that dividing by kappa removes. With both, the Poiseuille error is 0.83 / 0.23 /
-//   0.07 % at 15 / 30 / 60 across (second order, the Adami extrapolation's).
+//   0.063 % at 15 / 30 / 60 across (second order: the Adami extrapolation ignores the
+//   profile's curvature: a row model of this operator given the analytic ghost velocities
+//   reproduces the parabola to rounding).
 // Artificial (Monaghan 1992), only for approaching pairs (u_ab . r_ab < 0):
 //   -sum_b m_b Pi_ab grad_a W_ab,  Pi_ab = -alpha c0 mu_ab / rho_bar,  mu_ab = h u_ab.r_ab/(r^2+eta^2)
 // SPS stress (Dalrymple & Rogers 2006), tau stored as tau/rho^2, b part only for fluid b:
