@@ -15,7 +15,7 @@ import os as _os
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from sphflume._core import __version__ as _core_version  # noqa: E402
-from sphflume.scenes import Scene, poiseuille_channel, still_tank
+from sphflume.scenes import Scene, couette_channel, poiseuille_channel, still_tank
 from sphflume.simulation import Simulation, make_config
 
 __version__ = "0.1.0"
@@ -25,6 +25,7 @@ __all__ = [
     "Simulation",
     "__version__",
     "make_config",
+    "couette_channel",
     "poiseuille_channel",
     "still_tank",
 ]
