@@ -31,7 +31,8 @@ import numpy as np
 
 from sphflume import case as case_mod, theory
 from sphflume.flume_calibration import calibrate_buffered, calibrate_controller
-from sphflume.runner import list_checkpoints, run_case
+from sphflume.output import list_checkpoints
+from sphflume.runner import run_case
 
 RESULTS = Path(__file__).parent / "results"
 H, S, KS = 0.05, 0.002, 0.01

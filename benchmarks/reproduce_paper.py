@@ -39,7 +39,7 @@ from sphflume import case as case_mod, theory
 from sphflume.flume_calibration import (
     K_OUTER, calibrate_buffer_velocity, calibrate_controller, calibrate_runs, gauge_tilt, lag_time,
     memory_bias, outer_relative_objective)
-from sphflume.runner import list_checkpoints
+from sphflume.output import list_checkpoints
 from sphflume.plots import plot_run
 
 RESULTS = Path(__file__).parent / "results"

@@ -147,7 +147,7 @@ def test_buffered_flume_bed_keeps_its_hydrostatic_pressure_at_the_ends() -> None
     # 2 % in the interior, up to 32 % in the columns next to the buffers, where the plug meets
     # the developing flow; the unforced bed reached 100-400 times it).
     from sphflume import case as case_mod
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     H = 0.05
     case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from sphflume import case as case_mod
-from sphflume.runner import RunFailed, RunInterrupted, list_checkpoints, run_case
+from sphflume.output import list_checkpoints
+from sphflume.runner import RunFailed, RunInterrupted, run_case
 
 QUICK = ["run.end_time=0.3", "run.spinup=0.1", "run.output_interval=0.1",
          "run.checkpoint_interval=0.05", "flume.length_H=2", "run.sample_interval=0.02"]
@@ -74,6 +75,7 @@ def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
     # A buffered flume with the u_g and the U_buf controllers, stopped mid-spin-up and
     # resumed with fresh controllers: their states, U_buf and the fields continue exactly.
     from sphflume.calibration import GhostVelocityController
+    from sphflume.flume_calibration import BufferVelocityHook, GhostVelocityHook
 
     settings = ["flume.mode=buffers", "flume.length_H=6", "numerics.dp=0.005",
                 "run.end_time=0.5", "run.spinup=0.4", "run.checkpoint_interval=0.1",
@@ -82,21 +84,21 @@ def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
     def controllers():
         ug = GhostVelocityController(0.0, 0.1, u_min=-0.3, u_max=0.3, interval=0.05,
                                      freeze_time=0.35, initial=-0.025)
-        ug.measure = "outer_relative"  # type: ignore[attr-defined]
         ub = GhostVelocityController(0.0, 0.2, u_min=0.1, u_max=0.5, interval=0.05,
                                      freeze_time=0.35, initial=0.3128)
         return ug, ub
 
     case = case_mod.load("H50s2ks10", settings)
     ug_a, ub_a = controllers()
-    straight = run_case(case, tmp_path / "a", quiet=True, controller=ug_a, buffer_controller=ub_a)
+    def hooks(ug, ub):
+        return [GhostVelocityHook(ug, case), BufferVelocityHook(ub, case)]
+
+    straight = run_case(case, tmp_path / "a", quiet=True, hooks=hooks(ug_a, ub_a))
     ug_b, ub_b = controllers()
     with pytest.raises(RunInterrupted):
-        run_case(case, tmp_path / "b", quiet=True, controller=ug_b, buffer_controller=ub_b,
-                 max_steps=1500)
+        run_case(case, tmp_path / "b", quiet=True, hooks=hooks(ug_b, ub_b), max_steps=1500)
     ug_c, ub_c = controllers()
-    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True, controller=ug_c,
-                       buffer_controller=ub_c)
+    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True, hooks=hooks(ug_c, ub_c))
     assert ub_a.value != 0.3128 and ug_a.value != -0.025  # both acted
     assert ub_c.history == ub_a.history and ug_c.history == ug_a.history
     assert resumed.extra["sim"].buffer_velocity == straight.extra["sim"].buffer_velocity == ub_a.value
@@ -193,7 +195,7 @@ def test_diagnostics_stop_with_one_clear_message(tmp_path) -> None:
 
 def test_diagnostics_catch_a_blow_up(tmp_path) -> None:
     from sphflume import diagnostics
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
     from sphflume.simulation import Simulation
 
     case = _case()

@@ -114,7 +114,7 @@ def test_supported_combinations_listed() -> None:
 
 def _buffered_flume():
     from sphflume import case as case_mod
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])
     return sphflume.Simulation.from_scene(scene_from_case(case))
@@ -145,7 +145,7 @@ def test_buffer_velocity_can_be_changed_between_steps_and_is_checkpointed() -> N
 
 def test_buffer_velocity_needs_buffers() -> None:
     from sphflume import case as case_mod
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     sim = sphflume.Simulation.from_scene(scene_from_case(case_mod.load("H50s2ks10(5)")))
     assert sim.buffer_velocity is None
@@ -158,7 +158,7 @@ def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
     # engine interpolates 101 samples linearly), so their depth mean is U_buf and their
     # surface speed the log law's u(H); the paper's "uniform" keeps the plug.
     from sphflume import case as case_mod, theory
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     H, s, ks = 0.05, 0.002, 0.01
     case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
@@ -185,7 +185,7 @@ def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
 
 def test_buffer_profile_is_validated() -> None:
     from sphflume import case as case_mod
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     params = dict(scene_from_case(case_mod.load(
         "H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])).params)

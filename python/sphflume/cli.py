@@ -62,14 +62,43 @@ def _run_scene(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     if args.scene:
         return _run_scene(args)
-    from sphflume import runner
+    from sphflume import case as case_mod
+    from sphflume.runner import DEFAULT_CASE_OVERRIDES, run_case
 
-    return runner.run_command(args)
+    if args.resume:
+        if args.case is not None or args.set:
+            raise ValueError("--resume continues a run with its own case; give no case or --set")
+        run_case(None, args.resume, quiet=args.quiet, resume=True)
+        return EXIT_OK
+    overrides = (DEFAULT_CASE_OVERRIDES if args.case is None else []) + list(args.set)
+    if args.time is not None:
+        overrides.append(f"run.end_time={args.time}")
+    if args.threads is not None:
+        overrides.append(f"run.threads={args.threads}")
+    run_case(case_mod.load(args.case, overrides), args.out, quiet=args.quiet)
+    return EXIT_OK
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sphflume import case as case_mod
+    from sphflume.flume_calibration import calibrate, write_case
+
+    case = case_mod.load(args.case, list(args.set))
+    out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
+    cal = calibrate(case, out, method=args.method, max_runs=args.max_runs, gain=args.gain,
+                    x1=args.x1, ug_flume=args.ug_flume, quiet=args.quiet)
+    print("\n".join(cal.lines))
+    if args.write_case:
+        print(f"wrote {write_case(case, cal.ghost_velocity, args.write_case, cal.buffer_velocity)}")
+    return EXIT_OK if cal.converged else EXIT_FAILED
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from sphflume import case as case_mod
-    from sphflume.runner import DEFAULT_CASE_OVERRIDES, describe, gauge_positions, scene_from_case, x_window
+    from sphflume.flume import gauge_positions, scene_from_case, x_window
+    from sphflume.runner import DEFAULT_CASE_OVERRIDES, describe
     from sphflume.simulation import Simulation
 
     overrides = (DEFAULT_CASE_OVERRIDES if args.case is None else []) + list(args.set)
@@ -82,9 +111,9 @@ def _cmd_check(args: argparse.Namespace) -> int:
     print(f"  profile x-window: {xw[0] / H:.1f}-{xw[1] / H:.1f} H; gauges at "
           + ", ".join(f"{x / H:.1f} H" for x in gauge_positions(case)))
     r = case["run"]
+    stable = sim.stable_dt()
     print(f"  run: {r['end_time']} s, averaging after {r['spinup']} s, initial dt = "
-          f"{sim.dt if sim.dt > 0 else sim._sim.stable_dt():.3e} s "
-          f"(about {r['end_time'] / sim._sim.stable_dt():.0f} steps)")
+          f"{sim.dt if sim.dt > 0 else stable:.3e} s (about {r['end_time'] / stable:.0f} steps)")
     return EXIT_OK
 
 
@@ -168,32 +197,34 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_COMMANDS = {"info": _cmd_info, "run": _cmd_run, "calibrate": _cmd_calibrate,
+             "check": _cmd_check, "init": _cmd_init, "plot": _cmd_plot}
+
+
+def exit_code(err: BaseException) -> int:
+    """The exit code of an error that ended a command (the one mapping of the package's
+    exceptions to exit codes)."""
+    from sphflume.runner import RunFailed, RunInterrupted
+
+    if isinstance(err, RunFailed):
+        return EXIT_FAILED
+    if isinstance(err, RunInterrupted):
+        return EXIT_STOPPED
+    if isinstance(err, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    if isinstance(err, (ValueError, OSError)):
+        return EXIT_BAD_INPUT
+    raise err
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        if args.command == "info":
-            return _cmd_info(args)
-        if args.command == "run":
-            return _cmd_run(args)
-        if args.command == "calibrate":
-            from sphflume.flume_calibration import calibrate_command
-
-            return calibrate_command(args)
-        if args.command == "check":
-            return _cmd_check(args)
-        if args.command == "init":
-            return _cmd_init(args)
-        if args.command == "plot":
-            return _cmd_plot(args)
-    except ValueError as err:
-        print(f"sphflume: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as err:
-        print(f"sphflume: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("sphflume: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    parser.error(f"unknown command {args.command}")
-    return EXIT_BAD_INPUT
+        return _COMMANDS[args.command](args)
+    except (ValueError, OSError, RuntimeError, KeyboardInterrupt) as err:
+        code = exit_code(err)
+        text = "interrupted" if code == EXIT_INTERRUPTED else str(err)
+        prefix = "sphflume: error: " if code == EXIT_BAD_INPUT else "sphflume: "
+        print(prefix + text, file=sys.stderr)
+        return code

@@ -76,7 +76,7 @@ def check(sim: Any, limits: Limits) -> Failure | None:
         if out.max() > 0:
             return fail(f"{int((out > 0).sum())} fluid particles above y = {limits.y_max:.4g} m",
                         out)
-    dt0 = float(sim._sim.initial_dt)
+    dt0 = sim.initial_dt
     if dt0 > 0 and sim.dt < limits.dt_collapse * dt0:
         speed = np.hypot(vel[:, 0], vel[:, 1])
         return fail(f"time step collapsed to {sim.dt:.3e} s, below {limits.dt_collapse:g} of its "

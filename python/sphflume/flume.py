@@ -187,3 +187,54 @@ def build_flume(
     return _assemble(f"flume_{mode}", p, fluid, walls, rho_f, rho_w, dp,
                      fluid_velocity=fluid_velocity, wall_velocity=wall_velocity, meta=meta,
                      fluid_volume=dp * d.dy)
+
+
+# -- the flume of a case --------------------------------------------------------------------
+
+def scene_from_case(case: dict[str, dict[str, Any]]) -> Scene:
+    """The flume (particles and engine parameters) of a resolved case."""
+    f, n, fl, t = case["flow"], case["numerics"], case["flume"], case["turbulence"]
+    engine = {
+        "kernel": n["kernel"], "integrator": n["integrator"], "cfl": n["cfl"],
+        "diffusion": n["diffusion"], "delta": n["delta"], "pressure_form": n["pressure_form"],
+        "wall_pressure": n["wall_pressure"], "no_slip": n["no_slip"],
+        "viscosity": n["viscosity"], "alpha": n["alpha"],
+        "wall_average_time": n["wall_average_time"],
+        "turbulence": t["model"], "cs": t["cs"], "ci": t["ci"], "coles_pi": t["coles_pi"],
+        "wall_force": True,
+    }
+    return build_flume(
+        f["H"], f["s"], f["ks"], n["dp"], mode=fl["mode"], length_H=fl["length_H"],
+        wall_layers=fl["wall_layers"], ghost_velocity=fl["ghost_velocity"],
+        initial=fl["initial"],
+        buffer_velocity=None if fl["buffer_velocity"] == "auto" else fl["buffer_velocity"],
+        buffer_width_dp=fl["buffer_width_dp"], buffer_profile=fl["buffer_profile"],
+        h_over_dp=n["h_over_dp"],
+        c0=None if n["c0"] == "auto" else n["c0"], offset=t["offset"], g=f["g"], nu=f["nu"],
+        **engine,
+    )
+
+
+def x_window(case: dict[str, dict[str, Any]]) -> tuple[float, float]:
+    """The streamwise window [x0, x1) of the averaged profile [m]."""
+    H, fl, xw = case["flow"]["H"], case["flume"], case["run"]["x_window_H"]
+    if xw != "auto":
+        return (xw[0] * H, xw[1] * H)
+    if fl["mode"] == "periodic":
+        return (0.0, lattice_length(fl["length_H"] * H, case["numerics"]["dp"]))
+    # buffers: the developed test section around x = 40 H (paper §3.1), clipped to the flume
+    L = fl["length_H"]
+    lo, hi = (35.0, 45.0) if L >= 50 else (0.6 * L, 0.8 * L)
+    return (lo * H, hi * H)
+
+
+def gauge_positions(case: dict[str, dict[str, Any]]) -> list[float]:
+    """Streamwise positions of the water-level gauges [m]."""
+    H, L, g = case["flow"]["H"], case["flume"]["length_H"], case["run"]["gauges_H"]
+    if g != "auto":
+        return [x * H for x in g]
+    if case["flume"]["mode"] == "buffers" and L >= 50:
+        # WG1-WG4 of the paper's Table 1 sit at 50-80 H on the 100 H layout; on the 50 H
+        # flume the equivalent positions are 25, 30, 35 and 40 H (half-way and beyond).
+        return [x * H for x in (25.0, 30.0, 35.0, 40.0)]
+    return [x * L * H for x in (0.2, 0.4, 0.6, 0.8)]

@@ -63,15 +63,73 @@ from __future__ import annotations
 
 import copy
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sphflume import calibration, case as case_mod, theory
-from sphflume.probes import gauge_tilt
-from sphflume.runner import RunResult, run_case
+import numpy as np
+
+from sphflume import calibration, theory
+from sphflume import case as case_mod
+from sphflume.output import write_attrs
+from sphflume.probes import OUTER_XI, gauge_tilt, outer_relative_error
+from sphflume.runner import RunResult, Sample, run_case
+from sphflume.simulation import Simulation
 
 
-OUTER_XI = 0.2
+class GhostVelocityHook:
+    """Sample hook: the bed's ghost velocity u_g from an integrating controller fed the signed
+    outer-flow error (:func:`sphflume.probes.outer_relative_error`) of the particles in the
+    profile's x-window, every sample."""
+
+    name = "controller"
+
+    def __init__(self, controller: calibration.GhostVelocityController,
+                 case: dict[str, dict[str, Any]]) -> None:
+        self.controller = controller
+        f = case["flow"]
+        self.H, self.s, self.ks = f["H"], f["s"], f["ks"]
+
+    def on_sample(self, sim: Simulation, sample: Sample) -> None:
+        sel = sample.in_window
+        y = sample.snapshot["position"][sel, 1]
+        u = sample.snapshot["velocity"][sel, 0]
+        u_g = self.controller.update(sample.time, outer_relative_error(y, u, self.H, self.s, self.ks))
+        sim.field("wall_velocity")[~sim.is_fluid, 0] = u_g
+
+    def state(self) -> dict[str, Any]:
+        return self.controller.state()
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.controller.load_state(state)
+
+
+class BufferVelocityHook:
+    """Sample hook: the buffers' U_buf from an integrating controller fed the surface tilt
+    across the gauges, every sample.
+
+    The tilt is (h_last - h_first)/H from a least-squares line. The flow piles up downstream
+    (tilt > 0) when U_buf is below the normal velocity at depth H (measured on H50s2ks10(5),
+    50 H). The controller lowers its value when the measured quantity is above target, so it
+    is fed -tilt: a positive tilt raises U_buf.
+    """
+
+    name = "buffer_controller"
+
+    def __init__(self, controller: calibration.GhostVelocityController,
+                 case: dict[str, dict[str, Any]]) -> None:
+        self.controller = controller
+        self.H = case["flow"]["H"]
+
+    def on_sample(self, sim: Simulation, sample: Sample) -> None:
+        tilt = gauge_tilt(sample.gauge_x, sample.gauges, self.H)
+        sim.set_buffer_velocity(self.controller.update(sample.time, -tilt))
+
+    def state(self) -> dict[str, Any]:
+        return self.controller.state()
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.controller.load_state(state)
 
 
 def outer_log_mean(H: float, s: float, ks: float) -> float:
@@ -84,8 +142,6 @@ def outer_log_mean(H: float, s: float, ks: float) -> float:
 
 def _outer_bins(y, u, H: float, s: float, ks: float):
     """(u, u_log) of the profile bins with 0.2 H <= y <= H and a finite u."""
-    import numpy as np
-
     y = np.asarray(y, dtype=float)
     u = np.asarray(u, dtype=float)
     sel = (y >= OUTER_XI * H) & (y <= H) & np.isfinite(u)
@@ -96,10 +152,10 @@ def _outer_bins(y, u, H: float, s: float, ks: float):
 
 def outer_relative_objective(y, u, H: float, s: float, ks: float) -> float:
     """mean((u - u_log)/u_log) over the profile bins with y >= 0.2 H (signed)."""
-    import numpy as np
-
-    uo, u_log = _outer_bins(y, u, H, s, ks)
-    return float(np.mean(uo / u_log - 1))
+    value = outer_relative_error(y, u, H, s, ks)
+    if not np.isfinite(value):
+        raise ValueError("no profile bins in the outer zone y >= 0.2 H")
+    return value
 
 
 def outer_objective(y, u, H: float, s: float, ks: float) -> float:
@@ -242,9 +298,8 @@ def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain
         0.0, gain * U, u_min=-3 * U, u_max=U, interval=interval, freeze_time=freeze,
         initial=case["flume"]["ghost_velocity"], freeze_average=min(1.0, freeze - start_time),
         lag_time=lag_time(case) if predict else 0.0, trend_window=1.0, start_time=start_time)
-    ctrl.measure = "outer_relative"  # type: ignore[attr-defined]
     t0 = time.perf_counter()
-    res = run_case(case, out_dir, quiet=quiet, controller=ctrl)
+    res = run_case(case, out_dir, quiet=quiet, hooks=[GhostVelocityHook(ctrl, case)])
     f = outer_relative_objective(res.profiles["y"], res.profiles["u"], H, s, ks)
     hist = [{"t": t, "measured": m, "u_g": u} for t, m, u in ctrl.history]
     t_mid = 0.5 * (spin + case["run"]["end_time"])
@@ -281,7 +336,7 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
         0.0, gain * U, u_min=0.5 * ub, u_max=1.5 * ub, interval=interval, freeze_time=freeze,
         initial=ub, freeze_average=min(1.0, freeze / 2))
     t0 = time.perf_counter()
-    res = run_case(case, out_dir, quiet=quiet, buffer_controller=ctrl)
+    res = run_case(case, out_dir, quiet=quiet, hooks=[BufferVelocityHook(ctrl, case)])
     tilt = gauge_tilt(res.gauge_x, res.gauges_mean, H)
     # The controller was fed -tilt; the evaluations record the tilt itself.
     hist = [{"t": t, "tilt": -m, "U_buf": u} for t, m, u in ctrl.history]
@@ -418,17 +473,8 @@ def report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationRe
 
 def store(cal: calibration.CalibrationResult, res: RunResult, group: str = "calibration") -> None:
     """Write a calibration into the run's HDF5 file (/calibration, or ``group``)."""
-    import h5py
-
-    if res.path is None:
-        return
-    with h5py.File(res.path, "a") as f:
-        g = f.require_group(group)
-        for k, v in cal.as_dict().items():
-            try:
-                g.attrs[k] = v
-            except TypeError:
-                g.attrs[k] = str(v)
+    if res.path is not None:
+        write_attrs(res.path, group, cal.as_dict())
 
 
 def write_case(case: dict[str, dict[str, Any]], u_g: float, path: str | Path,
@@ -461,39 +507,45 @@ def buffer_report_lines(case: dict[str, dict[str, Any]], cal: calibration.Calibr
     ]
 
 
-def calibrate_command(args: Any) -> int:
-    case = case_mod.load(args.case, list(args.set))
-    out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
-    if getattr(args, "ug_flume", "periodic") == "buffers" and case["flume"]["mode"] != "buffers":
+@dataclass
+class Calibration:
+    """What ``sphflume calibrate`` found: the report, u_g (and U_buf), and whether every
+    step converged."""
+
+    lines: list[str]
+    ghost_velocity: float
+    buffer_velocity: float | None
+    converged: bool
+
+
+def calibrate(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "brent",
+              max_runs: int = 6, gain: float = 0.4, x1: float | None = None,
+              ug_flume: str = "periodic", quiet: bool = False) -> Calibration:
+    """Calibrate u_g of a case (and, in buffers mode, U_buf), store the results in the runs'
+    HDF5 files and return the report."""
+    if ug_flume == "buffers" and case["flume"]["mode"] != "buffers":
         raise ValueError("--ug-flume buffers needs a buffered case (flume.mode = 'buffers')")
-    out.mkdir(parents=True, exist_ok=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
     if case["flume"]["mode"] == "buffers":
-        ug_flume = getattr(args, "ug_flume", "periodic")
-        cal, res_p, cal_ub, res = calibrate_buffered(case, out, method=args.method,
-                                                     max_runs=args.max_runs, gain=args.gain,
-                                                     quiet=args.quiet, ug_flume=ug_flume,
-                                                     x1=getattr(args, "x1", None))
+        cal, res_p, cal_ub, res = calibrate_buffered(case, out_dir, method=method,
+                                                     max_runs=max_runs, gain=gain, quiet=quiet,
+                                                     ug_flume=ug_flume, x1=x1)
         store(cal, res_p)
         if res is not res_p:
             store(cal, res)
         store(cal_ub, res, "calibration_buffer_velocity")
         where = ("in the periodic 4 H flume" if ug_flume == "periodic"
                  else "in the buffered flume, U_buf fixed")
-        print("\n".join([f"u_g, {where}:"]
-                        + ["  " + x for x in report_lines(
-                            periodic_twin(case) if ug_flume == "periodic" else case, cal, res_p)]
-                        + ["U_buf, in the buffered flume at that u_g:"]
-                        + ["  " + x for x in buffer_report_lines(case, cal_ub, res)]))
-        if args.write_case:
-            print(f"wrote {write_case(case, cal.value, args.write_case, cal_ub.value)}")
-        return 0 if (cal.converged and cal_ub.converged) else 1
-    if args.method == "controller":
-        cal, res = calibrate_controller(case, out, gain=args.gain, quiet=args.quiet)
+        lines = ([f"u_g, {where}:"]
+                 + ["  " + x for x in report_lines(
+                     periodic_twin(case) if ug_flume == "periodic" else case, cal, res_p)]
+                 + ["U_buf, in the buffered flume at that u_g:"]
+                 + ["  " + x for x in buffer_report_lines(case, cal_ub, res)])
+        return Calibration(lines, cal.value, cal_ub.value, cal.converged and cal_ub.converged)
+    if method == "controller":
+        cal, res = calibrate_controller(case, out_dir, gain=gain, quiet=quiet)
     else:
-        cal, res = calibrate_runs(case, out, method=args.method, maxiter=args.max_runs,
-                                  quiet=args.quiet, x1=getattr(args, "x1", None))
+        cal, res = calibrate_runs(case, out_dir, method=method, maxiter=max_runs, quiet=quiet,
+                                  x1=x1)
     store(cal, res)
-    print("\n".join(report_lines(case, cal, res)))
-    if args.write_case:
-        print(f"wrote {write_case(case, cal.value, args.write_case)}")
-    return 0 if cal.converged else 1
+    return Calibration(report_lines(case, cal, res), cal.value, None, cal.converged)

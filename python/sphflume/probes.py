@@ -251,6 +251,28 @@ def profile_errors(y: np.ndarray, u: np.ndarray, H: float, s: float, ks: float, 
     return theory.mean_relative_error_by_zone(y[sel], u[sel], u_th[sel], H)
 
 
+#: Lower edge (y/H) of the outer flow, the zone the wall function is meant to reproduce
+#: (the main and near-surface zones of the paper's error, y >= 0.2 H).
+OUTER_XI = 0.2
+
+
+def outer_relative_error(y: np.ndarray, u: np.ndarray, H: float, s: float, ks: float, *,
+                         g: float = theory.GRAVITY, nu: float = theory.NU) -> float:
+    """Signed outer-flow error mean((u - u_log(y)) / u_log(y)) over the points with
+    y >= 0.2 H and a finite u (heights above H count at H; NaN when there are none).
+
+    The points are particles (the calibration controller, every sample) or the bins of an
+    averaged profile (the search over runs); it is monotone in the ghost velocity u_g.
+    """
+    y = np.asarray(y, dtype=float)
+    u = np.asarray(u, dtype=float)
+    sel = (y >= OUTER_XI * H) & np.isfinite(u)
+    if not sel.any():
+        return float("nan")
+    u_log = theory.log_law(np.minimum(y[sel], H), H, s, ks, g=g, nu=nu)
+    return float(np.mean(u[sel] / u_log - 1))
+
+
 def snapshot(sim: Any) -> dict[str, np.ndarray]:
     """Fluid-particle arrays of a simulation for the probes (copies)."""
     f = sim.is_fluid

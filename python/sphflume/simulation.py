@@ -130,6 +130,15 @@ class Simulation:
     def dt(self) -> float:
         return float(self._sim.dt)
 
+    def stable_dt(self) -> float:
+        """The time step the stability limits allow in the current state [s]."""
+        return float(self._sim.stable_dt())
+
+    @property
+    def initial_dt(self) -> float:
+        """The time step of the first step (the reference of the dt-collapse check) [s]."""
+        return float(self._sim.initial_dt)
+
     @property
     def step_count(self) -> int:
         return int(self._sim.step_count)
@@ -147,7 +156,7 @@ class Simulation:
         state: dict[str, Any] = {name: self.field(name).copy() for name in STATE_FIELDS}
         state["time"] = self.time
         state["step_count"] = self.step_count
-        state["initial_dt"] = float(self._sim.initial_dt)
+        state["initial_dt"] = self.initial_dt
         if self.buffer_velocity is not None:
             state["buffer_velocity"] = self.buffer_velocity
         return state

@@ -58,7 +58,7 @@ def _assert_stable(case, res) -> None:
     # Nobody through the numerical bed (y = 0): the first fluid row starts at dy/2.
     assert pos[:, 1].min() > 0.0, pos[:, 1].min()
     # Exact particle count and mass (the flume recycles, it never adds or removes).
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     scene = scene_from_case(case)
     assert f.sum() == scene.n_fluid and sim.size == len(scene.kind)

@@ -1,5 +1,22 @@
-"""Run output: one HDF5 file per run (h5py) and an XDMF file beside it for ParaView."""
+"""Run output: the HDF5 files of a run (h5py: run.h5, checkpoints, calibration results) and
+an XDMF file beside run.h5 for ParaView."""
 
-from sphflume.output.hdf5 import RunWriter, read_run
+from sphflume.output.hdf5 import (
+    CHECKPOINT_KEEP,
+    RunWriter,
+    list_checkpoints,
+    read_checkpoint,
+    read_run,
+    write_attrs,
+    write_checkpoint,
+)
 
-__all__ = ["RunWriter", "read_run"]
+__all__ = [
+    "CHECKPOINT_KEEP",
+    "RunWriter",
+    "list_checkpoints",
+    "read_checkpoint",
+    "read_run",
+    "write_attrs",
+    "write_checkpoint",
+]

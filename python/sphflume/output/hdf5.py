@@ -1,6 +1,6 @@
-"""One HDF5 file per run.
+"""The HDF5 files of a run: ``run.h5``, its checkpoints and its calibration results.
 
-Layout::
+Layout of ``run.h5``::
 
     /                      attrs: sphflume_version, case_toml, params_json, created
     /frames/NNNNNN/<field>  particle fields of frame N, attrs: time, step
@@ -8,6 +8,12 @@ Layout::
     /probes/<name>          one row per sample (e.g. gauges, depth_mean_u)
     /profiles/<name>        averaged vertical profiles and their theory
     /results                attrs: scalar results (errors by zone, depth, ...)
+    /calibration, /calibration_buffer_velocity   attrs: a calibration's result
+
+A checkpoint (``checkpoints/ckpt-<step>.h5``) holds one group per part of the run (the
+engine state, the profile accumulator, the run loop, each hook): arrays as datasets,
+scalars as attributes; the root attributes hold the case, the time, the step and
+``complete = 1``, written last (a file cut by a crash is skipped).
 
 The file is flushed after every frame and probe block, and the XDMF sidecar is rewritten
 after every frame, so both stay readable if the run dies.
@@ -16,7 +22,9 @@ after every frame, so both stay readable if the run dies.
 from __future__ import annotations
 
 import json
+import os
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -124,4 +132,88 @@ def read_run(path: str | Path) -> dict[str, Any]:
         out["results"] = dict(f["results"].attrs) if "results" in f else {}
         out["calibration"] = dict(f["calibration"].attrs) if "calibration" in f else {}
         out["frame_times"] = [float(f["frames"][k].attrs["time"]) for k in sorted(f["frames"])] if "frames" in f else []
+    return out
+
+
+# -- calibration results ------------------------------------------------------------------
+
+
+def write_attrs(path: str | Path, group: str, attrs: Mapping[str, Any]) -> None:
+    """Write ``attrs`` into ``group`` of an existing file (a calibration into its run.h5);
+    a value HDF5 cannot hold is written as its text."""
+    with h5py.File(path, "a") as f:
+        g = f.require_group(group)
+        for k, v in attrs.items():
+            try:
+                g.attrs[k] = v
+            except TypeError:
+                g.attrs[k] = str(v)
+
+
+# -- checkpoints ----------------------------------------------------------------------------
+
+#: Checkpoints kept per run folder (the newest ones).
+CHECKPOINT_KEEP = 2
+
+
+def checkpoint_dir(folder: str | Path) -> Path:
+    return Path(folder) / "checkpoints"
+
+
+def list_checkpoints(folder: str | Path) -> list[Path]:
+    """Complete checkpoints of a run folder, oldest first."""
+    out = []
+    for p in sorted(checkpoint_dir(folder).glob("ckpt-*.h5")):
+        try:
+            with h5py.File(p, "r") as f:
+                if f.attrs.get("complete", 0) == 1:
+                    out.append(p)
+        except OSError:
+            continue  # a file cut by a crash is skipped
+    return out
+
+
+def write_checkpoint(folder: str | Path, *, step: int, time_s: float, case_toml: str,
+                     version: str, groups: Mapping[str, Mapping[str, Any] | None],
+                     keep: int = CHECKPOINT_KEEP) -> Path:
+    """Write a checkpoint atomically (a temporary file renamed) and prune all but the newest
+    ``keep``. ``groups``: name -> {key: value}; arrays (and lists) become datasets, scalars
+    attributes; a None group is left out."""
+    d = checkpoint_dir(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    final = d / f"ckpt-{step:010d}.h5"
+    tmp = d / (final.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["case_toml"] = case_toml
+        f.attrs["sphflume_version"] = version
+        for name, values in groups.items():
+            if values is None:
+                continue
+            g = f.create_group(name)
+            for k, v in values.items():
+                if isinstance(v, (np.ndarray, list, tuple)):
+                    g.create_dataset(k, data=np.asarray(v))
+                else:
+                    g.attrs[k] = v
+        f.attrs["time"] = time_s
+        f.attrs["step"] = step
+        f.attrs["complete"] = 1
+    os.replace(tmp, final)
+    for old in list_checkpoints(folder)[:-keep]:
+        old.unlink(missing_ok=True)
+    return final
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """A checkpoint as {"case_toml", "time", "step", <group>: {key: value}}."""
+    out: dict[str, Any] = {}
+    with h5py.File(path, "r") as f:
+        for name, g in f.items():
+            values: dict[str, Any] = {k: g[k][()] for k in g}
+            values.update({k: g.attrs[k] for k in g.attrs})
+            out[name] = values
+        text = f.attrs["case_toml"]
+        out["case_toml"] = text.decode() if isinstance(text, bytes) else str(text)
+        out["time"] = float(f.attrs["time"])
+        out["step"] = int(f.attrs["step"])
     return out
