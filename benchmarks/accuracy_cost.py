@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sphflume import case as case_mod, theory
+from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.flume_calibration import calibrate_buffered, calibrate_controller
 from sphflume.output import list_checkpoints
 from sphflume.runner import run_case
@@ -81,12 +82,12 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
             with h5py.File(cps[-1], "r") as f:
                 stored_case = case_mod.loads(f.attrs["case_toml"], str(cps[-1]))
 
-            def physics(c: dict) -> dict:
-                return {**c, "run": {k: v for k, v in c["run"].items() if k != "threads"}}
+            def physics(c: case_mod.Case) -> case_mod.Case:
+                return c.replace(run={"threads": 0})
 
             resumed = physics(stored_case) == physics(case)
         res = run_case(case, folder, quiet=True, resume=resumed, threads=threads)
-        u_g = case["flume"]["ghost_velocity"]
+        u_g = case.flume.ghost_velocity
     wall = time.perf_counter() - t0
     U_th = theory.depth_mean_velocity(H, S, KS)
     scale = 1.0 if cost_only is None else end_time / cost_only
@@ -106,7 +107,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
         "threads": threads, "projected_from_s": cost_only,
         # wall_s of a resumed rung counts only the part after the resume
         "resumed": resumed,
-        **({"threads_before_resume": stored_case["run"]["threads"]} if resumed else {}),
+        **({"threads_before_resume": stored_case.run.threads} if resumed else {}),
     }
     stored.write_text(json.dumps(row, indent=1))
     return row

@@ -50,7 +50,7 @@ def dense_metrics(T: np.ndarray, Z: np.ndarray, series: str, shift: float,
                   rng: tuple[float, float]) -> tuple[float, float]:
     """RMS and max of (Z_sim - Z_exp)/Z_exp on every sample with the experiment interpolated."""
     ze = interp_exp(T, series, shift)
-    sel = (T >= rng[0]) & (T <= rng[1]) & np.isfinite(ze)
+    sel = (rng[0] <= T) & (rng[1] >= T) & np.isfinite(ze)
     rel = (Z[sel] - ze[sel]) / ze[sel]
     return float(np.sqrt(np.mean(rel**2))), float(np.abs(rel).max())
 

@@ -35,12 +35,20 @@ from pathlib import Path
 
 import numpy as np
 
-from sphflume import case as case_mod, theory
+from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.flume_calibration import (
-    K_OUTER, calibrate_buffer_velocity, calibrate_controller, calibrate_runs, gauge_tilt, lag_time,
-    memory_bias, outer_relative_objective)
+    K_OUTER,
+    calibrate_buffer_velocity,
+    calibrate_controller,
+    calibrate_runs,
+    lag_time,
+    memory_bias,
+    outer_error,
+)
 from sphflume.output import list_checkpoints
 from sphflume.plots import plot_run
+from sphflume.probes import gauge_tilt, outer_relative_error
 
 RESULTS = Path(__file__).parent / "results"
 PAPER_UG = -0.025
@@ -90,14 +98,14 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
     settings = [*ov, f"run.end_time={args.end_time}", f"run.spinup={args.spinup}",
                 "run.output_interval=4.0", f"run.threads={args.threads}"]
     case = case_mod.load(source, settings)
-    f = case["flow"]
-    U_log = theory.depth_mean_velocity(f["H"], f["s"], f["ks"])
+    f = case.flow
+    U_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     u_buf = None
-    if case["flume"]["mode"] == "buffers":
+    if case.flume.mode == "buffers":
         ref = rows_done.get("H50s2ks10(4) periodic")
         if ref is None:
             raise SystemExit("the buffered row needs the periodic dp = 4 mm row first")
-        case["flume"]["ghost_velocity"] = ref["u_g"]
+        case = case.replace(flume={"ghost_velocity": ref["u_g"]})
         cal, res = calibrate_buffer_velocity(case, folder, quiet=True)
         u_g, u_buf = ref["u_g"], cal.value
         wall = cal.cost_seconds
@@ -108,8 +116,8 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
     else:
         cal, res = calibrate_runs(case, folder, method="secant", x1=HINTS.get(label),
                                   maxiter=args.max_runs, quiet=False)
-        u_g, wall = res.case["flume"]["ghost_velocity"], cal.cost_seconds
-    u_star = theory.friction_velocity(f["H"], f["s"])
+        u_g, wall = res.case.flume.ghost_velocity, cal.cost_seconds
+    u_star = theory.friction_velocity(f.H, f.s, g=f.g)
     p = res.profiles
     row = {
         "run": label, "particles": res.particles, "steps": res.steps,
@@ -117,15 +125,15 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         "u_g_over_u_star": round(u_g / u_star, 3),
         "U_buf": None if u_buf is None else round(u_buf, 5),
         "U_sim": round(res.depth_mean_u, 4), "U_log": round(U_log, 4),
-        "outer_error": round(outer_relative_objective(p["y"], p["u"], f["H"], f["s"], f["ks"]), 4),
+        "outer_error": round(outer_error(res), 4),
         "mre_inner": round(res.errors["inner"], 4), "mre_main": round(res.errors["main"], 4),
         "mre_surface": round(res.errors["surface"], 4),
-        "tau_ratio": round(_band_ratio(p, "tau_total", "tau_theory", f["H"]), 3),
-        "tau_balance_ratio": round(_band_ratio(p, "tau_balance", "tau_theory", f["H"]), 3),
-        "lm_ratio": round(_band_ratio(p, "mixing_length", "mixing_length_theory", f["H"]), 3),
+        "tau_ratio": round(_band_ratio(p, "tau_total", "tau_theory", f.H), 3),
+        "tau_balance_ratio": round(_band_ratio(p, "tau_balance", "tau_theory", f.H), 3),
+        "lm_ratio": round(_band_ratio(p, "mixing_length", "mixing_length_theory", f.H), 3),
         "gauges_mm": " ".join(f"{d * 1e3:.2f}" for d in res.gauges_mean),
-        "gauge_max_error": round(float(np.max(np.abs(np.asarray(res.gauges_mean) / f["H"] - 1))), 5),
-        "gauge_tilt": round(gauge_tilt(res.gauge_x, res.gauges_mean, f["H"]), 5),
+        "gauge_max_error": round(float(np.max(np.abs(np.asarray(res.gauges_mean) / f.H - 1))), 5),
+        "gauge_tilt": round(gauge_tilt(res.gauge_x, res.gauges_mean, f.H), 5),
         "running_mean_rsd": round(float(res.extra.get("running_mean_rsd", float("nan"))), 5),
         "memory_bias": round(float(cal.info.get("memory_bias", float("nan"))), 4),
         "method": cal.method, "runs": len(cal.evaluations) if cal.method != "controller" else 1,
@@ -148,15 +156,16 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     import h5py
 
     case = case_mod.load(source)
-    f = case["flow"]
-    H, s_, ks = f["H"], f["s"], f["ks"]
+    f = case.flow
+    H, s_, ks = f.H, f.s, f.ks
     runs = []
     for path in paths:
         with h5py.File(path, "r") as h:
             prof = {k: h["profiles"][k][()] for k in h["profiles"]}
             res = dict(h["results"].attrs)
         runs.append((float(res["ghost_velocity"]),
-                     outer_relative_objective(prof["y"], prof["u"], H, s_, ks), prof, res))
+                     outer_relative_error(prof["y"], prof["u"], H, s_, ks, g=f.g, nu=f.nu),
+                     prof, res))
     runs_by_path = dict(zip(paths, runs))
     best_path = paths[min(range(len(runs)), key=lambda i: abs(runs[i][1]))]
     runs.sort(key=lambda r: abs(r[1]))
@@ -201,7 +210,7 @@ def refresh_ratios(row: dict, source: str, args: argparse.Namespace) -> dict:
     profiles (rows stored before the ratios became medians)."""
     import h5py
 
-    H = case_mod.load(source)["flow"]["H"]
+    H = case_mod.load(source).flow.H
     for path in sorted((args.runs / _safe(row["run"])).rglob("run.h5")):
         with h5py.File(path, "r") as f:
             if "results" not in f or "profiles" not in f:
@@ -233,9 +242,9 @@ def fill_memory_bias(row: dict, source: str, ov: list[str], args: argparse.Names
         if "controller" not in f:
             return row
         hist = [tuple(h) for h in f["controller/history"][()]]
-    f_ = case["flow"]
-    U = theory.depth_mean_velocity(f_["H"], f_["s"], f_["ks"])
-    row["memory_bias"] = round(memory_bias(hist, case["flume"]["ghost_velocity"], hist[-1][2],
+    f_ = case.flow
+    U = theory.depth_mean_velocity(f_.H, f_.s, f_.ks, g=f_.g, nu=f_.nu)
+    row["memory_bias"] = round(memory_bias(hist, case.flume.ghost_velocity, hist[-1][2],
                                            0.5 * (args.spinup + args.end_time), lag_time(case),
                                            K_OUTER / U), 4)
     return row

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sphflume import case as case_mod, theory
+from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.runner import run_case
 
 RESULTS = Path(__file__).parent / "results"

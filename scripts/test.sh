@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One command for the whole test suite: install what is missing, build and run the C++ unit
-# tests (doctest through CTest), then pytest without the slow-marked runs.
+# tests (doctest through CTest), lint (ruff) and type-check (mypy) the package, then pytest
+# without the slow-marked runs.
 # Extra arguments go to pytest (e.g. `-m slow` for the long physics runs).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -17,6 +18,9 @@ cmake -S . -B build/cpp-serial -G Ninja -DCMAKE_BUILD_TYPE=Release -DSPHFLUME_BU
   -DSPHFLUME_BUILD_BENCHMARKS=OFF -DSPHFLUME_WERROR=ON -DSPHFLUME_OPENMP=OFF >/dev/null
 cmake --build build/cpp-serial -j 2
 ctest --test-dir build/cpp-serial --output-on-failure
+echo "test: ruff (lint) and mypy (types) on the package"
+ruff check python/sphflume tests benchmarks
+mypy
 echo "test: pytest"
 if [ $# -eq 0 ]; then set -- -m "not slow"; fi
 python -m pytest "$@"

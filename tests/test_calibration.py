@@ -48,136 +48,6 @@ def model_run(eps: float = 0.0, seed: int = 0):
     return run
 
 
-def bins(width: float, depth: float = H) -> np.ndarray:
-    return (np.arange(round(depth / width)) + 0.5) * width
-
-
-# ----------------------------------------------------------------------------
-# objectives on synthetic profiles
-# ----------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("width", [0.001, 0.002, 0.004])
-@pytest.mark.parametrize("offset", [False, True])
-def test_objectives_vanish_on_the_log_law_and_scale(width: float, offset: bool) -> None:
-    y = bins(width)
-    u = theory.log_law(y, H, S, KS, offset=offset)
-    kw = {"offset": offset}
-    # Identical profiles: exactly 0 up to rounding.
-    assert abs(cal.depth_mean_objective(y, u, H, S, KS, **kw)) < 1e-12
-    assert abs(cal.profile_objective(y, u, H, S, KS, **kw)) < 1e-12
-    assert abs(cal.near_bed_shear_objective(y, u, H, S, KS, **kw)) < 1e-12
-    # 1.05 u_log: +5 % everywhere, so all three give 0.05 (the depth mean signed).
-    assert cal.depth_mean_objective(y, 1.05 * u, H, S, KS, **kw) == pytest.approx(0.05, abs=1e-12)
-    assert cal.profile_objective(y, 1.05 * u, H, S, KS, **kw) == pytest.approx(0.05, abs=1e-12)
-    assert cal.near_bed_shear_objective(y, 1.05 * u, H, S, KS, **kw) == pytest.approx(
-        0.05, abs=1e-12
-    )
-    assert cal.depth_mean_objective(y, 0.95 * u, H, S, KS, **kw) == pytest.approx(-0.05, abs=1e-12)
-    # The profile objective is unsigned.
-    assert cal.profile_objective(y, 0.95 * u, H, S, KS, **kw) == pytest.approx(0.05, abs=1e-12)
-
-
-def test_depth_mean_trapezoid_is_exact_for_a_linear_profile_with_gaps() -> None:
-    # Trapezoid is exact between bins for a linear profile; the end values held over the
-    # half-bins at the bed and the surface err by -b w^2/8 and +b w^2/8, which cancel.
-    y = bins(0.002)
-    a, b = 0.2, 3.0
-    u = a + b * y
-    expected = a + b * H / 2.0
-    assert cal.depth_mean(y, u, H) == pytest.approx(expected, rel=1e-12)
-    # Empty interior bins (NaN) are bridged linearly, still exact; bins above the surface
-    # and below the bed are ignored.
-    u_gaps = u.copy()
-    u_gaps[[5, 6, 7, 14]] = np.nan
-    y_ext = np.concatenate([[-0.001], y, [H + 0.001, H + 0.003]])
-    u_ext = np.concatenate([[5.0], u_gaps, [9.0, np.nan]])
-    assert cal.depth_mean(y_ext, u_ext, H) == pytest.approx(expected, rel=1e-12)
-    # A step midway between two bin centres (y = 24 mm, centres at 23 and 25 mm): the
-    # trapezoid over that interval is exact too.
-    u_step = np.where(y < 0.024, 0.2, 0.4)
-    assert cal.depth_mean(y, u_step, H) == pytest.approx((0.024 * 0.2 + 0.026 * 0.4) / H,
-                                                         rel=1e-12)
-
-
-def test_depth_mean_objective_corrects_the_quadrature_of_a_shifted_profile() -> None:
-    # u = u_log + delta has the exact depth mean U_LOG + delta. The objective applies the
-    # quadrature correction Q[u_log]/U_LOG, which is exact for the log part and off by the
-    # log law's own quadrature bias (0.34 % on 2 mm bins) for the constant part, so the
-    # objective is delta/U_LOG within 0.5 % of itself.
-    y = bins(0.002)
-    delta = 0.01
-    u = theory.log_law(y, H, S, KS) + delta
-    obj = cal.depth_mean_objective(y, u, H, S, KS)
-    assert obj == pytest.approx(delta / U_LOG, rel=5e-3)
-    # Without the correction the raw trapezoid mean carries the bias (> 0.3 %).
-    raw = cal.depth_mean(y, theory.log_law(y, H, S, KS), H)
-    assert raw / U_LOG - 1.0 == pytest.approx(0.00337, abs=1e-4)
-
-
-def test_depth_mean_objective_handles_nan_bins_and_rejects_bad_profiles() -> None:
-    y = bins(0.002, depth=0.06)  # bins run above the surface
-    u = np.full_like(y, np.nan)
-    wet = y < H
-    u[wet] = 1.05 * theory.log_law(y[wet], H, S, KS)
-    u[[3, 10]] = np.nan  # empty interior bins
-    assert cal.depth_mean_objective(y, u, H, S, KS) == pytest.approx(0.05, abs=1e-12)
-    with pytest.raises(ValueError, match="at least 2"):
-        cal.depth_mean_objective(y, np.full_like(y, np.nan), H, S, KS)
-    u_hole = u.copy()
-    u_hole[(y > 0.01) & (y < 0.03)] = np.nan  # 0.4 H without data
-    with pytest.raises(ValueError, match="uncovered"):
-        cal.depth_mean_objective(y, u_hole, H, S, KS)
-    with pytest.raises(ValueError, match="same length"):
-        cal.depth_mean_objective(y, u[:-1], H, S, KS)
-
-
-def test_near_bed_objective_uses_only_the_inner_zone() -> None:
-    y = bins(0.002)
-    u_log = theory.log_law(y, H, S, KS)
-    inner = y / H < 0.2
-    assert inner.sum() == 5  # bins at 1, 3, 5, 7, 9 mm; 0.2 H = 10 mm
-    # Right near the bed, 50 % too fast above: the near-bed objective sees nothing.
-    u = np.where(inner, u_log, 1.5 * u_log)
-    assert abs(cal.near_bed_shear_objective(y, u, H, S, KS)) < 1e-12
-    # 5 % too fast near the bed, anything above: 0.05.
-    u = np.where(inner, 1.05 * u_log, 0.3 * u_log)
-    assert cal.near_bed_shear_objective(y, u, H, S, KS) == pytest.approx(0.05, abs=1e-12)
-    # A bin exactly at y = 0.2 H belongs to the main zone (theory's convention).
-    y2 = np.array([0.002, 0.006, 0.2 * H])
-    u2 = theory.log_law(y2, H, S, KS) * np.array([1.1, 1.1, 3.0])
-    assert cal.near_bed_shear_objective(y2, u2, H, S, KS) == pytest.approx(0.1, abs=1e-12)
-    with pytest.raises(ValueError, match="no valid bin"):
-        cal.near_bed_shear_objective(y[~inner], u_log[~inner], H, S, KS)
-
-
-def test_profile_objective_zones() -> None:
-    y = bins(0.002)
-    u_log = theory.log_law(y, H, S, KS)
-    xi = y / H
-    # inner 30 % off, main 2 % off, surface 4 % off.
-    factor = np.where(xi < 0.2, 1.3, np.where(xi <= 0.8, 1.02, 0.96))
-    u = factor * u_log
-    assert cal.profile_objective(y, u, H, S, KS) == pytest.approx(0.03, abs=1e-12)
-    assert cal.profile_objective(y, u, H, S, KS, zones=("inner",)) == pytest.approx(0.3, abs=1e-12)
-    assert cal.profile_objective(y, u, H, S, KS, zones=("main",)) == pytest.approx(0.02, abs=1e-12)
-    with pytest.raises(ValueError, match="unknown zone"):
-        cal.profile_objective(y, u, H, S, KS, zones=("bulk",))
-    with pytest.raises(ValueError, match="no valid bin"):
-        cal.profile_objective(y[xi < 0.5], u[xi < 0.5], H, S, KS)
-
-
-def test_depth_mean_objective_is_monotone_in_the_model_ghost_velocity() -> None:
-    # Model profiles: the log law shifted by U(u_g) - U_LOG, as a flume run would roughly
-    # produce; the objective must then equal the model's relative error and be increasing.
-    y = bins(0.002)
-    u_log = theory.log_law(y, H, S, KS)
-    ugs = np.linspace(LO, HI, 16)
-    objs = [cal.depth_mean_objective(y, u_log * u_eq(ug) / U_LOG, H, S, KS) for ug in ugs]
-    assert np.all(np.diff(objs) > 0)
-    np.testing.assert_allclose(objs, [model_run()(ug) for ug in ugs], atol=1e-12)
-
-
 # ----------------------------------------------------------------------------
 # method (a): search over runs
 # ----------------------------------------------------------------------------
@@ -192,8 +62,8 @@ def _tolerance(eps: float, ftol: float, xtol: float) -> float:
 @pytest.mark.parametrize(("eps", "ftol"), [(0.0, 0.0), (0.0, 5e-3), (2e-3, 5e-3), (5e-3, 5e-3)])
 def test_secant_finds_the_root(eps: float, ftol: float, seed: int) -> None:
     calls: list[dict[str, float]] = []
-    res = cal.calibrate_by_runs(model_run(eps, seed), 0.0, -0.02, method="secant",
-                                xtol=1e-3, ftol=ftol, callback=calls.append)
+    res = cal.secant_over_runs(model_run(eps, seed), 0.0, -0.02,
+                               xtol=1e-3, ftol=ftol, callback=calls.append)
     assert res.converged, res.message
     assert res.method == "secant"
     assert abs(res.value - U_STAR) <= _tolerance(eps, ftol, 1e-3)
@@ -214,96 +84,47 @@ def test_secant_finds_the_root(eps: float, ftol: float, seed: int) -> None:
 def test_secant_without_noise_converges_tightly() -> None:
     # Noise-free and ftol = 0: the secant converges superlinearly, so when the step falls
     # below xtol the estimate is far inside it.
-    res = cal.calibrate_by_runs(model_run(), 0.0, -0.02, xtol=1e-6, ftol=0.0)
+    res = cal.secant_over_runs(model_run(), 0.0, -0.02, xtol=1e-6, ftol=0.0)
     assert res.converged
     assert res.value == pytest.approx(U_STAR, abs=1e-8)
     assert len(res.evaluations) <= 7
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
-@pytest.mark.parametrize(("eps", "ftol"), [(0.0, 0.0), (2e-3, 0.0), (5e-3, 5e-3)])
-def test_brent_with_a_bracket_finds_the_root(eps: float, ftol: float, seed: int) -> None:
-    res = cal.calibrate_by_runs(model_run(eps, seed), 0.0, -0.02, method="brent",
-                                bracket=(LO, HI), xtol=1e-3, ftol=ftol)
-    assert res.converged, res.message
-    # Brent keeps a sign change of the noisy f inside its bracket, so |f| <= eps at a point
-    # within xtol of the result even with ftol = 0.
-    assert abs(res.value - U_STAR) <= _tolerance(eps, ftol, 1e-3)
-    assert len(res.evaluations) <= 8
-    # Brent's result is always a run: its objective is that run's.
-    match = [e for e in res.evaluations if e["x"] == res.value]
-    assert match and match[0]["f"] == res.objective
-    assert res.info["bracket_low"] == LO and res.info["bracket_high"] == HI
-
-
-def test_brent_without_bracket_expands_and_finds_the_root() -> None:
-    # Both start points give a too fast flow; the search expands towards negative u_g:
-    # 0 and 0.01, then -0.016 and -0.0576 (width x 2.6 per run), bracket [-0.0576, -0.016].
-    res = cal.calibrate_by_runs(model_run(2e-3, 7), 0.0, 0.01, method="brent",
-                                xtol=1e-3, ftol=0.0, maxiter=12)
-    assert res.converged, res.message
-    xs = [e["x"] for e in res.evaluations]
-    assert xs[:4] == pytest.approx([0.0, 0.01, -0.016, -0.0576])
-    assert res.info["bracket_low"] == pytest.approx(-0.0576)
-    assert res.info["bracket_high"] == pytest.approx(-0.016)
-    assert abs(res.value - U_STAR) <= _tolerance(2e-3, 0.0, 1e-3)
-    assert len(res.evaluations) <= 12
-    # No run is repeated (brentq re-evaluates the bracket ends: served from the cache).
-    assert len(set(xs)) == len(xs)
-
-
-def test_no_root_raises_a_clear_error() -> None:
+def test_no_root_spends_the_budget_and_reports_the_best_run() -> None:
     def never(u_g: float) -> float:  # flow too fast whatever u_g
         return 0.1 + u_g * u_g
 
-    with pytest.raises(ValueError, match="no sign change of the objective found within "
-                                         "maxiter=6 runs") as info:
-        cal.calibrate_by_runs(never, 0.0, -0.02, method="brent", maxiter=6)
-    assert isinstance(info.value, cal.BracketError)
-    partial = info.value.result
-    assert len(partial.evaluations) == 6 and not partial.converged
-    with pytest.raises(ValueError, match="does not bracket a root"):
-        cal.calibrate_by_runs(never, 0.0, -0.02, method="brent", bracket=(-0.1, 0.1))
-    # The secant does not raise: it spends its budget and reports the best run. (Its third
-    # step here is to u_g = 5 m/s: x2 = x1 - f1 (x1 - x0)/(f1 - f0) = -0.02 + 0.1004/0.02.)
-    res = cal.calibrate_by_runs(never, 0.0, -0.02, method="secant", maxiter=6)
+    # The secant spends its budget and reports the best run. (Its third step here is to
+    # u_g = 5 m/s: x2 = x1 - f1 (x1 - x0)/(f1 - f0) = -0.02 + 0.1004/0.02.)
+    res = cal.secant_over_runs(never, 0.0, -0.02, maxiter=6)
     assert not res.converged and "budget" in res.message
     assert len(res.evaluations) == 6
     assert res.evaluations[2]["x"] == pytest.approx(5.0)
     assert res.objective == min(e["f"] for e in res.evaluations)
-    # With bounds, that step is not run: the secant stops, the bracket search raises.
-    res = cal.calibrate_by_runs(never, 0.0, -0.02, method="secant", bounds=(-0.2, 0.2))
+    # With bounds, that step is not run: the secant stops.
+    res = cal.secant_over_runs(never, 0.0, -0.02, bounds=(-0.2, 0.2))
     assert not res.converged and "left bounds" in res.message
     assert [e["x"] for e in res.evaluations] == [0.0, -0.02]
-    with pytest.raises(cal.BracketError, match=r"within bounds \(-0.2, 0.2\)") as info:
-        cal.calibrate_by_runs(never, 0.0, -0.02, method="brent", bounds=(-0.2, 0.2),
-                              maxiter=20)
-    xs = [e["x"] for e in info.value.result.evaluations]
-    assert max(xs) <= 0.2 and min(xs) >= -0.2
 
 
 def test_budget_and_argument_errors() -> None:
-    res = cal.calibrate_by_runs(model_run(), 0.0, 0.01, ftol=0.0, maxiter=2)
+    res = cal.secant_over_runs(model_run(), 0.0, 0.01, ftol=0.0, maxiter=2)
     assert not res.converged and "budget" in res.message
     assert len(res.evaluations) == 2
     assert res.value == 0.0  # the better of the two runs (smaller |f|)
     with pytest.raises(ValueError, match="non-finite"):
-        cal.calibrate_by_runs(lambda x: math.nan, 0.0, 0.01)
-    with pytest.raises(ValueError, match="method"):
-        cal.calibrate_by_runs(model_run(), 0.0, 0.01, method="newton")
+        cal.secant_over_runs(lambda x: math.nan, 0.0, 0.01)
     with pytest.raises(ValueError, match="different"):
-        cal.calibrate_by_runs(model_run(), 0.01, 0.01)
-    with pytest.raises(ValueError, match="only used by method='brent'"):
-        cal.calibrate_by_runs(model_run(), 0.0, 0.01, bracket=(LO, HI))
+        cal.secant_over_runs(model_run(), 0.01, 0.01)
     with pytest.raises(ValueError, match="within bounds"):
-        cal.calibrate_by_runs(model_run(), 0.0, 0.3, bounds=(-0.2, 0.2))
+        cal.secant_over_runs(model_run(), 0.0, 0.3, bounds=(-0.2, 0.2))
     # Bounds that contain the search do not change it.
-    res = cal.calibrate_by_runs(model_run(), 0.0, -0.02, ftol=0.0, bounds=(LO, HI))
+    res = cal.secant_over_runs(model_run(), 0.0, -0.02, ftol=0.0, bounds=(LO, HI))
     assert res.converged and abs(res.value - U_STAR) <= 1e-3
 
 
 def test_result_as_dict_is_json_and_hdf5_friendly(tmp_path) -> None:
-    res = cal.calibrate_by_runs(model_run(1e-3), 0.0, -0.02)
+    res = cal.secant_over_runs(model_run(1e-3), 0.0, -0.02)
     d = res.as_dict()
     n = len(res.evaluations)
     assert d["n_evaluations"] == n
@@ -323,6 +144,18 @@ def test_result_as_dict_is_json_and_hdf5_friendly(tmp_path) -> None:
 # ----------------------------------------------------------------------------
 # method (b): controller in a single run
 # ----------------------------------------------------------------------------
+
+
+def drive(plant_step, controller: cal.IntegratingController, t_end: float, dt: float) -> float:
+    """Drive ``plant_step(u_g, t, dt) -> measured`` with ``controller`` from 0 to ``t_end`` in
+    steps of ``dt`` (the flume's sample hook does the same at every sample); returns the last
+    measurement."""
+    u = controller.value
+    measured = math.nan
+    for i in range(max(1, math.ceil(t_end / dt - 1e-9))):
+        measured = float(plant_step(u, i * dt, dt))
+        u = controller.update((i + 1) * dt, measured)
+    return measured
 
 
 class LagPlant:
@@ -348,15 +181,15 @@ def test_controller_law_on_a_quasi_steady_linear_plant() -> None:
     # Plant U = U_LOG + k (u_g - u*) instantly: every update must multiply u_g - u* by
     # exactly (1 - gain k) (the samples of an interval are all equal, so their mean is).
     k, u_star, gain = 0.8, -0.03, 0.5 / 0.8 * 1.2  # gain k = 0.6
-    ctl = cal.GhostVelocityController(U_LOG, gain, u_min=-0.2, u_max=0.2, interval=0.5,
-                                      freeze_time=5.0)
-    res = cal.calibrate_by_controller(lambda u, t, dt: U_LOG + k * (u - u_star), ctl, 6.0, 0.05)
-    hist = np.array([(e["t"], e["u_g"]) for e in res.evaluations])
+    ctl = cal.IntegratingController(U_LOG, gain, u_min=-0.2, u_max=0.2, interval=0.5,
+                                    freeze_time=5.0)
+    drive(lambda u, t, dt: U_LOG + k * (u - u_star), ctl, 6.0, 0.05)
+    hist = np.array([(t, u) for t, _, u in ctl.history])
     updates = hist[:-1]  # the last entry is the freeze
     np.testing.assert_allclose(updates[:, 0], 0.5 * np.arange(1, 10), atol=1e-9)
     expected = u_star + (0.0 - u_star) * (1 - gain * k) ** np.arange(1, 10)
     np.testing.assert_allclose(updates[:, 1], expected, rtol=0, atol=1e-14)
-    assert res.converged and res.value == updates[-1, 1]
+    assert ctl.frozen and ctl.value == updates[-1, 1]
 
 
 def test_controller_integral_term_and_anti_windup() -> None:
@@ -371,7 +204,7 @@ def test_controller_integral_term_and_anti_windup() -> None:
         root = -0.03 if t < 6.0 else -0.01
         return U_LOG + k * (u - root)
 
-    ctl = cal.GhostVelocityController(U_LOG, gain, u_min=-0.02, u_max=0.05, interval=interval,
+    ctl = cal.IntegratingController(U_LOG, gain, u_min=-0.02, u_max=0.05, interval=interval,
                                       freeze_time=20.0, integral_gain=lam)
     t, dt, seen = 0.0, 0.05, []
     for i in range(int(10.0 / dt)):
@@ -388,7 +221,7 @@ def test_controller_integral_term_and_anti_windup() -> None:
     after = seen[np.isclose(seen[:, 0], 6.5)][0]
     assert after[1] > -0.02
     # The integral term follows its recursion: I <- I + e dt; du = -gain (e + lam I).
-    ctl2 = cal.GhostVelocityController(0.0, gain, u_min=-1, u_max=1, interval=1.0,
+    ctl2 = cal.IntegratingController(0.0, gain, u_min=-1, u_max=1, interval=1.0,
                                        freeze_time=50.0, integral_gain=lam, initial=0.1)
     u_ref, i_ref = 0.1, 0.0
     for n in range(1, 11):
@@ -402,7 +235,7 @@ def test_controller_late_updates_scale_with_the_elapsed_time() -> None:
     # Samples every 0.3 s with interval 1 s: updates fall at 1.2, 2.4, ... s, dt = 1.2 s, so
     # the controller must integrate over 1.2 s: I <- I + e dt, du = -gain (e + lam I) dt/interval.
     k, gain, lam = 0.9, 0.4, 0.1
-    ctl = cal.GhostVelocityController(0.0, gain, u_min=-1, u_max=1, interval=1.0,
+    ctl = cal.IntegratingController(0.0, gain, u_min=-1, u_max=1, interval=1.0,
                                       freeze_time=50.0, integral_gain=lam, initial=0.05)
     u_ref, i_ref, n_upd = 0.05, 0.0, 0
     for n in range(1, 41):
@@ -427,15 +260,14 @@ def test_controller_converges_on_a_lagging_plant_and_freezes(interval: float) ->
     k = _k_from_two_runs()
     assert k == pytest.approx(0.9)
     gain = 0.5 / k * interval / 1.0
-    ctl = cal.GhostVelocityController(U_LOG, gain, u_min=-0.1, u_max=0.05, interval=interval,
+    ctl = cal.IntegratingController(U_LOG, gain, u_min=-0.1, u_max=0.05, interval=interval,
                                       freeze_time=10.0)
     plant = LagPlant()
-    res = cal.calibrate_by_controller(plant, ctl, 16.0, 0.01, tol=2e-3 * K)
-    assert res.converged, res.message
-    assert res.method == "controller"
-    assert abs(res.value - U_STAR) < 0.029 * 1.5 * math.exp(-3.0)
+    error = drive(plant, ctl, 16.0, 0.01) - ctl.target
+    assert ctl.frozen and ctl.value not in (ctl.u_min, ctl.u_max) and abs(error) <= 2e-3 * K
+    assert abs(ctl.value - U_STAR) < 0.029 * 1.5 * math.exp(-3.0)
     # After the freeze u_g is constant and the flow relaxes to U_eq(u_g) (6 s = 6 T_r).
-    assert res.objective == pytest.approx(u_eq(res.value) - U_LOG, abs=0.03 * math.exp(-6.0))
+    assert error == pytest.approx(u_eq(ctl.value) - U_LOG, abs=0.03 * math.exp(-6.0))
     frozen_at = ctl.value
     n_hist = len(ctl.history)
     for t in np.arange(16.0, 20.0, 0.01):
@@ -455,9 +287,9 @@ def test_controller_freeze_average_is_the_time_weighted_mean() -> None:
             return plant(u, t, dt) + 0.01 * pseudo_noise(t, 3)
         return step
 
-    ctl = cal.GhostVelocityController(U_LOG, 0.5 / 0.9, u_min=-0.1, u_max=0.05, interval=1.0,
+    ctl = cal.IntegratingController(U_LOG, 0.5 / 0.9, u_min=-0.1, u_max=0.05, interval=1.0,
                                       freeze_time=10.0, freeze_average=3.0)
-    cal.calibrate_by_controller(noisy(LagPlant()), ctl, 11.0, 0.01)
+    drive(noisy(LagPlant()), ctl, 11.0, 0.01)
     upd = [(t, v) for t, m, v in ctl.history if not math.isnan(m)]
     times = [t for t, _ in upd]
     assert times == pytest.approx(list(np.arange(1.0, 10.0)))  # updates at 1..9 s
@@ -470,7 +302,7 @@ def test_controller_freeze_average_is_the_time_weighted_mean() -> None:
 def test_controller_state_round_trip(tmp_path) -> None:
     cfg = {"u_min": -0.1, "u_max": 0.05, "interval": 1.0, "freeze_time": 9.0,
            "integral_gain": 0.05, "initial": 0.01}
-    a = cal.GhostVelocityController(U_LOG, 0.5 / 0.9, **cfg)
+    a = cal.IntegratingController(U_LOG, 0.5 / 0.9, **cfg)
     plant_a = LagPlant()
     dt = 0.01
     steps = 430  # stop mid-interval (t = 4.3 s) so the sample accumulator is non-empty
@@ -478,13 +310,13 @@ def test_controller_state_round_trip(tmp_path) -> None:
         a.update((i + 1) * dt, plant_a(a.value, i * dt, dt))
     st = a.state()
     assert st["acc_count"] > 0 and st["history"].shape == (4, 3)
-    b = cal.GhostVelocityController(U_LOG, 0.5 / 0.9, **cfg)
+    b = cal.IntegratingController(U_LOG, 0.5 / 0.9, **cfg)
     b.load_state(st)
     # Through an HDF5 checkpoint too.
     with h5py.File(tmp_path / "ck.h5", "w") as f:
         f.create_group("controller").attrs.update(st)
     with h5py.File(tmp_path / "ck.h5", "r") as f:
-        c = cal.GhostVelocityController.from_state(dict(f["controller"].attrs))
+        c = cal.IntegratingController.from_state(dict(f["controller"].attrs))
     plant_b, plant_c = LagPlant(), LagPlant()
     plant_b.U = plant_c.U = plant_a.U
     for i in range(steps, 1200):
@@ -503,13 +335,13 @@ def test_controller_state_round_trip(tmp_path) -> None:
 def test_controller_rejects_bad_configurations() -> None:
     base = {"u_min": -0.1, "u_max": 0.05, "interval": 1.0, "freeze_time": 6.0}
     with pytest.raises(ValueError, match="gain must be > 0"):
-        cal.GhostVelocityController(U_LOG, -0.5, **base)
+        cal.IntegratingController(U_LOG, -0.5, **base)
     with pytest.raises(ValueError, match="u_min < u_max"):
-        cal.GhostVelocityController(U_LOG, 0.5, **{**base, "u_min": 0.1})
+        cal.IntegratingController(U_LOG, 0.5, **{**base, "u_min": 0.1})
     with pytest.raises(ValueError, match="outside"):
-        cal.GhostVelocityController(U_LOG, 0.5, **base, initial=0.2)
+        cal.IntegratingController(U_LOG, 0.5, **base, initial=0.2)
     with pytest.raises(ValueError, match="interval"):
-        cal.GhostVelocityController(U_LOG, 0.5, **{**base, "interval": 0.0})
+        cal.IntegratingController(U_LOG, 0.5, **{**base, "interval": 0.0})
 
 
 def test_accuracy_cost_quick_runs(tmp_path, monkeypatch) -> None:
@@ -539,22 +371,24 @@ def test_accuracy_cost_quick_runs(tmp_path, monkeypatch) -> None:
     assert (tmp_path / "accuracy_cost_quick.png").stat().st_size > 10_000
 
 
-def test_outer_objective_ignores_the_inner_zone() -> None:
-    from sphflume import theory
-    from sphflume.flume_calibration import outer_log_mean, outer_objective, outer_relative_objective
+def test_outer_error_ignores_the_inner_zone() -> None:
+    from sphflume.probes import outer_relative_error
 
     H, s, ks = 0.05, 0.002, 0.01
     y = (np.arange(25) + 0.5) * H / 25
     u = theory.log_law(y, H, s, ks)
-    assert outer_objective(y, u, H, s, ks) == pytest.approx(0.0, abs=1e-12)
-    assert outer_objective(y, 1.05 * u, H, s, ks) == pytest.approx(0.05, rel=1e-12)
+    assert outer_relative_error(y, u, H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    assert outer_relative_error(y, 1.05 * u, H, s, ks) == pytest.approx(0.05, rel=1e-12)
     u_bad_inner = np.where(y < 0.2 * H, 2 * u, u)  # the SPH near-bed excess does not count
-    assert outer_objective(y, u_bad_inner, H, s, ks) == pytest.approx(0.0, abs=1e-12)
-    assert outer_relative_objective(y, u_bad_inner, H, s, ks) == pytest.approx(0.0, abs=1e-12)
-    assert outer_relative_objective(y, 1.05 * u, H, s, ks) == pytest.approx(0.05, rel=1e-12)
-    # Mean of the log law over 0.2-1 H by quadrature against the bin midpoints.
-    yy = 0.2 * H + (np.arange(4000) + 0.5) * 0.8 * H / 4000
-    assert outer_log_mean(H, s, ks) == pytest.approx(float(np.mean(theory.log_law(yy, H, s, ks))), rel=1e-6)
+    assert outer_relative_error(y, u_bad_inner, H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    # Particles above the surface count at y = H; NaN bins are left out; none: NaN.
+    y_hi = np.append(y, 1.1 * H)
+    u_hi = np.append(u, 1.05 * float(theory.log_law(H, H, s, ks)))
+    assert outer_relative_error(y_hi, u_hi, H, s, ks) == pytest.approx(0.05 / 21, rel=1e-9)
+    assert outer_relative_error(y, np.where(y > 0.5 * H, np.nan, u), H, s, ks) == pytest.approx(0.0, abs=1e-12)
+    assert math.isnan(outer_relative_error(y[:3], u[:3], H, s, ks))
+    # g and nu of the case reach the log law.
+    assert outer_relative_error(y, u, H, s, ks, g=9.0) != pytest.approx(0.0, abs=1e-6)
 
 
 @pytest.mark.slow
@@ -599,7 +433,7 @@ def test_single_run_controller_profile_remembers_its_spin_up(tmp_path) -> None:
     the first-order memory model predicts (measured at dp = 5 mm, 12 s: controlled +0.75 %,
     six fresh runs -3.8 +- 1.1 %, model +2.3 %)."""
     from sphflume import case as case_mod
-    from sphflume.flume_calibration import calibrate_controller, outer_relative_objective
+    from sphflume.flume_calibration import calibrate_controller, outer_error
     from sphflume.runner import run_case
 
     settings = ["run.end_time=12", "run.spinup=10", "output.frames=false", "run.threads=1"]
@@ -609,7 +443,7 @@ def test_single_run_controller_profile_remembers_its_spin_up(tmp_path) -> None:
     assert result.value < -0.025 and bias > 0
     fixed = case_mod.load("H50s2ks10(5)", [*settings, f"flume.ghost_velocity={result.value!r}"])
     rerun = run_case(fixed, tmp_path / "rerun", quiet=True)
-    f_rerun = outer_relative_objective(rerun.profiles["y"], rerun.profiles["u"], 0.05, 0.002, 0.01)
+    f_rerun = outer_error(rerun)
     assert f_rerun < result.objective
 
 
@@ -628,14 +462,14 @@ class SlowErrorPlant:
 
 def _run_slow_plant(lag_time: float, noise: float = 0.0) -> float:
     plant = SlowErrorPlant()
-    ctl = cal.GhostVelocityController(0.0, 0.5 / plant.k, u_min=-1.0, u_max=0.3, interval=0.5,
+    ctl = cal.IntegratingController(0.0, 0.5 / plant.k, u_min=-1.0, u_max=0.3, interval=0.5,
                                       freeze_time=5.0, initial=-0.025, freeze_average=1.0,
                                       lag_time=lag_time, trend_window=1.0)
 
     def step(u: float, t: float, dt: float) -> float:
         return plant(u, t, dt) + noise * pseudo_noise(t, 11)
 
-    cal.calibrate_by_controller(step, ctl, 6.0, 0.02)
+    drive(step, ctl, 6.0, 0.02)
     return ctl.value
 
 
@@ -659,7 +493,7 @@ def test_prediction_of_an_exponential_approach_is_its_limit() -> None:
     # e(t) = e_inf + A exp(-t/T): the line through the last second gives e + T de/dt, which
     # for an exponential is e_inf up to the curvature over the window, |A| W^2/(12 T^2) ~ 1e-3 A.
     e_inf, amp, lag = 0.04, -0.1, 8.0
-    ctl = cal.GhostVelocityController(0.0, 1e-12, u_min=-1.0, u_max=1.0, interval=0.5,
+    ctl = cal.IntegratingController(0.0, 1e-12, u_min=-1.0, u_max=1.0, interval=0.5,
                                       freeze_time=100.0, lag_time=lag, trend_window=1.0)
     for i in range(1, 201):
         t = 0.02 * i
@@ -671,13 +505,13 @@ def test_prediction_of_an_exponential_approach_is_its_limit() -> None:
 def test_predictive_controller_state_round_trip() -> None:
     cfg = {"u_min": -1.0, "u_max": 0.3, "interval": 0.5, "freeze_time": 5.0, "initial": -0.025,
            "lag_time": 8.0, "trend_window": 1.0}
-    a = cal.GhostVelocityController(0.0, 0.3, **cfg)
+    a = cal.IntegratingController(0.0, 0.3, **cfg)
     pa, pb = SlowErrorPlant(), SlowErrorPlant()
     for i in range(130):  # stop at t = 2.6 s, mid-interval, with a full trend window
         a.update(0.02 * (i + 1), pa(a.value, 0.02 * i, 0.02))
     st = a.state()
     assert st["trend"].shape[1] == 2 and len(st["trend"]) >= 40
-    b = cal.GhostVelocityController.from_state(st)
+    b = cal.IntegratingController.from_state(st)
     assert b.lag_time == 8.0 and b.trend_window == 1.0
     pb.e = pa.e
     for i in range(130, 300):

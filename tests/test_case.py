@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.case import CaseError
 
 
@@ -42,18 +43,18 @@ def test_canonical_names() -> None:
 
 @pytest.mark.parametrize("bad", ["H50s2", "50s2ks10", "H50s2ks10(2", "Hxs2ks1", "H0s2ks10", ""])
 def test_malformed_names_refused(bad: str) -> None:
-    with pytest.raises(CaseError, match="paper-style name|must be positive"):
+    with pytest.raises(CaseError, match=r"paper-style name|must be positive"):
         case_mod.parse_name(bad)
 
 
 def test_defaults_and_overrides() -> None:
     c = case_mod.load(None, ["flume.ghost_velocity=-0.03", "flume.mode=buffers", "run.end_time=2",
                             "run.spinup=1"])
-    assert c["flume"]["ghost_velocity"] == -0.03
-    assert c["flume"]["mode"] == "buffers"
-    assert c["run"]["end_time"] == 2.0
-    assert c["flow"]["H"] == 0.05
-    assert c["case"]["name"] == "H50s2ks10(4)"
+    assert c.flume.ghost_velocity == -0.03
+    assert c.flume.mode == "buffers"
+    assert c.run.end_time == 2.0
+    assert c.flow.H == 0.05
+    assert c.case.name == "H50s2ks10(4)"
 
 
 def test_toml_round_trip(tmp_path) -> None:
@@ -66,11 +67,55 @@ def test_toml_round_trip(tmp_path) -> None:
 def test_template_is_a_valid_case_with_defaults(tmp_path) -> None:
     p = tmp_path / "t.toml"
     p.write_text(case_mod.template())
-    c = case_mod.load(p)
+    c = case_mod.load(p).to_dict()
     for section, values in case_mod.DEFAULTS.items():
         for key, value in values.items():
             if key != "name":
                 assert c[section][key] == value, (section, key)
+    # Every key is there with its comment, unit and allowed words (from the schema).
+    text = case_mod.template()
+    for keys in case_mod.schema().values():
+        for k in keys:
+            assert f"{k.name} = " in text and k.doc in text, k.path
+    assert "# flow depth [m]" in text
+    assert "one of periodic | buffers" in text
+    assert "one of none | molteni | fourtakas" in text  # the engine's words
+
+
+def test_engine_words_come_from_the_engine() -> None:
+    from sphflume import _core
+
+    words = _core.Config.choices()
+    assert words["kernel"] == ["wendland_c2", "cubic_spline"]
+    keys = {k.path: k for keys in case_mod.schema().values() for k in keys}
+    assert keys["turbulence.model"].words() == tuple(words["turbulence"])
+    with pytest.raises(CaseError, match=r"numerics.cfl = 1.5 is not allowed: must lie in \(0, 1\] "
+                                        r"\(engine key cfl\)"):
+        case_mod.load(None, ["numerics.cfl=1.5"])
+    with pytest.raises(CaseError, match=r"numerics.h_over_dp = 5.0 is not allowed: h/dp must lie"):
+        case_mod.load(None, ["numerics.h_over_dp=5"])
+
+
+def test_flow_constants_reach_the_theory() -> None:
+    # g, nu and rho0 of the case are used, not theory's defaults.
+    from sphflume.flume import scene_from_case
+
+    c = case_mod.load("H50s2ks10(4)", ["flow.g=9.0", "flow.nu=2e-6", "flow.rho0=998.0"])
+    scene = scene_from_case(c)
+    assert scene.params["rho0"] == 998.0 and scene.params["nu0"] == 2e-6
+    assert scene.meta["derived"].u_star == pytest.approx((9.0 * 0.05 * 0.002) ** 0.5, rel=1e-12)
+    from sphflume.flume_calibration import lag_time
+
+    assert lag_time(c) == pytest.approx(
+        theory.depth_mean_velocity(0.05, 0.002, 0.01, g=9.0, nu=2e-6) / (2 * 9.0 * 0.002))
+
+
+def test_replace_validates() -> None:
+    c = case_mod.load("H50s2ks10(4)")
+    assert c.replace(flume={"ghost_velocity": -0.03}).flume.ghost_velocity == -0.03
+    assert c.flume.ghost_velocity == -0.025  # frozen: the original is unchanged
+    with pytest.raises(CaseError, match=r"flow\.H = -1\.0 is not allowed"):
+        c.replace(flow={"H": -1.0})
 
 
 def test_committed_cases_load() -> None:
@@ -143,7 +188,7 @@ def test_warnings_for_doubtful_cases() -> None:
         (["numerics.c0=2.0"], r"numerics.c0 = 2.0 is not allowed: must be at least 10 times"),
         (["numerics.viscosity=artificial"], "unsupported effect combination"),
         (["numerics.viscosity=none", "turbulence.model=smagorinsky"], "unsupported effect"),
-        (["numerics.viscosity=viscous"], "choose one of 'laminar', 'artificial', 'none'"),
+        (["numerics.viscosity=viscous"], "choose one of 'none', 'laminar', 'artificial'"),
     ],
 )
 def test_more_invalid_cases(overrides: list[str], message: str) -> None:
@@ -153,7 +198,7 @@ def test_more_invalid_cases(overrides: list[str], message: str) -> None:
 
 def test_supported_combination_without_turbulence_loads() -> None:
     c = case_mod.load(None, ["numerics.viscosity=artificial", "turbulence.model=none"])
-    assert c["numerics"]["viscosity"] == "artificial"
+    assert c.numerics.viscosity == "artificial"
 
 
 def test_periodic_length_of_exactly_three_supports_is_refused_by_the_case() -> None:

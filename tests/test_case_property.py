@@ -3,9 +3,11 @@ CaseError naming a key."""
 
 from __future__ import annotations
 
+import contextlib
 import re
 
-from hypothesis import HealthCheck, event, given, settings, strategies as st
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
 
 from sphflume import case as case_mod
 from sphflume.runner import RunInterrupted, run_case
@@ -59,7 +61,6 @@ def test_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, mode
     legal = {"numerics.c0=0.5"} | ({"numerics.viscosity='none'"} if model == "none" else set())
     assert bad is None or bad in legal, f"{bad} was accepted"
     event("ran")
-    try:
+    # ran its 20 steps cleanly (a failed check raises RunFailed instead)
+    with contextlib.suppress(RunInterrupted):
         run_case(case, None, quiet=True, write=False, max_steps=20)
-    except RunInterrupted:
-        pass  # ran its 20 steps cleanly (a failed check raises RunFailed instead)

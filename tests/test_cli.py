@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from sphflume import case as case_mod
-from sphflume.cli import EXIT_BAD_INPUT, main
+from sphflume.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from sphflume.output import read_run
+from sphflume.runner import DEFAULT_CASE_OVERRIDES
 
 QUICK = ["--set", "run.end_time=0.12", "--set", "run.spinup=0.04", "--set",
          "run.output_interval=0.05", "--set", "flume.length_H=2"]
@@ -42,8 +43,11 @@ def test_run_default_case_quick(tmp_path, capsys) -> None:
     with h5py.File(out_dir / "run.h5") as f:
         n = f["frames/000000/position"].shape[0]
         assert f["frames/000002/velocity"].shape == (n, 2)
-        case = case_mod.load(None, [])  # the stored case parses as a case file
-        assert "[flow]" in f.attrs["case_toml"] and case
+        stored = case_mod.loads(f.attrs["case_toml"])  # the stored case parses as a case file
+    # ... and it is the case that ran: the embedded default with the overrides.
+    overrides = [QUICK[i + 1] for i in range(0, len(QUICK), 2)]
+    assert stored == case_mod.load(None, [*DEFAULT_CASE_OVERRIDES, *overrides])
+    assert stored.name == "H50s2ks10(4)-quick" and stored.run.end_time == 0.12
     gauges = data["probes"]["gauges"]
     assert gauges.shape[1] == 4
     assert np.abs(np.nanmean(gauges, axis=0) / 0.05 - 1).max() < 0.02
@@ -69,7 +73,7 @@ def test_check(capsys) -> None:
 def test_init_writes_a_loadable_template(tmp_path, capsys) -> None:
     p = tmp_path / "case.toml"
     assert main(["init", str(p)]) == 0
-    assert case_mod.load(p)["flow"]["H"] == 0.05
+    assert case_mod.load(p).flow.H == 0.05
     assert main(["init", str(p)]) == EXIT_BAD_INPUT  # no silent overwrite
     assert "exists" in capsys.readouterr().err
 
@@ -118,14 +122,19 @@ def test_calibrate_controller_writes_hdf5_and_case(tmp_path, capsys) -> None:
             "--write-case", str(out_case), "--set", "run.end_time=4.2", "--set", "run.spinup=4.0",
             "--set", "flume.length_H=2", "--set", "output.frames=false"]
     rc = main(argv)
-    assert rc in (0, 1)  # 1 = not converged within this short run; the values are written
     out = capsys.readouterr().out
     assert "calibrated u_g = " in out and "u_g/u* = " in out and "cost:" in out
     with h5py.File(tmp_path / "c" / "run.h5") as f:
         g = f["calibration"].attrs
         u_g = float(g["value"])
         assert g["method"] == "controller"
-    assert case_mod.load(out_case)["flume"]["ghost_velocity"] == pytest.approx(u_g, abs=1e-6)
+        converged = bool(g["converged"])
+        # converged: the signed outer error of the averaged profile within 0.5 %
+        assert converged == (abs(float(g["objective"])) <= 5e-3)
+    # exit 0 when the calibration converged, 1 when not (the values are written either way)
+    assert rc == (EXIT_OK if converged else EXIT_FAILED)
+    assert ("NOT converged" in out) == (not converged)
+    assert case_mod.load(out_case).flume.ghost_velocity == pytest.approx(u_g, abs=1e-6)
     # The controller moved u_g from its start (-0.025) in the 0.5-s updates between half the
     # spin-up (2 s) and the freeze (3 s).
     assert u_g != -0.025
@@ -140,20 +149,22 @@ def test_calibrate_in_buffers_mode_sets_u_g_then_u_buf(tmp_path, capsys) -> None
             "--set", "flume.length_H=8", "--set", "run.end_time=2.7", "--set", "run.spinup=2.5",
             "--set", "output.frames=false"]
     rc = main(argv)
-    assert rc in (0, 1)
     out = capsys.readouterr().out
     assert "calibrated u_g = " in out and "calibrated U_buf = " in out and "gauges: " in out
     with h5py.File(tmp_path / "c" / "buffers" / "run.h5") as f:
         u_g = float(f["calibration"].attrs["value"])
         u_buf = float(f["calibration_buffer_velocity"].attrs["value"])
+        converged = (bool(f["calibration"].attrs["converged"])
+                     and bool(f["calibration_buffer_velocity"].attrs["converged"]))
         assert f["calibration_buffer_velocity"].attrs["method"] == "buffer_controller"
         assert float(f["results"].attrs["buffer_velocity"]) == u_buf
         assert float(f["results"].attrs["ghost_velocity"]) == pytest.approx(u_g, abs=1e-12)
+    assert rc == (EXIT_OK if converged else EXIT_FAILED)
     assert (tmp_path / "c" / "periodic" / "run.h5").exists()
     written = case_mod.load(out_case)
-    assert written["flume"]["ghost_velocity"] == pytest.approx(u_g, abs=1e-6)
-    assert written["flume"]["buffer_velocity"] == pytest.approx(u_buf, abs=1e-6)
-    assert written["flume"]["mode"] == "buffers"
+    assert written.flume.ghost_velocity == pytest.approx(u_g, abs=1e-6)
+    assert written.flume.buffer_velocity == pytest.approx(u_buf, abs=1e-6)
+    assert written.flume.mode == "buffers"
     # The gauge controller acted once (at 1 s, before the freeze at 2 s), and the u_g
     # controller of the periodic step between 1.25 s and its freeze at 2.25 s.
     assert u_buf != pytest.approx(0.3128, abs=1e-6)
@@ -169,7 +180,6 @@ def test_calibrate_u_g_in_the_buffered_flume_itself(tmp_path, capsys) -> None:
             "--set", "flume.mode=buffers", "--set", "flume.length_H=8",
             "--set", "run.end_time=0.6", "--set", "run.spinup=0.4", "--set", "output.frames=false"]
     rc = main(argv)
-    assert rc in (0, 1)  # 2 runs of 0.6 s: the secant need not have converged
     out = capsys.readouterr().out
     assert "u_g, in the buffered flume, U_buf fixed:" in out and "calibrated U_buf = " in out
     runs = sorted((tmp_path / "c" / "buffers-ug").glob("run-*/run.h5"))
@@ -183,8 +193,11 @@ def test_calibrate_u_g_in_the_buffered_flume_itself(tmp_path, capsys) -> None:
                 stored += 1
                 assert f["calibration_buffer_velocity"].attrs["method"] == "buffer_kept"
                 assert f["calibration"].attrs["method"] == "secant"
+                converged = bool(f["calibration"].attrs["converged"])
     assert stored == 1
     assert u_gs == pytest.approx([-0.025, 0.0], abs=1e-12)
+    # 2 runs of 0.6 s: the secant stops on its budget unless a run met ftol; U_buf was kept
+    assert rc == (EXIT_OK if converged else EXIT_FAILED)
 
 
 def test_calibrate_u_g_flume_choice_is_checked(tmp_path, capsys) -> None:

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import sphflume
-from sphflume import case as case_mod, probes, theory
+from sphflume import case as case_mod
+from sphflume import probes, theory
 from sphflume.flume import build_flume
 from sphflume.runner import run_case
 
@@ -117,7 +118,7 @@ def test_periodic_seam_joins_the_lattice(dp: float, length_H: float, columns: in
     H = 0.05
     scene = build_flume(H, 0.002, 0.01, dp, length_H=length_H, ghost_velocity=-0.025)
     L = scene.meta["length"]
-    assert L == pytest.approx(columns * dp, rel=1e-12)
+    assert pytest.approx(columns * dp, rel=1e-12) == L
     assert scene.params["x_max"] - scene.params["x_min"] == pytest.approx(L, rel=1e-12)
     for kind in (0, 1):
         x = scene.position[scene.kind == kind][:, 0]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import numpy as np
+
 import sphflume
 
 PACKAGE = Path(sphflume.__file__).parent
@@ -97,3 +99,26 @@ def test_only_the_cli_knows_argparse_and_exit_codes() -> None:
         text = path.read_text()
         assert "import argparse" not in text, name
         assert "EXIT_" not in text, name
+
+
+def test_no_path_outside_the_repository_is_named() -> None:
+    """Code and tests name no machine path: the data they read is in the tree."""
+    roots = ("/work", "/home", "/root", "/opt", "/mnt", "/srv", "/data")
+    tests = Path(__file__).parent
+    for path in [*PACKAGE.rglob("*.py"), *tests.rglob("*.py")]:
+        if path.resolve() == Path(__file__).resolve():
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                assert not node.value.startswith(roots), (path.name, node.value)
+
+
+def test_validation_data_is_carried_by_the_package() -> None:
+    from sphflume import dambreak
+
+    assert dambreak.VALIDATION_DIR.resolve().is_relative_to(PACKAGE.resolve())
+    for series in dambreak.MARTIN_MOYCE_FILES:
+        T, Z = dambreak.load_martin_moyce(series)
+        assert len(T) >= 5 and np.all(np.diff(T) >= 0)
+        # the front starts at the column's width and runs out: Z/a from about 1 to over 3
+        assert 0.99 <= Z.min() <= 1.3 and Z.max() > 3.0

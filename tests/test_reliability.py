@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -61,12 +60,12 @@ def test_resume_on_another_thread_count(tmp_path) -> None:
     with pytest.raises(RunInterrupted):
         run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, max_steps=700)
     resumed = run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, resume=True, threads=2)
-    assert resumed.case["run"]["threads"] == 2 and resumed.steps == straight.steps
+    assert resumed.case.run.threads == 2 and resumed.steps == straight.steps
     a, b = _final_state(straight), _final_state(resumed)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
-        assert case_mod.loads(f.attrs["case_toml"])["run"]["threads"] == 2
+        assert case_mod.loads(f.attrs["case_toml"]).run.threads == 2
     with pytest.raises(ValueError, match="threads = -1"):
         run_case(_case(), tmp_path / "c", quiet=True, threads=-1)
 
@@ -74,7 +73,7 @@ def test_resume_on_another_thread_count(tmp_path) -> None:
 def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
     # A buffered flume with the u_g and the U_buf controllers, stopped mid-spin-up and
     # resumed with fresh controllers: their states, U_buf and the fields continue exactly.
-    from sphflume.calibration import GhostVelocityController
+    from sphflume.calibration import IntegratingController
     from sphflume.flume_calibration import BufferVelocityHook, GhostVelocityHook
 
     settings = ["flume.mode=buffers", "flume.length_H=6", "numerics.dp=0.005",
@@ -82,9 +81,9 @@ def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
                 "run.sample_interval=0.02", "output.frames=false"]
 
     def controllers():
-        ug = GhostVelocityController(0.0, 0.1, u_min=-0.3, u_max=0.3, interval=0.05,
+        ug = IntegratingController(0.0, 0.1, u_min=-0.3, u_max=0.3, interval=0.05,
                                      freeze_time=0.35, initial=-0.025)
-        ub = GhostVelocityController(0.0, 0.2, u_min=0.1, u_max=0.5, interval=0.05,
+        ub = IntegratingController(0.0, 0.2, u_min=0.1, u_max=0.5, interval=0.05,
                                      freeze_time=0.35, initial=0.3128)
         return ug, ub
 

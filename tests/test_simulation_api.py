@@ -83,7 +83,7 @@ def test_bad_parameters_raise_value_error(overrides: dict, message: str) -> None
 def test_bad_arrays_raise_value_error() -> None:
     scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
     n = len(scene.kind)
-    with pytest.raises(ValueError, match=r"velocity must have shape \(%d, 2\)" % n):
+    with pytest.raises(ValueError, match=rf"velocity must have shape \({n}, 2\)"):
         sphflume.Simulation(scene.params, scene.position, scene.velocity[:-1], scene.density,
                             scene.mass, scene.kind)
     bad_kind = scene.kind.copy()
@@ -157,7 +157,8 @@ def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
     # flume.buffer_profile = "log_law": buffer particles move at U_buf u_log(y)/U_log (the
     # engine interpolates 101 samples linearly), so their depth mean is U_buf and their
     # surface speed the log law's u(H); the paper's "uniform" keeps the plug.
-    from sphflume import case as case_mod, theory
+    from sphflume import case as case_mod
+    from sphflume import theory
     from sphflume.flume import scene_from_case
 
     H, s, ks = 0.05, 0.002, 0.01
@@ -195,3 +196,38 @@ def test_buffer_profile_is_validated() -> None:
             sphflume.make_config({**params, "buffer_profile": bad})
     with pytest.raises(ValueError, match="buffer_profile"):
         case_mod.load("H50s2ks10(5)", ["flume.buffer_profile=parabolic"])
+
+
+def test_set_threads_is_process_wide_and_zero_means_the_default() -> None:
+    from sphflume.simulation import DEFAULT_THREADS
+
+    try:
+        n = sphflume.set_threads(2)
+        assert n == (2 if _core.openmp else 1) == _core.max_threads()
+        # A simulation built later does not change it (no hidden per-object setting).
+        sphflume.Simulation.from_scene(sphflume.still_tank())
+        assert _core.max_threads() == n
+        # 0 is all cores (or OMP_NUM_THREADS): the setting of an earlier run is not inherited.
+        assert sphflume.set_threads(0) == (DEFAULT_THREADS if _core.openmp else 1)
+        for bad in (-1, 1.5, True):
+            with pytest.raises(ValueError, match="threads"):
+                sphflume.set_threads(bad)  # type: ignore[arg-type]
+    finally:
+        sphflume.set_threads(0)
+
+
+def test_a_run_with_threads_0_does_not_inherit_an_earlier_setting(tmp_path) -> None:
+    from sphflume import case as case_mod
+    from sphflume.runner import run_case
+    from sphflume.simulation import DEFAULT_THREADS
+
+    quick = ["run.end_time=0.004", "run.spinup=0.0", "output.frames=false", "flume.length_H=2"]
+    try:
+        run_case(case_mod.load("H50s2ks10(5)", [*quick, "run.threads=2"]), tmp_path / "a",
+                 quiet=True)
+        assert _core.max_threads() == (2 if _core.openmp else 1)
+        run_case(case_mod.load("H50s2ks10(5)", [*quick, "run.threads=0"]), tmp_path / "b",
+                 quiet=True)
+        assert _core.max_threads() == (DEFAULT_THREADS if _core.openmp else 1)
+    finally:
+        sphflume.set_threads(0)

@@ -4,6 +4,7 @@
 #include <sphflume/pipeline/dispatch.hpp>
 
 #include <cmath>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -13,10 +14,28 @@ using sphflume::Real;
 
 namespace {
 
+// The words of an enum key, in the enum's order (to_string gives "?" past the last value).
+template <class E>
+std::vector<std::string> words_of() {
+  std::vector<std::string> out;
+  for (int i = 0;; ++i) {
+    const std::string w = sphflume::to_string(static_cast<E>(i));
+    if (w == "?") break;
+    out.push_back(w);
+  }
+  return out;
+}
+
+std::map<std::string, std::vector<std::string>>& enum_words() {
+  static std::map<std::string, std::vector<std::string>> words;
+  return words;
+}
+
 template <class E>
 void enum_property(py::class_<Config>& c, std::vector<std::string>& keys, const char* name,
                    E Config::*member) {
   keys.emplace_back(name);
+  enum_words()[name] = words_of<E>();
   c.def_property(
       name, [member](const Config& self) { return std::string(sphflume::to_string(self.*member)); },
       [member, name](Config& self, const std::string& word) {
@@ -122,6 +141,9 @@ void register_config(py::module_& m) {
       "buffer_profile", [](const Config& s) { return s.buffer_profile; },
       [](Config& s, const std::vector<Real>& f) { s.buffer_profile = f; });
   c.def_static("keys", [] { return keys; }, "Names of all settable keys.");
+  c.def_static(
+      "choices", [] { return enum_words(); },
+      "The allowed words of every enum key: {key: [word, ...]} (e.g. kernel, diffusion).");
   c.def("validate", &Config::validate, "Raise ValueError if the settings are inconsistent.");
   c.def("combination", [](const Config& s) { return sphflume::pipeline::combination_name(s); });
 }

@@ -8,9 +8,21 @@ from __future__ import annotations
 
 from sphflume._core import __version__ as _core_version
 from sphflume.scenes import Scene, poiseuille_channel, still_tank
-from sphflume.simulation import Simulation, make_config
+from sphflume.simulation import Simulation, make_config, set_threads
 
-__version__ = "0.1.0"
+
+def _version() -> str:
+    """The version has one source, pyproject.toml: the build compiles it into the engine, and
+    the installed distribution's metadata carries it too."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("sphflume")
+    except PackageNotFoundError:  # pragma: no cover - not installed (a source tree on the path)
+        return _core_version
+
+
+__version__: str = _version()
 
 __all__ = [
     "Scene",
@@ -18,6 +30,7 @@ __all__ = [
     "__version__",
     "make_config",
     "poiseuille_channel",
+    "set_threads",
     "still_tank",
 ]
 

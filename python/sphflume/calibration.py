@@ -1,41 +1,14 @@
-"""Calibration of the bed ghost velocity ``u_g`` against the log law (physics.md §6.1, §8).
+"""Calibration machinery of the bed ghost velocity ``u_g`` (physics.md §6.1, §8) and the
+buffer velocity ``U_buf``: the result record, the secant over runs and the integrating
+controller of a single run.
 
-The rough bed is a set of wall particles that carry a streamwise "ghost" velocity ``u_g``
-in the shear terms (physics.md §6.1). A more negative ``u_g`` drags the flow harder, so
-the flow gets slower: the depth-mean velocity ``U`` *increases* with ``u_g``, with a slope
-
-    k = dU/du_g > 0,   of order 0.5-2 (m/s per m/s) for the validation case H50s2ks10.
-
-The EPR-MOGA formulas of the paper that should give ``u_g`` are corrupt (physics.md §8), so
-``u_g`` is calibrated: chosen such that the time- and space-averaged profile of a run
-matches the log law (physics.md §7, §10). A flume run costs minutes to hours, so the
-routines here take the run (or one time step of it) as a callable and never import the C++
-engine; they are tested on cheap model problems with a known answer.
-
-Contents
---------
-Objectives on a binned profile ``(y, u)`` (``y`` in m above the numerical bed):
-
-* :func:`depth_mean_objective`: signed relative error of the depth mean; monotone in
-  ``u_g``, the one to give a root finder.
-* :func:`profile_objective`: mean zonal MRE (paper's metric, physics.md §10); unsigned, for
-  a minimiser or as a report.
-* :func:`near_bed_shear_objective`: signed relative error of the near-bed velocity
-  (``y < 0.2 H``); see its docstring for why the bed *shear* itself cannot be used.
-
-Method (a), a search over runs: :func:`calibrate_by_runs` (secant or Brent on the signed
-objective of whole runs). Method (b), a controller inside a single run:
-:class:`GhostVelocityController` and :func:`calibrate_by_controller`. Both return a
-:class:`CalibrationResult`.
-
-Which method
-------------
-(a) costs one full run per evaluation (about 6 s of spin-up plus a 2 s average each,
-physics.md §11) but every evaluation is a clean steady run at a fixed ``u_g``; with a near
-linear objective the secant needs 3-5 runs. (b) adjusts ``u_g`` while the flow spins up,
-freezes it, and then averages at a fixed ``u_g`` within the same run: one run instead of
-several, at the price of a controller tuning (gain, interval) and of a residual error set by
-the measurement noise at the freeze.
+A more negative ``u_g`` drags the flow harder, so the flow gets slower: the velocity rises
+with ``u_g``. The EPR-MOGA formulas of the paper that should give ``u_g`` are corrupt
+(physics.md §8), so ``u_g`` is calibrated against the log law. A flume run costs minutes to
+hours, so the routines here take the run (or the measurement of one sample) as a callable or
+a value and never import the C++ engine; they are tested on cheap model problems with a
+known answer. :mod:`sphflume.flume_calibration` applies them to flume cases; the README
+(Calibrating) has the measurements behind the choices.
 """
 
 from __future__ import annotations
@@ -43,42 +16,25 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
-from scipy.integrate import trapezoid
 from scipy.optimize import root_scalar
 
-from sphflume import probes, theory
-
 __all__ = [
-    "BracketError",
     "CalibrationResult",
-    "GhostVelocityController",
-    "calibrate_by_controller",
-    "calibrate_by_runs",
-    "depth_mean",
-    "depth_mean_objective",
-    "near_bed_shear_objective",
-    "profile_objective",
+    "IntegratingController",
+    "secant_over_runs",
 ]
 
-#: Default largest stretch of the depth (fraction of H) without a valid bin.
-MAX_GAP_FRACTION: float = 0.25
-#: Default ftol of :func:`calibrate_by_runs`: the running mean of an averaged run converges to
-#: about +-0.5 % (physics.md §11), so a smaller depth-mean error is not resolvable.
+#: Default ftol of :func:`secant_over_runs`: the running mean of an averaged run converges to
+#: about +-0.5 % (physics.md §11), so a smaller error is not resolvable.
 DEFAULT_FTOL: float = 5e-3
 #: Relative slack on the controller interval, so an update due at t = n * interval is not
 #: missed by floating-point rounding of t.
 _INTERVAL_SLACK: float = 1e-9
-
-
-# ----------------------------------------------------------------------------
-# result
-# ----------------------------------------------------------------------------
 
 
 @dataclass
@@ -87,9 +43,8 @@ class CalibrationResult:
 
     * ``value``: the calibrated ``u_g`` [m/s].
     * ``objective``: the objective at ``value`` (see the method for what exactly).
-    * ``evaluations``: one dict per run (``x``, ``f``, ``seconds``) for
-      :func:`calibrate_by_runs`; one per controller update (``t``, ``measured``, ``u_g``) for
-      :func:`calibrate_by_controller`.
+    * ``evaluations``: one dict per run (``x``, ``f``, ``seconds``) for a search over runs;
+      one per controller update (``t``, ``measured``, ``u_g``) for the controller.
     * ``converged``, ``method``, ``message``: status.
     * ``cost_seconds``: wall-clock time spent in the runs (or in the controlled run).
     * ``info``: further method-specific scalars (e.g. ``slope``, ``bracket_low``).
@@ -140,227 +95,9 @@ class CalibrationResult:
         return out
 
 
-class BracketError(ValueError):
-    """No sign change of the objective was found; ``result`` holds the runs made so far."""
-
-    def __init__(self, message: str, result: CalibrationResult) -> None:
-        super().__init__(message)
-        self.result = result
-
 
 # ----------------------------------------------------------------------------
-# objectives
-# ----------------------------------------------------------------------------
-
-
-def _valid_profile(
-    y: ArrayLike, u: ArrayLike, H: float, max_gap: float | None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Finite bins with 0 < y <= H, sorted by y; check the depth is covered."""
-    if not (math.isfinite(H) and H > 0.0):
-        raise ValueError(f"H must be finite and > 0, got {H!r}")
-    y_ = np.asarray(y, dtype=float).ravel()
-    u_ = np.asarray(u, dtype=float).ravel()
-    if y_.shape != u_.shape:
-        raise ValueError(f"y and u must have the same length, got {y_.size} and {u_.size}")
-    ok = np.isfinite(y_) & np.isfinite(u_) & (y_ > 0.0) & (y_ <= H)
-    if np.count_nonzero(ok) < 2:
-        raise ValueError(
-            f"the profile needs at least 2 finite bins with 0 < y <= H = {H:g} m, "
-            f"got {np.count_nonzero(ok)}"
-        )
-    order = np.argsort(y_[ok], kind="stable")
-    yv, uv = y_[ok][order], u_[ok][order]
-    if max_gap is not None:
-        gaps = np.diff(np.concatenate([[0.0], yv, [H]]))
-        if gaps.max() > max_gap * H:
-            i = int(np.argmax(gaps))
-            lo = 0.0 if i == 0 else yv[i - 1]
-            hi = H if i == len(yv) else yv[i]
-            raise ValueError(
-                f"the valid bins leave y in [{lo:g}, {hi:g}] m uncovered, more than "
-                f"max_gap = {max_gap:g} H; the depth mean would be a guess"
-            )
-    return yv, uv
-
-
-def _quadrature(yv: np.ndarray, uv: np.ndarray, H: float) -> float:
-    """Trapezoid over the bins, the end values held to y = 0 and y = H, divided by H."""
-    inner = float(trapezoid(uv, yv))
-    return (inner + uv[0] * yv[0] + uv[-1] * (H - yv[-1])) / H
-
-
-def depth_mean(
-    y: ArrayLike, u: ArrayLike, H: float, *, max_gap: float | None = MAX_GAP_FRACTION
-) -> float:
-    """Depth mean ``(1/H) int_0^H u dy`` of a binned profile, by the trapezoid rule.
-
-    * Bins with a NaN (empty bins, e.g. above the surface), ``y <= 0`` or ``y > H`` are
-      dropped; the trapezoid then bridges interior gaps linearly.
-    * Below the lowest and above the highest valid bin the nearest value is held (no
-      information there; for a linear profile with bins symmetric in [0, H] the two end
-      errors cancel exactly).
-    * ``max_gap`` (fraction of H, None to disable): raise ``ValueError`` if any stretch of
-      the depth without a valid bin (bed gap, interior gap or surface gap) is longer.
-
-    This is the raw mean; :func:`depth_mean_objective` corrects its quadrature error.
-    """
-    yv, uv = _valid_profile(y, u, H, max_gap)
-    return _quadrature(yv, uv, float(H))
-
-
-def depth_mean_objective(
-    y: ArrayLike,
-    u: ArrayLike,
-    H: float,
-    s: float,
-    ks: float,
-    *,
-    offset: bool = False,
-    wake: float = 0.0,
-    max_gap: float | None = MAX_GAP_FRACTION,
-) -> float:
-    """Signed relative error ``(U_sim - U_log) / U_log`` of the depth-mean velocity.
-
-    ``U_log`` is :func:`theory.depth_mean_velocity` (physics.md §10). ``U_sim`` is the
-    trapezoid depth mean of the binned profile (:func:`depth_mean`, NaN bins dropped),
-    corrected for the quadrature error by applying the *same* quadrature, on the same valid
-    bins, to the log law: ``U_sim = Q[u] * U_log / Q[u_log]``. Without the correction the
-    log law itself would score +0.34 % on 2 mm bins (+0.61 % on 4 mm bins) in the validation
-    case, mostly from its steep ln(y) near the bed, a bias as large as the averaging noise
-    (+-0.5 %, §11) that the calibration would then build into ``u_g``. With it, the log law
-    gives exactly 0 and ``c * u_log`` gives exactly ``c - 1`` on any bins.
-
-    Why it is a good objective: ``U`` rises monotonically with ``u_g`` (more negative ``u_g``,
-    more drag, slower flow) and nearly linearly, ``dU/du_g = k > 0``, so the objective has a
-    single sign change and a root finder (:func:`calibrate_by_runs`) converges in a few
-    runs. The depth mean is also the quantity the inflow buffer imposes (``U_buf`` equals the
-    log-law depth mean, §6.4, §11) and averages out most of the turbulent noise of a profile.
-    Its limit: it says nothing about the *shape*; check :func:`profile_objective` too.
-
-    ``offset`` and ``wake`` select the log-law variant as in :func:`theory.log_law` (``y``
-    from the numerical bed). Raises ``ValueError`` for a profile with < 2 valid bins or a
-    gap larger than ``max_gap * H``.
-    """
-    yv, uv = _valid_profile(y, u, H, max_gap)
-    u_ref = np.asarray(theory.log_law(yv, H, s, ks, offset=offset, wake=wake), dtype=float)
-    q_sim = _quadrature(yv, uv, float(H))
-    q_ref = _quadrature(yv, u_ref, float(H))
-    if not q_ref > 0.0:
-        raise ValueError(f"the log law has a non-positive depth mean on these bins ({q_ref:g})")
-    u_log = theory.depth_mean_velocity(H, s, ks, offset=offset, wake=wake)
-    u_sim = q_sim * u_log / q_ref
-    return (u_sim - u_log) / u_log
-
-
-_ZONES = ("inner", "main", "surface")
-
-
-def profile_objective(
-    y: ArrayLike,
-    u: ArrayLike,
-    H: float,
-    s: float,
-    ks: float,
-    zones: Sequence[str] = ("main", "surface"),
-    *,
-    offset: bool = False,
-    wake: float = 0.0,
-) -> float:
-    """Mean over ``zones`` of the zonal mean relative error against the log law (unsigned).
-
-    Uses :func:`probes.profile_errors` (the paper's metric, physics.md §10: zones
-    inner ``y/H < 0.2``, main ``0.2..0.8``, surface ``> 0.8``). The default leaves out the
-    inner zone, which the wall function cannot resolve (physics.md §7).
-
-    Why (and when) to use it: it scores the *shape* of the whole profile, which is what the
-    user ultimately wants, and it is the number the paper reports (< 2 % in main and
-    surface). But it is unsigned (a sum of ``|u_sim - u_log|``): it does not tell whether
-    the flow is too fast or too slow, it has a V-shaped, non-smooth minimum, and that
-    minimum is not zero if the shape is wrong. So it cannot drive a root finder or a
-    controller; use it with a bounded scalar minimiser (e.g.
-    ``scipy.optimize.minimize_scalar(method="bounded")``, several more runs than a secant)
-    or as the acceptance check after calibrating on :func:`depth_mean_objective`. Near its
-    minimum it is flat to first order in ``u_g`` relative to the noise, so the minimiser's
-    ``u_g`` is less precise than the root of a signed objective.
-
-    Raises ``ValueError`` for an unknown zone or a zone without a valid bin.
-    """
-    names = tuple(zones)
-    if not names:
-        raise ValueError("zones must name at least one of 'inner', 'main', 'surface'")
-    bad = [z for z in names if z not in _ZONES]
-    if bad:
-        raise ValueError(f"unknown zone(s) {bad}; choose from {_ZONES}")
-    errors = probes.profile_errors(
-        np.asarray(y, dtype=float), np.asarray(u, dtype=float), H, s, ks,
-        offset=offset, wake=wake,
-    )
-    values = []
-    for z in names:
-        if not math.isfinite(errors[z]):
-            raise ValueError(f"zone {z!r} has no valid bin of the profile")
-        values.append(errors[z])
-    return float(np.mean(values))
-
-
-def near_bed_shear_objective(
-    y: ArrayLike,
-    u: ArrayLike,
-    H: float,
-    s: float,
-    ks: float,
-    *,
-    offset: bool = False,
-    wake: float = 0.0,
-    xi_max: float = theory.ZONE_INNER_TOP,
-) -> float:
-    """Signed relative error of the near-bed velocity (``y < xi_max H``) against the log law.
-
-    Why not the bed shear itself (physics.md §8 suggests "simply the near-bed shear"): in a
-    periodic or uniform flow the x-momentum balance of a reach of length L is
-    ``rho g H s L = tau_b L`` (gravity drives, the bed resists, the surface is stress-free,
-    in- and outflow fluxes cancel), so the time-averaged bed shear is ``tau_b = rho g H s``
-    *whatever* ``u_g``. ``u_g`` changes the velocity the flow needs to produce that shear,
-    not the shear; an error in ``u_g`` shows up as a wrong velocity (and, with the inflow
-    buffer imposing ``U_buf``, as a wrong depth at the gauges), never as
-    ``tau_b != rho g H s``. A shear-based objective would therefore be flat in ``u_g``.
-
-    What it measures instead is the near-bed part of the profile, the first fluid layers
-    (``y/H < 0.2``, the paper's inner zone, §10), which the ghost velocity acts on
-    directly: ``sum(u_sim) / sum(u_log) - 1`` over the valid bins there (NaN bins dropped).
-    The ratio of sums (a velocity-weighted mean of the pointwise ratio) keeps a bin where
-    the log law is near zero (``y`` near ``ks exp(-kappa B)``) from dominating. It is
-    signed and increases with ``u_g``, so it can drive a root finder, but the wall function
-    cannot resolve this zone (physics.md §7): the log law is only an approximate target
-    there, and the inner zone is the noisiest. Prefer :func:`depth_mean_objective`.
-
-    Raises ``ValueError`` if there is no valid bin with ``0 < y < xi_max H``.
-    """
-    if not (math.isfinite(H) and H > 0.0):
-        raise ValueError(f"H must be finite and > 0, got {H!r}")
-    if not 0.0 < xi_max <= 1.0:
-        raise ValueError(f"xi_max must be in (0, 1], got {xi_max!r}")
-    y_ = np.asarray(y, dtype=float).ravel()
-    u_ = np.asarray(u, dtype=float).ravel()
-    if y_.shape != u_.shape:
-        raise ValueError(f"y and u must have the same length, got {y_.size} and {u_.size}")
-    # Same zone limit as theory.mean_relative_error_by_zone: y/H = 0.2 belongs to 'main'.
-    near = (
-        np.isfinite(y_) & np.isfinite(u_) & (y_ > 0.0)
-        & (y_ / H < xi_max - theory.ZONE_TOLERANCE)
-    )
-    if not np.any(near):
-        raise ValueError(f"no valid bin with 0 < y < {xi_max:g} H = {xi_max * H:g} m")
-    u_ref = np.asarray(theory.log_law(y_[near], H, s, ks, offset=offset, wake=wake), dtype=float)
-    ref = float(np.sum(u_ref))
-    if not ref > 0.0:
-        raise ValueError("the log law sums to <= 0 over the near-bed bins; move the bins up")
-    return float(np.sum(u_[near])) / ref - 1.0
-
-
-# ----------------------------------------------------------------------------
-# method (a): search over runs
+# the search over runs
 # ----------------------------------------------------------------------------
 
 
@@ -441,97 +178,38 @@ class _Evaluator:
         return float(np.polyfit(xs, fs, 1)[0])
 
 
-def _expand_bracket(
-    ev: _Evaluator, x0: float, x1: float, growth: float
-) -> tuple[float, float]:
-    """Geometric search for a sign change, starting from [x0, x1] (Numerical Recipes zbrac).
-
-    The end with the smaller |f| (the one nearer the root of a monotone f) is pushed away
-    from the other by ``growth`` times the current width, so the width grows by a factor
-    ``1 + growth`` per run. Returns the tightest pair of evaluated points with a sign change.
-    """
-    a, b = x0, x1
-    fa, fb = ev(a), ev(b)
-    while np.sign(fa) == np.sign(fb):
-        if abs(fa) < abs(fb):
-            new = a + growth * (a - b)
-            fn = ev(new)
-            if np.sign(fn) != np.sign(fa):
-                return new, a
-            a, fa = new, fn
-        else:
-            new = b + growth * (b - a)
-            fn = ev(new)
-            if np.sign(fn) != np.sign(fb):
-                return b, new
-            b, fb = new, fn
-    return a, b
-
-
-def calibrate_by_runs(
+def secant_over_runs(
     run: Callable[[float], float],
     x0: float,
     x1: float,
     *,
-    method: str = "secant",
-    bracket: tuple[float, float] | None = None,
     xtol: float = 1e-3,
     ftol: float = DEFAULT_FTOL,
     maxiter: int = 8,
     callback: Callable[[dict[str, float]], Any] | None = None,
-    growth: float = 1.6,
     bounds: tuple[float, float] | None = None,
 ) -> CalibrationResult:
-    """Find the root in ``u_g`` of a signed objective, one run per evaluation.
+    """The root in ``u_g`` of a signed objective by the secant (``scipy.optimize.root_scalar``),
+    one run per evaluation.
 
-    ``run(u_g) -> float`` runs the flume at ``u_g`` (to steady state, then time-averaged)
-    and returns a signed objective that increases with ``u_g``, e.g.
-    ``depth_mean_objective`` of the averaged profile. Uses ``scipy.optimize.root_scalar``:
+    ``run(u_g) -> float`` runs the flume at ``u_g`` and returns a signed objective that
+    increases with ``u_g`` (the signed outer-flow error of the averaged profile). The secant
+    starts from ``x0``, ``x1``; it is fast on a near-linear objective but not safeguarded:
+    noise in ``f`` perturbs the slope estimate by ``~2 eps / |x_n - x_{n-1}|``, so keep
+    ``xtol`` at least about ``eps / |f'|`` and start with ``|x1 - x0|`` well above it.
 
-    * ``method="secant"`` (default): from ``x0``, ``x1``. Fast on a near-linear objective
-      (3-5 runs for the validation case), but not safeguarded: noise in ``f`` perturbs the
-      slope estimate by ``~2 eps / |x_n - x_{n-1}|``, so keep ``xtol`` at least about
-      ``eps / |f'|`` and start with ``|x1 - x0|`` well above it (e.g. 0 and -0.02 m/s).
-    * ``method="brent"``: ``brentq`` on ``bracket`` (``[lo, hi]`` with a sign change). If
-      ``bracket`` is None, one is searched geometrically from ``[x0, x1]`` (the end with
-      the smaller |f| is pushed outwards by ``growth`` times the width per run). Robust to
-      noise: it always keeps a sign change within its interval.
+    Stopping: ``|f| <= ftol`` at an evaluated point (that point is returned), or the step
+    shrinks below ``xtol`` [m/s]. ``bounds`` (``(lo, hi)``) is the range of ``u_g`` a run may
+    be made at: a step outside it stops the search (``converged=False``). ``maxiter`` is the
+    budget of *runs*; repeated points are served from a cache. If it runs out, the best run
+    so far (smallest |f|) is returned with ``converged=False``. ``callback(evaluation)`` is
+    called after each run with ``{"x", "f", "seconds"}``.
 
-    Stopping: ``|f| <= ftol`` at an evaluated point (that point is returned), or the step /
-    bracket shrinks below ``xtol`` [m/s]. The default ftol = 0.5 % is the convergence of a
-    2 s running mean (physics.md §11); use ``ftol=0`` to stop on ``xtol`` only.
-
-    Accuracy with noise: if each run returns ``f(u_g) + n`` with a smooth ``f`` of root
-    ``u_g*`` and ``|n| <= eps``, a returned point with ``|f + n| <= ftol`` has
-    ``|f| <= ftol + eps``, and a sign change of ``f + n`` within ``xtol`` has
-    ``|f| <= eps`` at a point within ``xtol``; so ``|u_g - u_g*| <= (ftol + eps)/min|f'| +
-    xtol`` (``ftol`` drops out for Brent's bracket, and for the secant when the slope
-    estimate is good, i.e. steps >> ``eps/|f'|``). For the relative depth-mean objective,
-    ``f' = k / U_log``, e.g. 1/0.313 m/s = 3.2 per m/s, so ``eps`` = 0.5 % gives 1.6 mm/s.
-
-    ``bounds`` (``(lo, hi)``, optional) is the range of ``u_g`` a run may be made at (a
-    flume at an absurd ``u_g`` wastes a run or blows up): a secant step outside it stops
-    the search (``converged=False``), and a bracket search that would leave it raises
-    :class:`BracketError`. ``x0``, ``x1`` and ``bracket`` must lie inside.
-
-    ``maxiter`` is the budget of *runs* (calls of ``run``, including those of the bracket
-    search); repeated points are served from a cache. If it runs out the best run so far
-    (smallest |f|) is returned with ``converged=False``. ``callback(evaluation)`` is called
-    after each run with ``{"x", "f", "seconds"}``.
-
-    Returns a :class:`CalibrationResult`: ``value`` is the root estimate, ``objective`` the
-    objective of the run nearest to it (the same point when stopped on ftol or by Brent;
-    within xtol of it when the secant stopped on xtol, the secant's last estimate not being
-    run), ``evaluations`` every run, ``info["slope"]`` the least-squares ``df/du_g`` of the
-    runs (the ``k`` of :class:`GhostVelocityController` is ``slope * U_log`` for the
-    relative depth-mean objective).
-
-    Raises ``ValueError`` for bad arguments, a non-finite objective, and
-    :class:`BracketError` (a ``ValueError``) if Brent finds no sign change within
-    ``maxiter`` runs or in the given ``bracket``.
+    Returns a :class:`CalibrationResult`: ``value`` the root estimate, ``objective`` the
+    objective of the run nearest to it, ``evaluations`` every run, ``info["slope"]`` the
+    least-squares ``df/du_g`` of the runs. Raises ``ValueError`` for bad arguments and a
+    non-finite objective.
     """
-    if method not in ("secant", "brent"):
-        raise ValueError(f"method must be 'secant' or 'brent', got {method!r}")
     x0, x1 = float(x0), float(x1)
     if not (math.isfinite(x0) and math.isfinite(x1)) or x0 == x1:
         raise ValueError(f"x0 and x1 must be finite and different, got {x0!r}, {x1!r}")
@@ -541,102 +219,51 @@ def calibrate_by_runs(
         raise ValueError(f"ftol must be >= 0, got {ftol!r}")
     if int(maxiter) < 2:
         raise ValueError(f"maxiter (the run budget) must be >= 2, got {maxiter!r}")
-    if not growth > 0.0:
-        raise ValueError(f"growth must be > 0, got {growth!r}")
-    if method == "secant" and bracket is not None:
-        raise ValueError("bracket is only used by method='brent'")
     if bounds is not None:
         bounds = (float(bounds[0]), float(bounds[1]))
         if not bounds[0] < bounds[1]:
             raise ValueError(f"bounds must be (lo, hi) with lo < hi, got {bounds!r}")
-        inside = [x0, x1] + ([] if bracket is None else [float(v) for v in bracket])
-        if any(not bounds[0] <= v <= bounds[1] for v in inside):
-            raise ValueError(f"x0, x1 and bracket must lie within bounds {bounds!r}")
+        if any(not bounds[0] <= v <= bounds[1] for v in (x0, x1)):
+            raise ValueError(f"x0 and x1 must lie within bounds {bounds!r}")
     ev = _Evaluator(run, int(maxiter), float(ftol), callback, bounds)
-    found: dict[str, float] = {}  # the bracket handed to brentq, once known
 
     def result(value: float, converged: bool, message: str) -> CalibrationResult:
         near = ev.nearest(value) if ev.evaluations else {"f": math.nan}
         return CalibrationResult(
             value=float(value), objective=float(near["f"]), evaluations=list(ev.evaluations),
-            converged=converged, method=method, message=message, cost_seconds=ev.cost,
-            info={"slope": ev.slope(), "xtol": float(xtol), "ftol": float(ftol), **found},
-        )
-
-    def out_of_budget(where: str) -> CalibrationResult:
-        best = ev.best()
-        return result(
-            best["x"], False,
-            f"run budget maxiter={maxiter} exhausted {where}; returning the best run "
-            f"u_g={best['x']:.6g} (objective {best['f']:+.3g})",
+            converged=converged, method="secant", message=message, cost_seconds=ev.cost,
+            info={"slope": ev.slope(), "xtol": float(xtol), "ftol": float(ftol)},
         )
 
     try:
-        if method == "secant":
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                sol = root_scalar(ev, method="secant", x0=x0, x1=x1, xtol=xtol,
-                                  maxiter=10 * int(maxiter) + 10)
-            notes = "; ".join(str(w.message) for w in caught)
-            if sol.converged:
-                return result(sol.root, True, f"secant step below xtol={xtol:g} m/s"
-                              + (f" ({notes})" if notes else ""))
-            return result(ev.best()["x"], False, f"secant did not converge: {sol.flag}"
-                          + (f" ({notes})" if notes else ""))
-
-        # Brent
-        if bracket is None:
-            try:
-                lo, hi = _expand_bracket(ev, x0, x1, float(growth))
-            except (_BudgetExhausted, _OutOfBounds) as stop:
-                xs = [e["x"] for e in ev.evaluations]
-                fs = ", ".join(f"f({e['x']:.4g})={e['f']:+.3g}" for e in ev.evaluations)
-                limit = (f"within bounds {bounds!r}" if isinstance(stop, _OutOfBounds)
-                         else f"within maxiter={maxiter} runs")
-                raise BracketError(
-                    f"no sign change of the objective found {limit}; "
-                    f"searched u_g in [{min(xs):.6g}, {max(xs):.6g}] m/s ({fs}). The objective "
-                    "may have no root (target unreachable) or the start points are far "
-                    "from it: widen [x0, x1] or raise maxiter.",
-                    out_of_budget("while searching a bracket"),
-                ) from None
-        else:
-            lo, hi = (float(v) for v in bracket)
-            if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
-                raise ValueError(f"bracket must be two different finite numbers, got {bracket!r}")
-            found.update(bracket_low=min(lo, hi), bracket_high=max(lo, hi))
-            flo, fhi = ev(lo), ev(hi)
-            if np.sign(flo) == np.sign(fhi):
-                raise BracketError(
-                    f"bracket [{lo:.6g}, {hi:.6g}] does not bracket a root: "
-                    f"f({lo:.6g}) = {flo:+.3g} and f({hi:.6g}) = {fhi:+.3g} have the same sign",
-                    result(ev.best()["x"], False, "invalid bracket"),
-                )
-        lo, hi = min(lo, hi), max(lo, hi)
-        found.update(bracket_low=lo, bracket_high=hi)
-        sol = root_scalar(ev, method="brentq", bracket=[lo, hi], xtol=xtol,
-                          maxiter=10 * int(maxiter) + 10)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sol = root_scalar(ev, method="secant", x0=x0, x1=x1, xtol=xtol,
+                              maxiter=10 * int(maxiter) + 10)
+        notes = "; ".join(str(w.message) for w in caught)
         if sol.converged:
-            return result(sol.root, True,
-                          f"brentq bracket below xtol={xtol:g} m/s, started from "
-                          f"[{lo:.6g}, {hi:.6g}]")
-        return result(ev.best()["x"], False, f"brentq did not converge: {sol.flag}")
+            return result(sol.root, True, f"secant step below xtol={xtol:g} m/s"
+                          + (f" ({notes})" if notes else ""))
+        return result(ev.best()["x"], False, f"secant did not converge: {sol.flag}"
+                      + (f" ({notes})" if notes else ""))
     except _FtolReached as stop:
         return result(stop.x, True, f"|objective| <= ftol={ftol:g} at u_g={stop.x:.6g}")
     except _BudgetExhausted:
-        return out_of_budget(f"during the {method} iteration")
+        best = ev.best()
+        return result(best["x"], False,
+                      f"run budget maxiter={maxiter} exhausted during the secant iteration; "
+                      f"returning the best run u_g={best['x']:.6g} (objective {best['f']:+.3g})")
     except _OutOfBounds as stop:
         best = ev.best()
         return result(
             best["x"], False,
-            f"{method} step to u_g={stop.x:.6g} left bounds {bounds!r}; returning the best "
+            f"secant step to u_g={stop.x:.6g} left bounds {bounds!r}; returning the best "
             f"run u_g={best['x']:.6g} (objective {best['f']:+.3g}). The objective may have no "
-            "root in the bounds; try method='brent'.",
-        )
+            "root in the bounds; try the bounded Brent search.")
 
 
 # ----------------------------------------------------------------------------
-# method (b): controller in a single run
+# the controller of a single run
 # ----------------------------------------------------------------------------
 
 _CONFIG_KEYS = (
@@ -645,12 +272,14 @@ _CONFIG_KEYS = (
 )
 
 
-class GhostVelocityController:
-    """Adjusts ``u_g`` during one run so a measured quantity reaches ``target``, then freezes.
+class IntegratingController:
+    """Adjusts one control value during a run so a measured quantity reaches ``target``, then
+    freezes it. The flume drives two with it: the bed's ghost velocity u_g (fed the signed
+    outer-flow error) and the buffers' U_buf (fed minus the surface tilt across the gauges);
+    the text below speaks of u_g.
 
-    Feed it the measured quantity (typically the depth-mean velocity of the test section,
-    or :func:`depth_mean_objective` with ``target=0``) with ``update(t, measured)`` as
-    often as you like; it returns the ``u_g`` to use from then on.
+    Feed it the measured quantity with ``update(t, measured)`` as often as you like; it
+    returns the value to use from then on.
 
     Control law (incremental PI, the state being ``u_g`` itself). Samples are averaged
     between updates; every ``interval`` seconds, with ``e`` the mean of the samples minus
@@ -669,8 +298,8 @@ class GhostVelocityController:
     Choosing the gain (physical units): let ``k = dU/du_g > 0`` (more negative ``u_g``
     gives a slower flow, so ``U`` rises with ``u_g``), of order 0.5-2 for the validation
     case. Estimate it from two runs at ``u_g1 != u_g2``: ``k ~ (U2 - U1)/(u_g2 - u_g1)``
-    (or ``info["slope"]`` of :func:`calibrate_by_runs` times ``U_log`` for the relative
-    depth-mean objective). Then:
+    (or ``info["slope"]`` of :func:`secant_over_runs` times ``U_log`` for a relative
+    objective). Then:
 
     * Quasi-steady flow (response much faster than ``interval``): each update multiplies the
       error by ``1 - gain k``: monotone for ``gain k < 1``, oscillating up to 2, unstable
@@ -903,65 +532,10 @@ class GhostVelocityController:
         self._trend = [(float(a), float(b)) for a, b in trend]
 
     @classmethod
-    def from_state(cls, st: dict[str, Any]) -> GhostVelocityController:
+    def from_state(cls, st: dict[str, Any]) -> IntegratingController:
         """A controller with the configuration and the state of :meth:`state`."""
         defaults = {"lag_time": 0.0, "trend_window": 1.0}  # checkpoints from before these
         ctl = cls(**{k: float(st[f"config_{k}"]) if f"config_{k}" in st else defaults[k]
                      for k in _CONFIG_KEYS})
         ctl.load_state(st)
         return ctl
-
-
-def calibrate_by_controller(
-    plant_step: Callable[[float, float, float], float],
-    controller: GhostVelocityController,
-    t_end: float,
-    dt: float,
-    *,
-    tol: float | None = None,
-) -> CalibrationResult:
-    """Drive ``plant_step`` with ``controller`` from t = 0 to ``t_end`` in steps of ``dt``.
-
-    ``plant_step(u_g, t, dt) -> measured`` advances the plant from ``t`` to ``t + dt`` with
-    ``u_g`` held and returns the measured quantity at ``t + dt``; the controller then gets
-    ``update(t + dt, measured)``. (The flume run calls ``controller.update`` itself; this
-    loop is for model plants and tests.)
-
-    Returns a :class:`CalibrationResult` with ``value`` the final ``u_g``, ``objective`` the
-    final signed error ``measured - target``, ``evaluations`` the controller history
-    (``t``, ``measured``, ``u_g``), and ``converged`` true if the controller froze, is not
-    held at a clamp and (if ``tol`` is given) ``|objective| <= tol``.
-    """
-    if not (t_end > 0.0 and dt > 0.0):
-        raise ValueError(f"t_end and dt must be > 0, got {t_end!r}, {dt!r}")
-    n = max(1, math.ceil(t_end / dt - 1e-9))
-    t0 = time.perf_counter()
-    u = controller.value
-    measured = math.nan
-    for i in range(n):
-        measured = float(plant_step(u, i * dt, dt))
-        u = controller.update((i + 1) * dt, measured)
-    cost = time.perf_counter() - t0
-    err = measured - controller.target
-    at_clamp = controller.value in (controller.u_min, controller.u_max)
-    converged = controller.frozen and not at_clamp and (tol is None or abs(err) <= tol)
-    if not controller.frozen:
-        message = f"not frozen: t_end={t_end:g} s < freeze_time={controller.freeze_time:g} s"
-    elif at_clamp:
-        message = f"u_g={controller.value:.6g} is held at a clamp; the target may be unreachable"
-    elif tol is not None and abs(err) > tol:
-        message = f"final error {err:+.3g} exceeds tol={tol:g}"
-    else:
-        message = f"frozen at u_g={controller.value:.6g} (final error {err:+.3g})"
-    return CalibrationResult(
-        value=controller.value,
-        objective=err,
-        evaluations=[{"t": a, "measured": b, "u_g": c} for a, b, c in controller.history],
-        converged=bool(converged),
-        method="controller",
-        message=message,
-        cost_seconds=cost,
-        info={"target": controller.target, "gain": controller.gain, "t_end": float(t_end),
-              "dt": float(dt), "freeze_time": controller.freeze_time},
-    )
-

@@ -1,9 +1,17 @@
-"""Case files: TOML with defaults, ``--set key=value`` overrides, and the paper's names.
+"""Case files: one typed schema, TOML with defaults, ``--set key=value`` overrides, and the
+paper's names.
 
-A case has the sections below; every key has a default (``DEFAULTS``), and ``sphflume init``
-writes them all with comments. Unknown sections or keys, wrong types and out-of-range values
-are refused with one message naming the key, the value and what is allowed, before any
-particle is built.
+A case is a :class:`Case`: one frozen dataclass per section (:class:`Flow`, :class:`Flume`,
+:class:`Numerics`, :class:`Turbulence`, :class:`Run`, :class:`Output`, and :class:`CaseInfo`
+for ``[case]``). Each field carries its default, unit, comment and allowed words (the field
+metadata, :func:`schema`); ``sphflume init`` writes the template generated from it. Unknown
+sections or keys, wrong types and out-of-range values are refused with one message naming
+the key, the value and what is allowed, before any particle is built.
+
+One rule lives in one place: the case-level rules (depth against dp, the flume's length
+against the kernel, run times, ...) are here; the engine's words and ranges (kernel names,
+cfl, delta, ...) are the engine's, read from ``sphflume._core.Config`` (its ``choices()`` and
+``validate()``), and reported under the case key that sets them.
 
 Paper-style names (physics.md §11): ``H{H mm}s{slope x 1000}ks{ks mm}({dp mm})``, e.g.
 ``H50s2ks10(2)`` is H = 0.05 m, s = 0.002, ks = 0.01 m, dp = 0.002 m. The slope digits are an
@@ -13,92 +21,211 @@ decimal fraction of a millimetre (``ks005`` = 0.05 mm), as in the paper's Fig. 1
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import math
 import re
-import tomllib
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
-DEFAULTS: dict[str, dict[str, Any]] = {
-    "case": {
-        "name": "",  # free text; when empty the paper-style name is used
-    },
-    "flow": {
-        "H": 0.05,  # flow depth [m]
-        "s": 0.002,  # bed slope tan(theta)
-        "ks": 0.01,  # Nikuradse equivalent sand roughness [m]
-        "g": 9.81,  # gravity [m/s^2]
-        "nu": 1e-6,  # kinematic viscosity [m^2/s]
-    },
-    "flume": {
-        "mode": "periodic",  # periodic | buffers
-        "length_H": 4.0,  # flume length in units of H (paper: 50 with buffers)
-        "wall_layers": 3,  # bed particle layers
-        "ghost_velocity": -0.025,  # u_g of the bed in the shear terms [m/s]; `sphflume calibrate` finds it
-        "buffer_velocity": "auto",  # U_buf [m/s]; auto = log-law depth mean; calibrated from the gauges
-        "buffer_width_dp": 3.0,  # buffer width in dp (at least the kernel support 2h)
-        "buffer_profile": "uniform",  # velocity in the buffers: uniform (paper) | log_law (log-law shape, depth mean U_buf)
-        "initial": "log_law",  # log_law | uniform | rest
-    },
-    "numerics": {
-        "dp": 0.004,  # particle spacing [m]
-        "h_over_dp": 1.5,  # smoothing length / dp
-        "c0": "auto",  # sound speed [m/s]; auto = 10 max(1.3 u_surface, sqrt(g H))
-        "cfl": 0.2,
-        "integrator": "symplectic",  # symplectic | predictor_corrector
-        "kernel": "wendland_c2",  # wendland_c2 | cubic_spline
-        "diffusion": "fourtakas",  # none | molteni | fourtakas
-        "delta": 0.1,
-        "viscosity": "laminar",  # laminar | artificial | none (a turbulence model needs laminar)
-        "alpha": 0.01,  # artificial viscosity coefficient (viscosity = artificial)
-        "pressure_form": "over_rho_product",  # over_rho_product | over_rho_squared
-        "wall_pressure": "dbc",  # dbc | adami
-        "no_slip": "prescribed",  # prescribed | adami
-        "wall_average_time": 0.0,  # time-average the bed particles' density over this [s]; 0 = off
-    },
-    "turbulence": {
-        "model": "mixing_length",  # none | smagorinsky | mixing_length | gotoh
-        "cs": 0.12,  # Smagorinsky constant
-        "ci": 0.0066,  # Yoshizawa isotropic constant
-        "coles_pi": 0.0,  # wake strength in the mixing length
-        "offset": True,  # heights from the reference bed 0.25 ks below the numerical bed
-    },
-    "run": {
-        "end_time": 8.0,  # simulated time [s]
-        "spinup": 6.0,  # averaging starts here [s]
-        "sample_interval": 0.02,  # probe sampling interval [s]
-        "output_interval": 0.5,  # particle frames in the HDF5 file [s]
-        "x_window_H": "auto",  # [x0, x1] in H for the profile; auto = whole (periodic) or 35-45 H
-        "gauges_H": "auto",  # gauge x positions in H; auto = 4 evenly spaced
-        "threads": 0,  # OpenMP threads; 0 = all
-        "checkpoint_interval": 1.0,  # checkpoint every this much simulated time [s]
-        "checkpoint_wall_seconds": 300.0,  # and at least this often in wall time [s]
-        "check_every": 50,  # run-time diagnostics every this many steps
-        "density_band": 0.05,  # stop if any |rho/rho0 - 1| exceeds this
-        "dt_collapse": 0.1,  # stop if dt falls below this fraction of its initial value
-    },
-    "output": {
-        "folder": "",  # default runs/<case name>
-        "frames": True,  # write particle frames
-    },
+from sphflume import _core, theory
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class Key:
+    """What the schema knows of one key."""
+
+    section: str
+    name: str
+    default: Any
+    kind: type  # float, int, bool, str or list (a list of numbers)
+    doc: str
+    unit: str = ""
+    choices: tuple[str, ...] | None = None  # allowed words (case-level keys)
+    engine: str | None = None  # the engine key it sets (its words and ranges are the engine's)
+    auto: bool = False  # "auto" is allowed
+
+    @property
+    def path(self) -> str:
+        return f"{self.section}.{self.name}"
+
+    def words(self) -> tuple[str, ...] | None:
+        """The allowed words: the case's own, or the engine's for an engine enum key."""
+        if self.choices is not None:
+            return self.choices
+        if self.engine is not None and self.kind is str:
+            return tuple(_core.Config.choices()[self.engine])
+        return None
+
+
+def _key(default: Any, doc: str, *, unit: str = "", choices: tuple[str, ...] | None = None,
+         engine: str | None = None, kind: type | None = None) -> Any:
+    kind = kind or type(default)
+    meta = {"doc": doc, "unit": unit, "choices": choices, "engine": engine, "kind": kind,
+            "auto": default == AUTO}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class CaseInfo:
+    name: str = _key("", "free text; when empty the paper-style name is used")
+
+
+@dataclass(frozen=True)
+class Flow:
+    H: float = _key(0.05, "flow depth", unit="m")
+    s: float = _key(0.002, "bed slope tan(theta)")
+    ks: float = _key(0.01, "Nikuradse equivalent sand roughness", unit="m")
+    g: float = _key(9.81, "gravity", unit="m/s^2")
+    nu: float = _key(1e-6, "kinematic viscosity", unit="m^2/s")
+    rho0: float = _key(1000.0, "reference density of the water", unit="kg/m^3")
+
+
+@dataclass(frozen=True)
+class Flume:
+    mode: str = _key("periodic", "flume layout", choices=("periodic", "buffers"))
+    length_H: float = _key(4.0, "flume length in units of H (paper: 50 with buffers); built a "
+                                "whole number of dp columns long")
+    wall_layers: int = _key(3, "bed particle layers")
+    ghost_velocity: float = _key(-0.025, "u_g of the bed in the shear terms; `sphflume "
+                                         "calibrate` finds it", unit="m/s")
+    buffer_velocity: float | str = _key(AUTO, "U_buf; auto = log-law depth mean; calibrated "
+                                              "from the gauges", unit="m/s", kind=float)
+    buffer_width_dp: float = _key(3.0, "buffer width in dp (at least the kernel support 2h)")
+    buffer_profile: str = _key("uniform", "velocity in the buffers: uniform (paper) or log_law "
+                                          "(log-law shape, depth mean U_buf)",
+                               choices=("uniform", "log_law"))
+    initial: str = _key("log_law", "initial velocity", choices=("log_law", "uniform", "rest"))
+
+
+@dataclass(frozen=True)
+class Numerics:
+    dp: float = _key(0.004, "particle spacing", unit="m")
+    h_over_dp: float = _key(1.5, "smoothing length / dp", engine="h")
+    c0: float | str = _key(AUTO, "sound speed; auto = 10 max(1.3 u_surface, sqrt(g H))",
+                           unit="m/s", kind=float, engine="c0")
+    cfl: float = _key(0.2, "Courant number of the time step", engine="cfl")
+    integrator: str = _key("symplectic", "time integration", engine="integrator")
+    kernel: str = _key("wendland_c2", "smoothing kernel", engine="kernel")
+    diffusion: str = _key("fourtakas", "density diffusion", engine="diffusion")
+    delta: float = _key(0.1, "density diffusion coefficient", engine="delta")
+    viscosity: str = _key("laminar", "viscous term (a turbulence model needs laminar)",
+                          engine="viscosity")
+    alpha: float = _key(0.01, "artificial viscosity coefficient (viscosity = artificial)",
+                        engine="alpha")
+    pressure_form: str = _key("over_rho_product", "pressure gradient form",
+                              engine="pressure_form")
+    wall_pressure: str = _key("dbc", "bed pressure treatment", engine="wall_pressure")
+    no_slip: str = _key("prescribed", "bed velocity in the shear terms", engine="no_slip")
+    wall_average_time: float = _key(0.0, "time-average the bed particles' density over this; "
+                                         "0 = off", unit="s", engine="wall_average_time")
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    model: str = _key("mixing_length", "eddy viscosity of the SPS stress", engine="turbulence")
+    cs: float = _key(0.12, "Smagorinsky constant", engine="cs")
+    ci: float = _key(0.0066, "Yoshizawa isotropic constant", engine="ci")
+    coles_pi: float = _key(0.0, "wake strength in the mixing length", engine="coles_pi")
+    offset: bool = _key(True, "heights from the reference bed 0.25 ks below the numerical bed")
+
+
+@dataclass(frozen=True)
+class Run:
+    end_time: float = _key(8.0, "simulated time", unit="s")
+    spinup: float = _key(6.0, "averaging starts here", unit="s")
+    sample_interval: float = _key(0.02, "probe sampling interval", unit="s")
+    output_interval: float = _key(0.5, "particle frames in the HDF5 file", unit="s")
+    x_window_H: list[float] | str = _key(AUTO, "[x0, x1] in H for the profile; auto = whole "
+                                               "(periodic) or 35-45 H", kind=list)
+    gauges_H: list[float] | str = _key(AUTO, "gauge x positions in H; auto = 4 evenly spaced",
+                                       kind=list)
+    threads: int = _key(0, "OpenMP threads; 0 = all cores")
+    checkpoint_interval: float = _key(1.0, "checkpoint every this much simulated time",
+                                      unit="s")
+    checkpoint_wall_seconds: float = _key(300.0, "and at least this often in wall time",
+                                          unit="s")
+    check_every: int = _key(50, "run-time diagnostics every this many steps")
+    density_band: float = _key(0.05, "stop if any |rho/rho0 - 1| exceeds this")
+    dt_collapse: float = _key(0.1, "stop if dt falls below this fraction of its initial value")
+
+
+@dataclass(frozen=True)
+class Output:
+    folder: str = _key("", "output folder; default runs/<case name>")
+    frames: bool = _key(True, "write particle frames")
+
+
+_SECTIONS: dict[str, type] = {
+    "case": CaseInfo, "flow": Flow, "flume": Flume, "numerics": Numerics,
+    "turbulence": Turbulence, "run": Run, "output": Output,
 }
 
-_CHOICES = {
-    ("flume", "mode"): ("periodic", "buffers"),
-    ("flume", "buffer_profile"): ("uniform", "log_law"),
-    ("flume", "initial"): ("log_law", "uniform", "rest"),
-    ("numerics", "integrator"): ("symplectic", "predictor_corrector"),
-    ("numerics", "kernel"): ("wendland_c2", "cubic_spline"),
-    ("numerics", "diffusion"): ("none", "molteni", "fourtakas"),
-    ("numerics", "pressure_form"): ("over_rho_product", "over_rho_squared"),
-    ("numerics", "viscosity"): ("laminar", "artificial", "none"),
-    ("numerics", "wall_pressure"): ("dbc", "adami"),
-    ("numerics", "no_slip"): ("prescribed", "adami"),
-    ("turbulence", "model"): ("none", "smagorinsky", "mixing_length", "gotoh"),
-}
-_LIST_AUTO = {("run", "x_window_H"), ("run", "gauges_H")}
-_AUTO = {("flume", "buffer_velocity"), ("numerics", "c0")} | _LIST_AUTO
+
+@dataclass(frozen=True)
+class Case:
+    """A resolved, validated case (build one with :func:`load`, :func:`loads` or
+    :meth:`replace`)."""
+
+    case: CaseInfo = field(default_factory=CaseInfo)
+    flow: Flow = field(default_factory=Flow)
+    flume: Flume = field(default_factory=Flume)
+    numerics: Numerics = field(default_factory=Numerics)
+    turbulence: Turbulence = field(default_factory=Turbulence)
+    run: Run = field(default_factory=Run)
+    output: Output = field(default_factory=Output)
+
+    @property
+    def name(self) -> str:
+        return self.case.name
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return {sec: {k.name: _copy(getattr(getattr(self, sec), k.name)) for k in keys}
+                for sec, keys in schema().items()}
+
+    def replace(self, **sections: dict[str, Any]) -> Case:
+        """A validated copy with some keys changed: ``case.replace(flume={"ghost_velocity":
+        -0.03})``; values are checked as in a case file."""
+        data = self.to_dict()
+        merge(data, sections, "replace()")
+        return _from_dict(data)
+
+
+def _copy(v: Any) -> Any:
+    return list(v) if isinstance(v, list) else v
+
+
+def schema() -> dict[str, list[Key]]:
+    """Every section's keys with their default, type, unit, comment and allowed words."""
+    out: dict[str, list[Key]] = {}
+    for sec, cls in _SECTIONS.items():
+        keys = []
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            default = (cast(Any, f.default_factory)() if f.default is dataclasses.MISSING
+                       else f.default)
+            keys.append(Key(sec, f.name, default, m["kind"], m["doc"], m["unit"], m["choices"],
+                            m["engine"], m["auto"]))
+        out[sec] = keys
+    return out
+
+
+def _keys() -> dict[tuple[str, str], Key]:
+    return {(k.section, k.name): k for keys in schema().values() for k in keys}
+
+
+#: The defaults as a nested dict (section -> key -> value).
+DEFAULTS: dict[str, dict[str, Any]] = Case().to_dict()
 
 NAME_RE = re.compile(r"^H(\d+(?:\.\d+)?)s(\d+)ks(\d+(?:\.\d+)?)(?:\((\d+(?:\.\d+)?)\))?$")
 
@@ -144,54 +271,56 @@ def make_name(H: float, s: float, ks: float, dp: float | None = None) -> str:
     return name
 
 
-def _check_type(section: str, key: str, value: Any) -> Any:
-    default = DEFAULTS[section][key]
-    where = f"{section}.{key}"
-    if (section, key) in _AUTO and value == "auto":
+def _check_type(key: Key, value: Any) -> Any:
+    where = key.path
+    if key.auto and value == AUTO:
         return value
-    if (section, key) in _LIST_AUTO:
+    auto = " or 'auto'" if key.auto else ""
+    if key.kind is list:
         if not isinstance(value, list) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
             for v in value
         ):
-            raise CaseError(f"{where} = {value!r} is not allowed: must be a list of numbers or 'auto'")
+            raise CaseError(f"{where} = {value!r} is not allowed: must be a list of numbers{auto}")
         return [float(v) for v in value]
-    if (section, key) in _AUTO or type(default) is float:
+    if key.kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            auto = " or 'auto'" if (section, key) in _AUTO else ""
             raise CaseError(f"{where} = {value!r} is not allowed: must be a number{auto}")
         if not math.isfinite(value):
             raise CaseError(f"{where} = {value!r} is not allowed: must be finite")
         return float(value)
-    if type(default) is bool:
+    if key.kind is bool:
         if not isinstance(value, bool):
             raise CaseError(f"{where} = {value!r} is not allowed: must be true or false")
         return value
-    if type(default) is int:
+    if key.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise CaseError(f"{where} = {value!r} is not allowed: must be an integer")
         return value
     if not isinstance(value, str):
         raise CaseError(f"{where} = {value!r} is not allowed: must be a string")
-    choices = _CHOICES.get((section, key))
-    if choices and value not in choices:
+    words = key.words()
+    if words and value not in words:
         raise CaseError(f"{where} = {value!r} is not allowed; choose one of "
-                        + ", ".join(repr(c) for c in choices))
+                        + ", ".join(repr(c) for c in words))
     return value
 
 
 def merge(base: dict[str, dict[str, Any]], data: dict[str, Any], source: str) -> None:
+    """Check the keys and types of ``data`` (section -> key -> value) and write them into
+    ``base``."""
+    keys = _keys()
     for section, values in data.items():
-        if section not in DEFAULTS:
+        if section not in _SECTIONS:
             raise CaseError(f"unknown section [{section}] in {source}; allowed: "
-                            + ", ".join(DEFAULTS))
+                            + ", ".join(_SECTIONS))
         if not isinstance(values, dict):
             raise CaseError(f"[{section}] in {source} must be a table of keys")
-        for key, value in values.items():
-            if key not in DEFAULTS[section]:
-                raise CaseError(f"unknown key {section}.{key} in {source}; allowed in [{section}]: "
-                                + ", ".join(DEFAULTS[section]))
-            base[section][key] = _check_type(section, key, value)
+        for name, value in values.items():
+            if (section, name) not in keys:
+                raise CaseError(f"unknown key {section}.{name} in {source}; allowed in "
+                                f"[{section}]: " + ", ".join(DEFAULTS[section]))
+            base[section][name] = _check_type(keys[(section, name)], value)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
@@ -210,136 +339,156 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return parts[0], parts[1], value
 
 
-def validate(case: dict[str, dict[str, Any]]) -> None:
-    """Physical ranges, checked before any particle is built (raises CaseError)."""
-    f, n, fl, r, t = case["flow"], case["numerics"], case["flume"], case["run"], case["turbulence"]
-    H, dp = f["H"], n["dp"]
+def _bad(key: str, value: Any, allowed: str) -> CaseError:
+    return CaseError(f"{key} = {value!r} is not allowed: {allowed}")
 
-    def bad(key: str, value: Any, allowed: str) -> None:
-        raise CaseError(f"{key} = {value!r} is not allowed: {allowed}")
 
+def _validate_engine(case: Case) -> None:
+    """The engine's ranges (``Config.validate``) of the keys the case sets, reported under
+    the case key."""
+    n = case.numerics
+    engine_to_case = {str(k.engine): k for k in _keys().values() if k.engine is not None}
+    cfg = _core.Config()
+    cfg.dp = n.dp
+    cfg.c0 = 1.0  # stands for c0 = "auto", which the flume derives (always positive)
+    for k in engine_to_case.values():
+        value = getattr(getattr(case, k.section), k.name)
+        if value == AUTO:
+            continue
+        if k.engine == "h":  # the engine checks h against dp
+            value = n.h_over_dp * n.dp
+        setattr(cfg, str(k.engine), value)
+    cfg.nu0 = case.flow.nu
+    cfg.rho0 = case.flow.rho0
+    cfg.depth = case.flow.H
+    try:
+        cfg.validate()
+    except ValueError as err:
+        msg = str(err)
+        engine_key = msg.split(" ", 1)[0]
+        key = engine_to_case.get(engine_key)
+        if key is None:
+            raise CaseError(msg) from None
+        value = getattr(getattr(case, key.section), key.name)
+        detail = msg.split("is not allowed:", 1)[-1].strip()
+        raise _bad(key.path, value, f"{detail} (engine key {engine_key})") from None
+
+
+def validate(case: Case) -> None:
+    """Case-level rules and the engine's ranges, checked before any particle is built
+    (raises CaseError)."""
+    f, n, fl, r, t = case.flow, case.numerics, case.flume, case.run, case.turbulence
+    H, dp = f.H, n.dp
     if not H > 0:
-        bad("flow.H", H, "the depth must be positive [m]")
-    if not 0 < f["s"] < 0.1:
-        bad("flow.s", f["s"], "the slope must lie in (0, 0.1)")
-    if f["ks"] < 0:
-        bad("flow.ks", f["ks"], "the roughness must be >= 0 [m]")
-    if f["ks"] == 0:
-        bad("flow.ks", f["ks"], "a roughness > 0 is needed by the log law (use 5e-5 for smooth)")
-    if not f["g"] > 0:
-        bad("flow.g", f["g"], "must be positive")
-    if not f["nu"] > 0:
-        bad("flow.nu", f["nu"], "must be positive")
+        raise _bad("flow.H", H, "the depth must be positive [m]")
+    if not 0 < f.s < 0.1:
+        raise _bad("flow.s", f.s, "the slope must lie in (0, 0.1)")
+    if f.ks < 0:
+        raise _bad("flow.ks", f.ks, "the roughness must be >= 0 [m]")
+    if f.ks == 0:
+        raise _bad("flow.ks", f.ks, "a roughness > 0 is needed by the log law (use 5e-5 for smooth)")
+    if not f.g > 0:
+        raise _bad("flow.g", f.g, "must be positive")
+    if not f.nu > 0:
+        raise _bad("flow.nu", f.nu, "must be positive")
+    if not f.rho0 > 0:
+        raise _bad("flow.rho0", f.rho0, "must be positive [kg/m^3]")
     if not dp > 0:
-        bad("numerics.dp", dp, "the particle spacing must be positive [m]")
+        raise _bad("numerics.dp", dp, "the particle spacing must be positive [m]")
     if dp >= H / 4:
-        bad("numerics.dp", dp, f"dp must be below H/4 = {H / 4:g} m (at least 4 particles over the depth)")
-    if not 0.9 <= n["h_over_dp"] <= 3:
-        bad("numerics.h_over_dp", n["h_over_dp"], "must lie in [0.9, 3]")
-    if not 0 < n["cfl"] <= 1:
-        bad("numerics.cfl", n["cfl"], "must lie in (0, 1]")
-    if not 0 <= n["delta"] <= 1:
-        bad("numerics.delta", n["delta"], "must lie in [0, 1]")
-    if n["c0"] != "auto" and not n["c0"] > 0:
-        bad("numerics.c0", n["c0"], "must be positive or 'auto'")
-    if n["c0"] != "auto":
-        from sphflume import theory
-
-        u_max = float(theory.log_law(H, H, f["s"], f["ks"], g=f["g"], nu=f["nu"])) if f["ks"] > 0 else 0.0
-        if n["c0"] < 10 * u_max:
-            bad("numerics.c0", n["c0"], f"must be at least 10 times the expected maximum speed "
-                f"u(H) = {u_max:.4g} m/s (log law), i.e. >= {10 * u_max:.4g} m/s, to keep the "
-                "density within about 1 %")
-    if n["wall_average_time"] < 0:
-        bad("numerics.wall_average_time", n["wall_average_time"], "must be >= 0 [s] (0 = off)")
-    if n["wall_average_time"] > 0 and n["wall_pressure"] != "dbc":
-        bad("numerics.wall_average_time", n["wall_average_time"],
-            "time averaging applies to DBC bed particles (numerics.wall_pressure = 'dbc')")
-    if n["alpha"] < 0:
-        bad("numerics.alpha", n["alpha"], "must be >= 0")
-    if t["model"] != "none" and n["viscosity"] != "laminar":
+        raise _bad("numerics.dp", dp, f"dp must be below H/4 = {H / 4:g} m (at least 4 particles over the depth)")
+    if n.c0 != AUTO and not float(n.c0) > 0:
+        raise _bad("numerics.c0", n.c0, "must be positive or 'auto'")
+    _validate_engine(case)
+    if isinstance(n.c0, float):
+        u_max = float(theory.log_law(H, H, f.s, f.ks, g=f.g, nu=f.nu))
+        if n.c0 < 10 * u_max:
+            raise _bad("numerics.c0", n.c0, f"must be at least 10 times the expected maximum speed "
+                       f"u(H) = {u_max:.4g} m/s (log law), i.e. >= {10 * u_max:.4g} m/s, to keep the "
+                       "density within about 1 %")
+    if t.model != "none" and n.viscosity != "laminar":
         raise CaseError(
-            f"unsupported effect combination: numerics.viscosity = {n['viscosity']!r} with "
-            f"turbulence.model = {t['model']!r}; the SPS stress is added to the laminar term, so "
+            f"unsupported effect combination: numerics.viscosity = {n.viscosity!r} with "
+            f"turbulence.model = {t.model!r}; the SPS stress is added to the laminar term, so "
             "a turbulence model needs viscosity = 'laminar' (supported: laminar with any model; "
             "laminar, artificial or none with model = 'none')")
-    if fl["wall_layers"] < 3:
-        bad("flume.wall_layers", fl["wall_layers"], "at least 3 layers are needed to fill the kernel support 2h = 3 dp")
-    if not fl["length_H"] > 0:
-        bad("flume.length_H", fl["length_H"], "must be positive")
-    support = 2 * n["h_over_dp"] * dp
+    if fl.wall_layers < 3:
+        raise _bad("flume.wall_layers", fl.wall_layers, "at least 3 layers are needed to fill the kernel support 2h = 3 dp")
+    if not fl.length_H > 0:
+        raise _bad("flume.length_H", fl.length_H, "must be positive")
+    support = 2 * n.h_over_dp * dp
     # 3 cells of at least one support across the period (the margin keeps floor(L / 2h) = 3
     # safe from rounding when L is exactly three supports).
-    if fl["mode"] == "periodic" and fl["length_H"] * H < 3 * support * (1 + 1e-9):
-        bad("flume.length_H", fl["length_H"], f"the periodic length must hold 3 kernel supports ({3 * support:g} m)")
-    if fl["mode"] == "buffers" and fl["buffer_width_dp"] * dp < support - 1e-12:
-        bad("flume.buffer_width_dp", fl["buffer_width_dp"], f"buffers must be at least the kernel support 2h = {2 * n['h_over_dp']:g} dp wide")
-    if fl["buffer_velocity"] != "auto" and fl["buffer_velocity"] < 0:
-        bad("flume.buffer_velocity", fl["buffer_velocity"], "must be >= 0 or 'auto'")
-    if t["coles_pi"] < 0 or t["coles_pi"] > 1:
-        bad("turbulence.coles_pi", t["coles_pi"], "must lie in [0, 1]")
-    for key in ("cs", "ci"):
-        if t[key] < 0:
-            bad(f"turbulence.{key}", t[key], "must be >= 0")
-    if not r["end_time"] > 0:
-        bad("run.end_time", r["end_time"], "must be positive [s]")
-    if not 0 <= r["spinup"] < r["end_time"]:
-        bad("run.spinup", r["spinup"], f"must lie in [0, end_time = {r['end_time']})")
-    for key in ("sample_interval", "output_interval"):
-        if not r[key] > 0:
-            bad(f"run.{key}", r[key], "must be positive [s]")
-    for key in ("checkpoint_interval", "checkpoint_wall_seconds"):
-        if not r[key] > 0:
-            bad(f"run.{key}", r[key], "must be positive [s]")
-    if r["check_every"] < 1:
-        bad("run.check_every", r["check_every"], "must be an integer >= 1 [steps]")
-    if not 0 < r["density_band"] < 1:
-        bad("run.density_band", r["density_band"], "must lie in (0, 1)")
-    if not 0 < r["dt_collapse"] < 1:
-        bad("run.dt_collapse", r["dt_collapse"], "must lie in (0, 1)")
-    if not (isinstance(r["threads"], int) and r["threads"] >= 0):
-        bad("run.threads", r["threads"], "must be an integer >= 0 (0 = all)")
-    xw = r["x_window_H"]
-    if xw != "auto" and (len(xw) != 2 or not 0 <= xw[0] < xw[1] <= fl["length_H"]):
-        bad("run.x_window_H", xw, f"must be [x0, x1] with 0 <= x0 < x1 <= length_H = {fl['length_H']}")
-    gauges = r["gauges_H"]
-    if gauges != "auto" and not all(0 <= g <= fl["length_H"] for g in gauges):
-        bad("run.gauges_H", gauges, f"gauges must lie within [0, length_H = {fl['length_H']}]")
+    if fl.mode == "periodic" and fl.length_H * H < 3 * support * (1 + 1e-9):
+        raise _bad("flume.length_H", fl.length_H, f"the periodic length must hold 3 kernel supports ({3 * support:g} m)")
+    if fl.mode == "buffers" and fl.buffer_width_dp * dp < support - 1e-12:
+        raise _bad("flume.buffer_width_dp", fl.buffer_width_dp, f"buffers must be at least the kernel support 2h = {2 * n.h_over_dp:g} dp wide")
+    if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity < 0:
+        raise _bad("flume.buffer_velocity", fl.buffer_velocity, "must be >= 0 or 'auto'")
+    if not r.end_time > 0:
+        raise _bad("run.end_time", r.end_time, "must be positive [s]")
+    if not 0 <= r.spinup < r.end_time:
+        raise _bad("run.spinup", r.spinup, f"must lie in [0, end_time = {r.end_time})")
+    for key in ("sample_interval", "output_interval", "checkpoint_interval",
+                "checkpoint_wall_seconds"):
+        if not getattr(r, key) > 0:
+            raise _bad(f"run.{key}", getattr(r, key), "must be positive [s]")
+    if r.check_every < 1:
+        raise _bad("run.check_every", r.check_every, "must be an integer >= 1 [steps]")
+    if not 0 < r.density_band < 1:
+        raise _bad("run.density_band", r.density_band, "must lie in (0, 1)")
+    if not 0 < r.dt_collapse < 1:
+        raise _bad("run.dt_collapse", r.dt_collapse, "must lie in (0, 1)")
+    if r.threads < 0:
+        raise _bad("run.threads", r.threads, "must be an integer >= 0 (0 = all cores)")
+    xw = r.x_window_H
+    if isinstance(xw, list) and (len(xw) != 2 or not 0 <= xw[0] < xw[1] <= fl.length_H):
+        raise _bad("run.x_window_H", xw, f"must be [x0, x1] with 0 <= x0 < x1 <= length_H = {fl.length_H}")
+    gauges = r.gauges_H
+    if isinstance(gauges, list) and not all(0 <= g <= fl.length_H for g in gauges):
+        raise _bad("run.gauges_H", gauges, f"gauges must lie within [0, length_H = {fl.length_H}]")
 
 
-def warnings_for(case: dict[str, dict[str, Any]]) -> list[str]:
+def warnings_for(case: Case) -> list[str]:
     """Physically doubtful but legal settings."""
-    from sphflume import theory
-
     out = []
-    f, n = case["flow"], case["numerics"]
-    dy = theory.OFFSET_FRACTION * f["ks"]
-    if dy >= n["dp"]:
+    f, n, fl = case.flow, case.numerics, case.flume
+    dy = theory.OFFSET_FRACTION * f.ks
+    if dy >= n.dp:
         out.append(
-            f"0.25 ks = {dy * 1e3:g} mm >= dp = {n['dp'] * 1e3:g} mm: the paper's small-scale "
+            f"0.25 ks = {dy * 1e3:g} mm >= dp = {n.dp * 1e3:g} mm: the paper's small-scale "
             "roughness condition (0.25 ks < dp) is broken; the first fluid layer lies inside the "
             "roughness layer"
         )
-    fr = theory.froude_number(f["H"], f["s"], f["ks"], g=f["g"], nu=f["nu"])
+    fr = theory.froude_number(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     if fr > 1:
         out.append(f"supercritical flow: Fr = {fr:.2f} > 1 (log-law estimate)")
-    fl = case["flume"]
     # Measured on H50s2ks10, 50 H, u_g = -0.025 m/s: with the plug the runs at H/dp = 10 and
     # 12.5 finish, those at H/dp = 16.7 and 25 stop on the density check at t = 6.2 and 3.3 s.
     # The plug meets near-bed fluid almost at rest just past the inflow buffer and is thrown
     # upward there; the bed column under that corner compresses without bound.
-    if fl["mode"] == "buffers" and fl["buffer_profile"] == "uniform" and f["H"] / n["dp"] > 15:
+    if fl.mode == "buffers" and fl.buffer_profile == "uniform" and f.H / n.dp > 15:
         out.append(
-            f"buffers with the uniform plug at H/dp = {f['H'] / n['dp']:.1f} > 15: in "
+            f"buffers with the uniform plug at H/dp = {f.H / n.dp:.1f} > 15: in "
             "H50s2ks10 the plug stopped on the density check next to the inflow buffer at "
             "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_profile = \"log_law\" "
             "runs there")
     return out
 
 
-def load(source: str | Path | None = None, overrides: list[str] | None = None) -> dict[str, dict[str, Any]]:
+def _from_dict(data: dict[str, dict[str, Any]]) -> Case:
+    case = Case(**{sec: cls(**data[sec]) for sec, cls in _SECTIONS.items()})
+    validate(case)
+    return case
+
+
+def _defaults() -> dict[str, dict[str, Any]]:
+    return Case().to_dict()
+
+
+def load(source: str | Path | None = None, overrides: list[str] | None = None) -> Case:
     """Resolve a case from a TOML file, a paper-style name, or the defaults (None)."""
-    case = copy.deepcopy(DEFAULTS)
+    data = _defaults()
     if source is not None:
         src = str(source)
         path = Path(src)
@@ -347,75 +496,64 @@ def load(source: str | Path | None = None, overrides: list[str] | None = None) -
             if not path.is_file():
                 raise CaseError(f"case file {src!r} does not exist")
             try:
-                data = tomllib.loads(path.read_text())
+                parsed = tomllib.loads(path.read_text())
             except tomllib.TOMLDecodeError as err:
                 raise CaseError(f"case file {src!r} is not valid TOML: {err}") from None
-            merge(case, data, src)
-            if not case["case"]["name"]:
-                case["case"]["name"] = path.stem
+            merge(data, parsed, src)
+            if not data["case"]["name"]:
+                data["case"]["name"] = path.stem
         else:
-            parsed = parse_name(src)
+            named = parse_name(src)
             for key in ("H", "s", "ks"):
-                case["flow"][key] = parsed[key]
-            if "dp" in parsed:
-                case["numerics"]["dp"] = parsed["dp"]
-            case["case"]["name"] = src
+                data["flow"][key] = named[key]
+            if "dp" in named:
+                data["numerics"]["dp"] = named["dp"]
+            data["case"]["name"] = src
     for text in overrides or []:
         section, key, value = parse_override(text)
-        merge(case, {section: {key: value}}, f"--set {text}")
-    validate(case)
-    if not case["case"]["name"]:
-        f = case["flow"]
+        merge(data, {section: {key: value}}, f"--set {text}")
+    case = _from_dict(data)
+    if not case.name:
+        f = case.flow
         try:
-            case["case"]["name"] = make_name(f["H"], f["s"], f["ks"], case["numerics"]["dp"])
+            name = make_name(f.H, f.s, f.ks, case.numerics.dp)
         except CaseError:  # a slope that is not a whole number of thousandths
-            case["case"]["name"] = (f"H{f['H'] * 1e3:g}mm_s{f['s']:g}_ks{f['ks'] * 1e3:g}mm_"
-                                    f"dp{case['numerics']['dp'] * 1e3:g}mm")
+            name = f"H{f.H * 1e3:g}mm_s{f.s:g}_ks{f.ks * 1e3:g}mm_dp{case.numerics.dp * 1e3:g}mm"
+        case = dataclasses.replace(case, case=CaseInfo(name=name))
     return case
 
 
-def loads(text: str, source: str = "<case>") -> dict[str, dict[str, Any]]:
+def loads(text: str, source: str = "<case>") -> Case:
     """Resolve a case from TOML text (as stored in a run or checkpoint file)."""
-    case = copy.deepcopy(DEFAULTS)
+    data = _defaults()
     try:
-        data = tomllib.loads(text)
+        parsed = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise CaseError(f"{source} is not valid TOML: {err}") from None
-    merge(case, data, source)
-    validate(case)
-    return case
+    merge(data, parsed, source)
+    return _from_dict(data)
 
 
-def dumps(case: dict[str, dict[str, Any]]) -> str:
+def dumps(case: Case) -> str:
     """TOML text of a case (round-trips through :func:`load`)."""
     import tomli_w
 
-    return tomli_w.dumps(case)
+    return tomli_w.dumps(case.to_dict())
 
 
 def template() -> str:
-    """A commented case file with every key at its default."""
-    lines = ["# sphflume case file. Every key is optional; shown values are the defaults.", ""]
-    src = Path(__file__).read_text().splitlines()
-    comments: dict[tuple[str, str], str] = {}
-    section = None
-    for line in src:
-        m = re.match(r'^    "(\w+)": \{$', line)
-        if m:
-            section = m.group(1)
-            continue
-        m = re.match(r'^        "(\w+)": .*?#\s*(.*)$', line)
-        if m and section:
-            comments[(section, m.group(1))] = m.group(2)
-        if line.startswith("}"):
-            break
+    """A commented case file with every key at its default, generated from the schema."""
     import tomli_w
 
-    for sec, values in DEFAULTS.items():
+    lines = ["# sphflume case file. Every key is optional; shown values are the defaults.", ""]
+    for sec, keys in schema().items():
         lines.append(f"[{sec}]")
-        for key, value in values.items():
-            text = tomli_w.dumps({key: value}).strip()
-            c = comments.get((sec, key))
-            lines.append(f"{text}  # {c}" if c else text)
+        for k in keys:
+            text = tomli_w.dumps({k.name: k.default}).strip()
+            comment = k.doc + (f" [{k.unit}]" if k.unit else "")
+            words = k.words()
+            if words:
+                comment += "; one of " + " | ".join(words)
+            lines.append(f"{text}  # {comment}")
         lines.append("")
     return "\n".join(lines)

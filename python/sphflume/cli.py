@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from sphflume import _core, __version__
+from sphflume import __version__, _core
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -34,10 +34,12 @@ def _run_scene(args: argparse.Namespace) -> int:
     import sphflume
     from sphflume.scenes import poiseuille_profile
 
-    builders = {"still_tank": sphflume.still_tank, "poiseuille_channel": sphflume.poiseuille_channel}
+    builders: dict[str, Callable[[], sphflume.Scene]] = {
+        "still_tank": sphflume.still_tank, "poiseuille_channel": sphflume.poiseuille_channel}
     scene = builders[args.scene]()
     print(scene.summary())
-    sim = sphflume.Simulation.from_scene(scene, threads=args.threads)
+    sphflume.set_threads(args.threads or 0)
+    sim = sphflume.Simulation.from_scene(scene)
     print(f"pair loop: {sim.combination}")
     print(f"stages: {', '.join(sim.stages)}")
     t_end = args.time if args.time is not None else 1.0
@@ -86,8 +88,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from sphflume.flume_calibration import calibrate, write_case
 
     case = case_mod.load(args.case, list(args.set))
-    out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
-    cal = calibrate(case, out, method=args.method, max_runs=args.max_runs, gain=args.gain,
+    out = Path(args.out or Path("runs") / (case.name + "-calibration"))
+    method = {"brent": "bounded-brent"}.get(args.method, args.method)
+    cal = calibrate(case, out, method=method, max_runs=args.max_runs, gain=args.gain,
                     x1=args.x1, ug_flume=args.ug_flume, quiet=args.quiet)
     print("\n".join(cal.lines))
     if args.write_case:
@@ -106,14 +109,14 @@ def _cmd_check(args: argparse.Namespace) -> int:
     scene = scene_from_case(case)
     sim = Simulation.from_scene(scene)
     print("\n".join(describe(case, scene, sim)))
-    H = case["flow"]["H"]
+    H = case.flow.H
     xw = x_window(case)
     print(f"  profile x-window: {xw[0] / H:.1f}-{xw[1] / H:.1f} H; gauges at "
           + ", ".join(f"{x / H:.1f} H" for x in gauge_positions(case)))
-    r = case["run"]
+    r = case.run
     stable = sim.stable_dt()
-    print(f"  run: {r['end_time']} s, averaging after {r['spinup']} s, initial dt = "
-          f"{sim.dt if sim.dt > 0 else stable:.3e} s (about {r['end_time'] / stable:.0f} steps)")
+    print(f"  run: {r.end_time} s, averaging after {r.spinup} s, initial dt = "
+          f"{sim.dt if sim.dt > 0 else stable:.3e} s (about {r.end_time / stable:.0f} steps)")
     return EXIT_OK
 
 
@@ -170,18 +173,20 @@ def build_parser() -> argparse.ArgumentParser:
                     "gauges (one run, U_buf adjusted in spin-up and frozen).")
     cal.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    cal.add_argument("--method", choices=["brent", "secant", "controller"], default="brent",
-                     help="brent: bounded minimisation of the main/near-surface MRE over full "
-                          "runs (default); secant: root of the signed outer-flow error over "
-                          "runs; controller: one run with u_g adjusted during spin-up, then frozen")
-    cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/brent")
+    cal.add_argument("--method", choices=["bounded-brent", "secant", "controller", "brent"],
+                     default="bounded-brent",
+                     help="bounded-brent: bounded Brent minimisation of the main/near-surface "
+                          "MRE over full runs (default; 'brent' is an alias); secant: secant "
+                          "root of the signed outer-flow error over runs; controller: one run "
+                          "with u_g adjusted during spin-up, then frozen")
+    cal.add_argument("--max-runs", type=int, default=6, help="run budget of secant/bounded-brent")
     cal.add_argument("--x1", type=float, default=None, metavar="U_G",
-                     help="second starting u_g [m/s] of secant/brent (the first is the case's "
+                     help="second starting u_g [m/s] of secant/bounded-brent (the first is the case's "
                           "flume.ghost_velocity; default: the first minus u*/2)")
     cal.add_argument("--ug-flume", choices=["periodic", "buffers"], default="periodic",
                      help="buffers mode only: calibrate u_g in the periodic 4 H twin of the case "
                           "(default, ~10x cheaper) or in the buffered flume itself (the paper's "
-                          "protocol; needs --method secant or brent)")
+                          "protocol; needs --method secant or bounded-brent)")
     cal.add_argument("--gain", type=float, default=0.4,
                      help="controller gain: u_g step per 0.5 s interval, in units of U times "
                           "the signed outer-flow relative error (default 0.4)")

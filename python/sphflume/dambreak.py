@@ -28,7 +28,6 @@ when c0 is doubled). See :func:`dam_break` for the defaults and why.
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from pathlib import Path
 from typing import Any
@@ -47,9 +46,9 @@ from sphflume.scenes import (
     lattice,
 )
 
-#: Digitised Martin & Moyce (1952) data (see the README there); SPHFLUME_VALIDATION_DIR
-#: overrides the location.
-VALIDATION_DIR = Path(os.environ.get("SPHFLUME_VALIDATION_DIR", "/work/shared/validation"))
+#: Digitised Martin & Moyce (1952) data carried by the package (its sources in the README
+#: there).
+VALIDATION_DIR = Path(__file__).parent / "data"
 MARTIN_MOYCE_FILES = {
     "a2p25in": "dambreak_martin_moyce_1952_n2eq2_a2p25in_pysph.csv",
     "a1p125in": "dambreak_martin_moyce_1952_n2eq2_a1p125in_pysph.csv",
@@ -244,9 +243,11 @@ def run_dam_break(
     NaN, the particle count and the total mass. Returns a dict of arrays plus ``wall_time``
     [s], ``steps`` and the final ``sim``.
     """
-    from sphflume.simulation import Simulation
+    from sphflume.simulation import Simulation, set_threads
 
-    sim = Simulation.from_scene(scene, threads=threads, **overrides)
+    if threads is not None:
+        set_threads(threads)
+    sim = Simulation.from_scene(scene, **overrides)
     m = scene.meta
     ts, a = m["t_scale"], m["column_width"]
     rec: dict[str, list[float]] = {k: [] for k in (

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from sphflume import theory
+from sphflume.case import AUTO, Case
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
@@ -128,6 +129,7 @@ def build_flume(
     offset: bool = True,
     g: float = theory.GRAVITY,
     nu: float = theory.NU,
+    rho0: float = RHO0,
     **params: Any,
 ) -> Scene:
     """Particles and engine parameters of a flume; ``params`` override engine keys."""
@@ -146,7 +148,7 @@ def build_flume(
     ys = (np.arange(d.rows) + 0.5) * d.dy
     X, Y = np.meshgrid(xs, ys)
     fluid = np.column_stack([X.ravel(), Y.ravel()])
-    extra = 0 if mode == "periodic" else int(math.ceil(2 * h_over_dp))  # bed beyond the ends
+    extra = 0 if mode == "periodic" else math.ceil(2 * h_over_dp)  # bed beyond the ends
     wx = (np.arange(-extra, d.columns + extra) + 0.5) * dp
     wy = -(np.arange(wall_layers) + 0.5) * dp
     WX, WY = np.meshgrid(wx, wy)
@@ -160,11 +162,11 @@ def build_flume(
         u0 = np.zeros(len(fluid))
     fluid_velocity = np.column_stack([u0, np.zeros_like(u0)])
     wall_velocity = np.column_stack([np.full(len(walls), ghost_velocity), np.zeros(len(walls))])
-    rho_f = hydrostatic_density(H - fluid[:, 1], d.c0, gy)
-    rho_w = hydrostatic_density(H - walls[:, 1], d.c0, gy)
+    rho_f = hydrostatic_density(H - fluid[:, 1], d.c0, gy, rho0)
+    rho_w = hydrostatic_density(H - walls[:, 1], d.c0, gy, rho0)
 
     p: dict[str, Any] = {
-        "h": d.h, "dp": dp, "c0": d.c0, "gravity": [gx, -gy], "nu0": nu,
+        "h": d.h, "dp": dp, "c0": d.c0, "gravity": [gx, -gy], "nu0": nu, "rho0": rho0,
         "diffusion": "fourtakas", "viscosity": "laminar", "turbulence": "mixing_length",
         "depth": H, "bed_y": 0.0, "log_offset": d.log_offset, "wall_pressure": "dbc",
         "no_slip": "prescribed", "integrator": "symplectic", "x_min": 0.0, "x_max": length,
@@ -180,7 +182,7 @@ def build_flume(
     meta = {
         "H": H, "s": s, "ks": ks, "dp": dp, "mode": mode, "length": length,
         "ghost_velocity": ghost_velocity, "wall_layers": wall_layers, "g": g, "nu": nu,
-        "rho0": RHO0, "derived": d,
+        "rho0": rho0, "derived": d,
     }
     if mode == "buffers":
         meta["buffer_velocity"] = p["buffer_velocity"]
@@ -191,49 +193,47 @@ def build_flume(
 
 # -- the flume of a case --------------------------------------------------------------------
 
-def scene_from_case(case: dict[str, dict[str, Any]]) -> Scene:
+def scene_from_case(case: Case) -> Scene:
     """The flume (particles and engine parameters) of a resolved case."""
-    f, n, fl, t = case["flow"], case["numerics"], case["flume"], case["turbulence"]
+    f, n, fl, t = case.flow, case.numerics, case.flume, case.turbulence
     engine = {
-        "kernel": n["kernel"], "integrator": n["integrator"], "cfl": n["cfl"],
-        "diffusion": n["diffusion"], "delta": n["delta"], "pressure_form": n["pressure_form"],
-        "wall_pressure": n["wall_pressure"], "no_slip": n["no_slip"],
-        "viscosity": n["viscosity"], "alpha": n["alpha"],
-        "wall_average_time": n["wall_average_time"],
-        "turbulence": t["model"], "cs": t["cs"], "ci": t["ci"], "coles_pi": t["coles_pi"],
+        "kernel": n.kernel, "integrator": n.integrator, "cfl": n.cfl,
+        "diffusion": n.diffusion, "delta": n.delta, "pressure_form": n.pressure_form,
+        "wall_pressure": n.wall_pressure, "no_slip": n.no_slip,
+        "viscosity": n.viscosity, "alpha": n.alpha,
+        "wall_average_time": n.wall_average_time,
+        "turbulence": t.model, "cs": t.cs, "ci": t.ci, "coles_pi": t.coles_pi,
         "wall_force": True,
     }
     return build_flume(
-        f["H"], f["s"], f["ks"], n["dp"], mode=fl["mode"], length_H=fl["length_H"],
-        wall_layers=fl["wall_layers"], ghost_velocity=fl["ghost_velocity"],
-        initial=fl["initial"],
-        buffer_velocity=None if fl["buffer_velocity"] == "auto" else fl["buffer_velocity"],
-        buffer_width_dp=fl["buffer_width_dp"], buffer_profile=fl["buffer_profile"],
-        h_over_dp=n["h_over_dp"],
-        c0=None if n["c0"] == "auto" else n["c0"], offset=t["offset"], g=f["g"], nu=f["nu"],
-        **engine,
+        f.H, f.s, f.ks, n.dp, mode=fl.mode, length_H=fl.length_H,
+        wall_layers=fl.wall_layers, ghost_velocity=fl.ghost_velocity, initial=fl.initial,
+        buffer_velocity=None if fl.buffer_velocity == AUTO else float(fl.buffer_velocity),
+        buffer_width_dp=fl.buffer_width_dp, buffer_profile=fl.buffer_profile,
+        h_over_dp=n.h_over_dp, c0=None if n.c0 == AUTO else float(n.c0), offset=t.offset,
+        g=f.g, nu=f.nu, rho0=f.rho0, **engine,
     )
 
 
-def x_window(case: dict[str, dict[str, Any]]) -> tuple[float, float]:
+def x_window(case: Case) -> tuple[float, float]:
     """The streamwise window [x0, x1) of the averaged profile [m]."""
-    H, fl, xw = case["flow"]["H"], case["flume"], case["run"]["x_window_H"]
-    if xw != "auto":
+    H, fl, xw = case.flow.H, case.flume, case.run.x_window_H
+    if isinstance(xw, list):
         return (xw[0] * H, xw[1] * H)
-    if fl["mode"] == "periodic":
-        return (0.0, lattice_length(fl["length_H"] * H, case["numerics"]["dp"]))
+    if fl.mode == "periodic":
+        return (0.0, lattice_length(fl.length_H * H, case.numerics.dp))
     # buffers: the developed test section around x = 40 H (paper §3.1), clipped to the flume
-    L = fl["length_H"]
+    L = fl.length_H
     lo, hi = (35.0, 45.0) if L >= 50 else (0.6 * L, 0.8 * L)
     return (lo * H, hi * H)
 
 
-def gauge_positions(case: dict[str, dict[str, Any]]) -> list[float]:
+def gauge_positions(case: Case) -> list[float]:
     """Streamwise positions of the water-level gauges [m]."""
-    H, L, g = case["flow"]["H"], case["flume"]["length_H"], case["run"]["gauges_H"]
-    if g != "auto":
+    H, L, g = case.flow.H, case.flume.length_H, case.run.gauges_H
+    if isinstance(g, list):
         return [x * H for x in g]
-    if case["flume"]["mode"] == "buffers" and L >= 50:
+    if case.flume.mode == "buffers" and L >= 50:
         # WG1-WG4 of the paper's Table 1 sit at 50-80 H on the 100 H layout; on the 50 H
         # flume the equivalent positions are 25, 30, 35 and 40 H (half-way and beyond).
         return [x * H for x in (25.0, 30.0, 35.0, 40.0)]

@@ -1,67 +1,29 @@
-"""Calibrating the bed's ghost velocity u_g on a flume case (physics.md §6.4, §8).
+"""Calibrating the bed's ghost velocity u_g and the buffers' U_buf on a flume case
+(physics.md §6.4, §8).
 
 The target is the paper's acceptance test: the time- and space-averaged u(y) against the log
-law of the case's ks (physics.md §10, no offset: the convention the paper's U_buf = 0.312 m/s
-follows, §11) in the main and near-surface zones, y >= 0.2 H. The inner zone is left out on
-purpose: the wall function cannot shape it (physics.md §7), and measured on H50s2ks10(4) the
-SPH velocity at y/H = 0.04 is twice the log law's.
+law of the case's ks (physics.md §10, no offset) in the main and near-surface zones,
+y >= 0.2 H. The inner zone is left out: the wall function cannot shape it (physics.md §7).
+The README (Calibrating) has the measurements behind every choice here.
 
-What was measured on H50s2ks10(4), periodic, 8 s, and why each objective was kept or not:
+Methods for u_g:
 
-* depth-mean velocity (signed, monotone in u_g): matching it drove u_g to -0.043 m/s and the
-  main-zone MRE from 2.5 % (at u_g = -0.025) to 4.7 %: the inner-zone excess forces the outer
-  flow low. Rejected.
-* outer-flow mean velocity (y >= 0.2 H, signed): the SPH profile is flatter than the log law
-  (too fast low in the main zone, too slow near the surface), so equal means came at
-  u_g = +0.009 m/s with MRE main 5.5 %. Rejected.
-* near-bed shear: in uniform flow its time average is rho g H s whatever u_g. Cannot work.
-* whole-profile error, MRE over the main and near-surface zones: the paper's own measure.
-  Unsigned with a V-shaped minimum, so:
+* ``bounded-brent`` (over runs, default): bounded Brent minimisation (scipy
+  ``minimize_scalar(method="bounded")``) of the mean of the main and near-surface MREs, one
+  full run per evaluation.
+* ``secant`` (over runs): secant root (scipy ``root_scalar``) of the signed outer-flow error
+  :func:`sphflume.probes.outer_relative_error` of the averaged profile, monotone in u_g.
+* ``controller`` (one run): the same signed error, measured on the particles every sample,
+  drives an :class:`~sphflume.calibration.IntegratingController` during spin-up
+  (:class:`GhostVelocityHook`); u_g is frozen one second before the averaging window.
 
-Methods:
-
-* ``brent`` (over runs, default): bounded Brent minimisation (scipy ``minimize_scalar``) of
-  the mean of the main and near-surface MREs, one full run per evaluation.
-* ``secant`` (over runs): root of the signed relative error averaged over y >= 0.2 H,
-  mean((u - u_log)/u_log), monotone in u_g; its root lies where the profile's positive and
-  negative relative deviations balance, next to the MRE minimum, in fewer runs.
-* ``controller`` (one run): the same signed relative error, measured on the particles of the
-  test section every sample, drives an integrating controller during spin-up; u_g is frozen
-  one second before the averaging window, so the reported profile comes from a run with a
-  fixed u_g. It starts at half the spin-up, after the development phase that follows the
-  log-law start. The flume answers a change of u_g with a lag of T = U/(2 g s) (the
-  linearised bulk friction mode, 8 s for the validation case, longer than the spin-up), and
-  it keeps that memory: the frozen u_g, rerun from the start, gives a profile that differs
-  by the "spin-up memory" the calibration reports (:func:`memory_bias`; measured +2.5 % in
-  the signed outer error at dp = 5 mm). Acting on the predicted steady error e + T de/dt
-  (``predict=True``, derivative action that cancels the lag on a first-order model) is
-  available but off: in the 4 H periodic flume the depth mean carries ~1 % fluctuations with
-  periods of a few seconds, and T de/dt turns them into swings of the prediction from +2 %
-  to -12 % within 1.5 s (H50s2ks10(4)); u_g followed the noise to +0.006 m/s.
-
-Buffers mode (physics.md §6.4): u_g is a property of the bed and the resolution, so it is
-calibrated in the periodic flume of the same case (4 H, cheap), and the buffered flume then
-runs with that u_g while a second controller adjusts U_buf from the gauges, starting from the
-log-law depth mean: it drives the surface tilt across the four gauges to zero. A U_buf below
-the normal velocity at depth H makes the water pile up downstream (measured on
-H50s2ks10(5), 50 H: U_buf 8 % low gave 49.1 mm at 25 H and 51.6 mm at 40 H). The mean depth
-cannot be the signal: with recycling the particle count, hence the mean depth, is fixed.
-
-U_buf does not set the discharge. The buffers force the velocity of whatever fluid is in them,
-not their depth, so the discharge q = U_buf h_buffer adjusts through the buffers' depth.
-Measured on H50s2ks10(4), 50 H, u_g = -0.025 m/s, U_buf = 0.3128 m/s, at 8 s: the depth-mean
-velocity was 0.314-0.320 m/s from 2 to 48 H, and the inflow buffer held 48.6 mm of water, the
-outflow buffer 51.4 mm. The discharge is set by the bed friction, as in the periodic flume;
-U_buf equal to the flow's own depth mean leaves the surface flat, one that is too low dams
-the outflow (the tilt above). So the gauges tell whether U_buf matches the flow, and the
-test-section profile tells whether u_g matches the log law: calibrating u_g in the buffered
-flume itself (``ug_flume="buffers"``) with U_buf at the log-law depth mean targets both at
-once, the paper's procedure.
+U_buf (buffers mode): the same controller, fed the surface tilt across the gauges
+(:class:`BufferVelocityHook`), in one buffered run at the calibrated u_g.
 """
 
 from __future__ import annotations
 
-import copy
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,10 +33,14 @@ import numpy as np
 
 from sphflume import calibration, theory
 from sphflume import case as case_mod
+from sphflume.case import AUTO, Case
 from sphflume.output import write_attrs
-from sphflume.probes import OUTER_XI, gauge_tilt, outer_relative_error
+from sphflume.probes import gauge_tilt, outer_relative_error
 from sphflume.runner import RunResult, Sample, run_case
 from sphflume.simulation import Simulation
+
+#: The search methods over runs, and the single-run controller.
+METHODS = ("bounded-brent", "secant", "controller")
 
 
 class GhostVelocityHook:
@@ -84,18 +50,17 @@ class GhostVelocityHook:
 
     name = "controller"
 
-    def __init__(self, controller: calibration.GhostVelocityController,
-                 case: dict[str, dict[str, Any]]) -> None:
+    def __init__(self, controller: calibration.IntegratingController, case: Case) -> None:
         self.controller = controller
-        f = case["flow"]
-        self.H, self.s, self.ks = f["H"], f["s"], f["ks"]
+        self.flow = case.flow
 
     def on_sample(self, sim: Simulation, sample: Sample) -> None:
         sel = sample.in_window
-        y = sample.snapshot["position"][sel, 1]
-        u = sample.snapshot["velocity"][sel, 0]
-        u_g = self.controller.update(sample.time, outer_relative_error(y, u, self.H, self.s, self.ks))
-        sim.field("wall_velocity")[~sim.is_fluid, 0] = u_g
+        f = self.flow
+        error = outer_relative_error(sample.snapshot["position"][sel, 1],
+                                     sample.snapshot["velocity"][sel, 0], f.H, f.s, f.ks,
+                                     g=f.g, nu=f.nu)
+        sim.field("wall_velocity")[~sim.is_fluid, 0] = self.controller.update(sample.time, error)
 
     def state(self) -> dict[str, Any]:
         return self.controller.state()
@@ -116,10 +81,9 @@ class BufferVelocityHook:
 
     name = "buffer_controller"
 
-    def __init__(self, controller: calibration.GhostVelocityController,
-                 case: dict[str, dict[str, Any]]) -> None:
+    def __init__(self, controller: calibration.IntegratingController, case: Case) -> None:
         self.controller = controller
-        self.H = case["flow"]["H"]
+        self.H = case.flow.H
 
     def on_sample(self, sim: Simulation, sample: Sample) -> None:
         tilt = gauge_tilt(sample.gauge_x, sample.gauges, self.H)
@@ -132,55 +96,28 @@ class BufferVelocityHook:
         self.controller.load_state(state)
 
 
-def outer_log_mean(H: float, s: float, ks: float) -> float:
-    """Mean of the log law over 0.2 H <= y <= H (no offset) [m/s]."""
-    from scipy.integrate import quad
-
-    val, _ = quad(lambda y: float(theory.log_law(y, H, s, ks)), OUTER_XI * H, H)
-    return val / ((1 - OUTER_XI) * H)
-
-
-def _outer_bins(y, u, H: float, s: float, ks: float):
-    """(u, u_log) of the profile bins with 0.2 H <= y <= H and a finite u."""
-    y = np.asarray(y, dtype=float)
-    u = np.asarray(u, dtype=float)
-    sel = (y >= OUTER_XI * H) & (y <= H) & np.isfinite(u)
-    if not sel.any():
-        raise ValueError("no profile bins in the outer zone y >= 0.2 H")
-    return u[sel], theory.log_law(y[sel], H, s, ks)
+def outer_error(res: RunResult) -> float:
+    """The signed outer-flow error of a run's averaged profile (NaN without outer bins)."""
+    f = res.case.flow
+    return outer_relative_error(res.profiles["y"], res.profiles["u"], f.H, f.s, f.ks,
+                                g=f.g, nu=f.nu)
 
 
-def outer_relative_objective(y, u, H: float, s: float, ks: float) -> float:
-    """mean((u - u_log)/u_log) over the profile bins with y >= 0.2 H (signed)."""
-    value = outer_relative_error(y, u, H, s, ks)
-    if not np.isfinite(value):
-        raise ValueError("no profile bins in the outer zone y >= 0.2 H")
-    return value
+def _with_ug(case: Case, u_g: float) -> Case:
+    return case.replace(flume={"ghost_velocity": float(u_g)})
 
 
-def outer_objective(y, u, H: float, s: float, ks: float) -> float:
-    """(U_outer,sim - U_outer,log)/U_outer,log on the binned profile (same bins for both); the
-    outer-mean objective that was measured and rejected (module docstring)."""
-    import numpy as np
-
-    uo, u_log = _outer_bins(y, u, H, s, ks)
-    return float(np.sum(uo) / np.sum(u_log) - 1)
-
-
-def _with_ug(case: dict[str, dict[str, Any]], u_g: float) -> dict[str, dict[str, Any]]:
-    c = copy.deepcopy(case)
-    c["flume"]["ghost_velocity"] = float(u_g)
-    return c
-
-
-def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "brent",
+def calibrate_runs(case: Case, out_dir: Path, *, method: str = "bounded-brent",
                    x1: float | None = None, maxiter: int = 6, quiet: bool = False,
                    xtol: float = 1e-3) -> tuple[calibration.CalibrationResult, RunResult]:
-    import time as _time
-
+    """u_g by a search over full runs at fixed u_g (``bounded-brent`` or ``secant``), from the
+    case's u_g and ``x1`` (default: the case's minus u*/2); at most ``maxiter`` runs."""
     from scipy.optimize import minimize_scalar
 
-    H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
+    if method not in ("bounded-brent", "secant"):
+        raise ValueError(f"method = {method!r}: the searches over runs are 'bounded-brent' "
+                         "and 'secant'")
+    f = case.flow
     results: dict[float, RunResult] = {}
     evals: list[dict[str, float]] = []
 
@@ -188,23 +125,23 @@ def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: st
         if u_g in results:
             return results[u_g]
         k = len(results)
-        t0 = _time.perf_counter()
+        t0 = time.perf_counter()
         res = run_case(_with_ug(case, u_g), out_dir / f"run-{k:02d}", quiet=True)
         results[u_g] = res
-        signed = outer_relative_objective(res.profiles["y"], res.profiles["u"], H, s, ks)
+        signed = outer_error(res)
         mre = 0.5 * (res.errors["main"] + res.errors["surface"])
-        evals.append({"x": u_g, "f": signed, "mre": mre, "seconds": _time.perf_counter() - t0})
+        evals.append({"x": u_g, "f": signed, "mre": mre, "seconds": time.perf_counter() - t0})
         if not quiet:
             print(f"  run {k}: u_g = {u_g:+.5f} m/s -> MRE main {res.errors['main'] * 100:.2f} %, "
                   f"near-surface {res.errors['surface'] * 100:.2f} %, signed outer error "
                   f"{signed * 100:+.2f} %, {res.wall_seconds:.0f} s", flush=True)
         return res
 
-    x0 = case["flume"]["ghost_velocity"]
-    u_star = theory.friction_velocity(H, s)
-    U = theory.depth_mean_velocity(H, s, ks)
+    x0 = case.flume.ghost_velocity
+    u_star = theory.friction_velocity(f.H, f.s, g=f.g)
+    U = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     x1 = x0 - 0.5 * u_star if x1 is None else x1
-    if method == "brent":
+    if method == "bounded-brent":
         lo, hi = min(x0, x1) - 2 * u_star, max(x0, x1) + 2 * u_star
         opt = minimize_scalar(
             lambda u: 0.5 * (run(u).errors["main"] + run(u).errors["surface"]),
@@ -212,25 +149,31 @@ def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: st
         best = min(evals, key=lambda e: e["mre"])
         cal = calibration.CalibrationResult(
             value=best["x"], objective=best["mre"], evaluations=evals,
-            converged=bool(opt.success), method="brent",
+            converged=bool(opt.success), method="bounded-brent",
             message=f"bounded Brent on the main/near-surface MRE over [{lo:+.4f}, {hi:+.4f}] m/s",
             cost_seconds=sum(e["seconds"] for e in evals))
     else:
-        cal = calibration.calibrate_by_runs(
-            lambda u: outer_relative_objective(run(u).profiles["y"], run(u).profiles["u"], H, s, ks),
-            x0, x1, method=method, maxiter=maxiter, xtol=xtol, bounds=(-3 * U, U))
+        def signed(u: float) -> float:
+            value = outer_error(run(u))
+            if not math.isfinite(value):
+                raise ValueError(f"the run at u_g = {u:+.5f} m/s has no profile bins in the "
+                                 "outer zone y >= 0.2 H")
+            return value
+
+        cal = calibration.secant_over_runs(signed, x0, x1, maxiter=maxiter, xtol=xtol,
+                                           bounds=(-3 * U, U))
     near = min(results, key=lambda u: abs(u - cal.value))
     return cal, results[near]
 
 
-def lag_time(case: dict[str, dict[str, Any]]) -> float:
+def lag_time(case: Case) -> float:
     """T = U/(2 g s): the flume's response time to a change of bed friction [s].
 
     Depth-averaged momentum of uniform flow, dU/dt = g s - tau_b/(rho H) with
     tau_b = rho C_f U^2, linearised about tau_b = rho g s H: d(dU)/dt = -(2 g s/U) dU.
     """
-    f = case["flow"]
-    return theory.depth_mean_velocity(f["H"], f["s"], f["ks"]) / (2 * 9.81 * f["s"])
+    f = case.flow
+    return theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu) / (2 * f.g * f.s)
 
 
 #: Sensitivity of the signed outer-flow error to u_g in units of 1/U_log, measured on
@@ -251,8 +194,6 @@ def memory_bias(history: list[tuple[float, float, float]], initial: float, final
     first). Measured on H50s2ks10(5) (10-12 s window): estimated +3.7 % and +2.3 % for two
     controller settings, found +2.5 % and +2.5 % by rerunning at the frozen u_g.
     """
-    import math
-
     times = [0.0] + [float(h[0]) for h in history]
     values = [float(initial)] + [float(h[2]) for h in history]
     total = 0.0
@@ -264,83 +205,72 @@ def memory_bias(history: list[tuple[float, float, float]], initial: float, final
     return k * total
 
 
-def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain: float = 0.4,
+def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
                          interval: float = 0.5, predict: bool = False,
                          start_time: float | None = None, quiet: bool = False
                          ) -> tuple[calibration.CalibrationResult, RunResult]:
-    """One run, u_g adjusted in spin-up from the signed outer-flow error (module docstring).
+    """One run, u_g adjusted in spin-up by :class:`GhostVelocityHook`, frozen one second
+    before the averaging window (at least two intervals after ``start_time``).
 
-    ``gain`` is in units of U_log per unit relative error per interval. Measured on
-    H50s2ks10(5) (fixed u_g, averaged over 12-20 s) the outer error fell from +2.8 % at
-    u_g = -0.025 to -7.1 % at -0.05 m/s: k = de/du_g ~ 4 /(m/s) ~ 1.25/U_log, so gain 0.4
-    removes half of a quasi-steady error per interval. On the 8 s lag of the bulk mode the
-    loop is underdamped (the continuous model of GhostVelocityController gives a damping ratio
-    of about 0.2); the 4 s control window ends before it rings, and the freeze averages u_g
-    over the last second. ``predict`` acts on the predicted
-    steady error (lag time U/(2 g s), trend over 1 s; off by default, module docstring).
-    The controller starts at
-    ``start_time`` (default half the spin-up): from the log-law start the flow first goes
-    through a development phase (dp = 5 mm: the depth mean rose at a near-constant
-    0.004 m/s^2 for 5 s, then levelled off) that no first-order prediction describes, and a
-    controller acting in it overshot (u_g -0.08 m/s where the steady answer is about -0.03).
+    ``gain`` is in units of U_log per unit relative error per interval; the controller starts
+    at ``start_time`` (default half the spin-up, after the development that follows the
+    log-law start); ``predict`` acts on the predicted steady error e + T de/dt (T =
+    :func:`lag_time`, trend over 1 s; off). The README (Calibrating) has the measurements
+    behind these defaults.
     """
-    start_time = 0.5 * case["run"]["spinup"] if start_time is None else float(start_time)
-    if case["flume"]["mode"] != "periodic":
+    start_time = 0.5 * case.run.spinup if start_time is None else float(start_time)
+    if case.flume.mode != "periodic":
         raise ValueError("the u_g controller runs in the periodic flume; for buffers mode use "
                          "calibrate_buffered (u_g from the periodic flume, U_buf from the gauges)")
-    H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
-    U = theory.depth_mean_velocity(H, s, ks)
-    spin = case["run"]["spinup"]
+    f = case.flow
+    U = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
+    spin = case.run.spinup
     # At least two intervals after the start: update() freezes before it updates, so a
     # freeze at start + interval would never move u_g.
     freeze = max(start_time + 2 * interval, spin - 1.0)
-    ctrl = calibration.GhostVelocityController(
+    ctrl = calibration.IntegratingController(
         0.0, gain * U, u_min=-3 * U, u_max=U, interval=interval, freeze_time=freeze,
-        initial=case["flume"]["ghost_velocity"], freeze_average=min(1.0, freeze - start_time),
+        initial=case.flume.ghost_velocity, freeze_average=min(1.0, freeze - start_time),
         lag_time=lag_time(case) if predict else 0.0, trend_window=1.0, start_time=start_time)
     t0 = time.perf_counter()
     res = run_case(case, out_dir, quiet=quiet, hooks=[GhostVelocityHook(ctrl, case)])
-    f = outer_relative_objective(res.profiles["y"], res.profiles["u"], H, s, ks)
+    err = outer_error(res)
     hist = [{"t": t, "measured": m, "u_g": u} for t, m, u in ctrl.history]
-    t_mid = 0.5 * (spin + case["run"]["end_time"])
-    bias = memory_bias(ctrl.history, case["flume"]["ghost_velocity"], ctrl.value, t_mid,
+    t_mid = 0.5 * (spin + case.run.end_time)
+    bias = memory_bias(ctrl.history, case.flume.ghost_velocity, ctrl.value, t_mid,
                        lag_time(case), K_OUTER / U)
     cal = calibration.CalibrationResult(
-        value=ctrl.value, objective=f,
-        evaluations=hist, converged=abs(f) <= calibration.DEFAULT_FTOL, method="controller",
+        value=ctrl.value, objective=err,
+        evaluations=hist, converged=abs(err) <= calibration.DEFAULT_FTOL, method="controller",
         message=f"u_g frozen at t = {freeze:g} s, profile averaged from {spin:g} s",
         cost_seconds=time.perf_counter() - t0, info={"memory_bias": bias})
     return cal, res
 
 
-def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
+def calibrate_buffer_velocity(case: Case, out_dir: Path, *,
                               gain: float = 0.3, interval: float = 1.0, quiet: bool = False
                               ) -> tuple[calibration.CalibrationResult, RunResult]:
-    """One buffered run with u_g as given; U_buf adjusted in spin-up to flatten the surface
-    across the gauges (module docstring), starting from the case's U_buf ("auto": the log-law
-    depth mean), frozen one second before the averaging window.
-
-    ``gain`` in units of U_log per unit tilt per interval: on H50s2ks10(5) a U_buf 8 % low
-    gave a tilt of +5 % of H across the gauges, k = d(-tilt)/dU_buf ~ 1.9 /(m/s) ~ 0.6/U_log,
-    so gain 0.3 U_log gives gain k ~ 0.2 per interval: slow, because the surface also sloshes
-    along the flume (period 2 L/sqrt(g H), 7 s for 50 H at H = 0.05 m).
+    """One buffered run with u_g as given; U_buf adjusted in spin-up by
+    :class:`BufferVelocityHook` to flatten the surface across the gauges, starting from the
+    case's U_buf ("auto": the log-law depth mean), frozen one second before the averaging
+    window. ``gain`` is in units of U_log per unit tilt per interval (README, Calibrating).
     """
-    if case["flume"]["mode"] != "buffers":
+    if case.flume.mode != "buffers":
         raise ValueError("calibrate_buffer_velocity needs flume.mode = 'buffers'")
-    H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
-    U = theory.depth_mean_velocity(H, s, ks)
+    f = case.flow
+    U = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     ub = starting_buffer_velocity(case)
-    spin = case["run"]["spinup"]
+    spin = case.run.spinup
     freeze = max(2 * interval, spin - 1.0)  # at least one update before the freeze
-    ctrl = calibration.GhostVelocityController(
+    ctrl = calibration.IntegratingController(
         0.0, gain * U, u_min=0.5 * ub, u_max=1.5 * ub, interval=interval, freeze_time=freeze,
         initial=ub, freeze_average=min(1.0, freeze / 2))
     t0 = time.perf_counter()
     res = run_case(case, out_dir, quiet=quiet, hooks=[BufferVelocityHook(ctrl, case)])
-    tilt = gauge_tilt(res.gauge_x, res.gauges_mean, H)
+    tilt = gauge_tilt(res.gauge_x, res.gauges_mean, f.H)
     # The controller was fed -tilt; the evaluations record the tilt itself.
     hist = [{"t": t, "tilt": -m, "U_buf": u} for t, m, u in ctrl.history]
-    worst = worst_gauge_error(res, H)
+    worst = worst_gauge_error(res, f.H)
     cal = calibration.CalibrationResult(
         value=ctrl.value, objective=tilt, evaluations=hist,
         converged=bool(worst <= GAUGE_TOLERANCE), method="buffer_controller",
@@ -354,38 +284,31 @@ def calibrate_buffer_velocity(case: dict[str, dict[str, Any]], out_dir: Path, *,
 GAUGE_TOLERANCE = 0.02
 
 
-def starting_buffer_velocity(case: dict[str, dict[str, Any]]) -> float:
+def starting_buffer_velocity(case: Case) -> float:
     """The case's U_buf [m/s]; "auto" is the log-law depth mean."""
-    ub = case["flume"]["buffer_velocity"]
-    f = case["flow"]
-    return theory.depth_mean_velocity(f["H"], f["s"], f["ks"]) if ub == "auto" else float(ub)
+    ub = case.flume.buffer_velocity
+    f = case.flow
+    return theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu) if ub == AUTO else float(ub)
 
 
 def worst_gauge_error(res: RunResult, H: float) -> float:
     """max |h/H - 1| over the gauges of a run (NaN if a gauge saw no water)."""
-    import numpy as np
-
     depths = np.asarray(res.gauges_mean, dtype=float)
     return float(np.max(np.abs(depths / H - 1))) if np.isfinite(depths).all() else float("nan")
 
 
-def periodic_twin(case: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+def periodic_twin(case: Case) -> Case:
     """The periodic 4 H flume of a buffered case (same bed, resolution and run times)."""
-    periodic = copy.deepcopy(case)
-    periodic["flume"]["mode"] = "periodic"
-    periodic["flume"]["length_H"] = 4.0
-    periodic["flume"]["buffer_velocity"] = "auto"
-    periodic["run"]["x_window_H"] = "auto"  # a 35-45 H window does not fit in 4 H
-    periodic["run"]["gauges_H"] = "auto"
-    periodic["case"]["name"] = case["case"]["name"] + "-periodic"
-    case_mod.validate(periodic)
-    return periodic
+    return case.replace(
+        flume={"mode": "periodic", "length_H": 4.0, "buffer_velocity": AUTO},
+        run={"x_window_H": AUTO, "gauges_H": AUTO},  # a 35-45 H window does not fit in 4 H
+        case={"name": case.name + "-periodic"})
 
 
 UG_FLUMES = ("periodic", "buffers")
 
 
-def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "controller",
+def calibrate_buffered(case: Case, out_dir: Path, *, method: str = "controller",
                        max_runs: int = 6, gain: float = 0.4, quiet: bool = False,
                        ug_flume: str = "periodic", x1: float | None = None
                        ) -> tuple[calibration.CalibrationResult, RunResult,
@@ -397,7 +320,7 @@ def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method
     * ``"periodic"`` (default): in the periodic 4 H flume of the same case, about a tenth of
       the cost of a buffered run;
     * ``"buffers"``: in the buffered flume itself, as the paper did, by ``secant`` or
-      ``brent`` over runs with U_buf as given. The two answers can differ: the flow leaves
+      ``bounded-brent`` over runs with U_buf as given. The two answers can differ: the flow leaves
       the inflow buffer as a plug at U_buf and redevelops over ~40 H, so at the same u_g the
       test section at 35-45 H has a slower surface layer than the periodic flume (signed
       outer-flow error at u_g = -0.025 m/s, 8 s, H50s2ks10: -4.4 % against +2.5 % at
@@ -411,14 +334,14 @@ def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method
     if ug_flume == "buffers":
         if method == "controller":
             raise ValueError(
-                "u_g in the buffered flume is calibrated over runs (--method secant or brent): "
+                "u_g in the buffered flume is calibrated over runs (--method secant or bounded-brent): "
                 "the test section at 40 H sees a change of u_g only after the flow has crossed "
                 "the flume, which is longer than a spin-up")
         if not quiet:
             print(f"step 1: u_g in the buffered flume ({method}, U_buf fixed)", flush=True)
         cal_ug, res_b = calibrate_runs(case, out_dir / "buffers-ug", method=method,
                                        maxiter=max_runs, quiet=quiet, x1=x1)
-        H = case["flow"]["H"]
+        H = case.flow.H
         worst = worst_gauge_error(res_b, H)
         if worst <= GAUGE_TOLERANCE:
             ub = starting_buffer_velocity(case)
@@ -451,16 +374,19 @@ def calibrate_buffered(case: dict[str, dict[str, Any]], out_dir: Path, *, method
     return cal_ug, res_p, cal_ub, res
 
 
-def report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationResult,
+def report_lines(case: Case, cal: calibration.CalibrationResult,
                  res: RunResult) -> list[str]:
-    H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
-    u_star = theory.friction_velocity(H, s)
+    f = case.flow
+    u_star = theory.friction_velocity(f.H, f.s, g=f.g)
+    U = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
+    what = ("main/near-surface MRE" if cal.method == "bounded-brent"
+            else "signed relative error over y >= 0.2 H")
     e = res.errors
     return [
         f"calibrated u_g = {cal.value:+.5f} m/s, u_g/u* = {cal.value / u_star:+.3f} "
         f"({cal.method}, {'converged' if cal.converged else 'NOT converged'}: {cal.message})",
-        f"objective {cal.objective * 100:+.2f} % ({'main/near-surface MRE' if cal.method == 'brent' else 'signed relative error over y >= 0.2 H'}); "
-        f"depth mean {res.depth_mean_u:.4f} m/s (log law {theory.depth_mean_velocity(H, s, ks):.4f})",
+        f"objective {cal.objective * 100:+.2f} % ({what}); "
+        f"depth mean {res.depth_mean_u:.4f} m/s (log law {U:.4f})",
         f"profile MRE: inner {e['inner'] * 100:.2f} %, main {e['main'] * 100:.2f} %, "
         f"near-surface {e['surface'] * 100:.2f} %",
         f"cost: {len(cal.evaluations) if cal.method != 'controller' else 1} run(s), "
@@ -477,22 +403,22 @@ def store(cal: calibration.CalibrationResult, res: RunResult, group: str = "cali
         write_attrs(res.path, group, cal.as_dict())
 
 
-def write_case(case: dict[str, dict[str, Any]], u_g: float, path: str | Path,
+def write_case(case: Case, u_g: float, path: str | Path,
                buffer_velocity: float | None = None) -> Path:
     c = _with_ug(case, u_g)
     head = f"# calibrated ghost velocity u_g = {u_g:+.6f} m/s\n"
     if buffer_velocity is not None:
-        c["flume"]["buffer_velocity"] = float(buffer_velocity)
+        c = c.replace(flume={"buffer_velocity": float(buffer_velocity)})
         head += f"# calibrated buffer velocity U_buf = {buffer_velocity:.6f} m/s\n"
     p = Path(path)
     p.write_text(head + case_mod.dumps(c))
     return p
 
 
-def buffer_report_lines(case: dict[str, dict[str, Any]], cal: calibration.CalibrationResult,
+def buffer_report_lines(case: Case, cal: calibration.CalibrationResult,
                         res: RunResult) -> list[str]:
-    H = case["flow"]["H"]
-    U = theory.depth_mean_velocity(H, case["flow"]["s"], case["flow"]["ks"])
+    H = case.flow.H
+    U = theory.depth_mean_velocity(H, case.flow.s, case.flow.ks, g=case.flow.g, nu=case.flow.nu)
     e = res.errors
     return [
         f"calibrated U_buf = {cal.value:.5f} m/s (log-law depth mean {U:.4f}; "
@@ -518,15 +444,15 @@ class Calibration:
     converged: bool
 
 
-def calibrate(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "brent",
+def calibrate(case: Case, out_dir: Path, *, method: str = "bounded-brent",
               max_runs: int = 6, gain: float = 0.4, x1: float | None = None,
               ug_flume: str = "periodic", quiet: bool = False) -> Calibration:
     """Calibrate u_g of a case (and, in buffers mode, U_buf), store the results in the runs'
     HDF5 files and return the report."""
-    if ug_flume == "buffers" and case["flume"]["mode"] != "buffers":
+    if ug_flume == "buffers" and case.flume.mode != "buffers":
         raise ValueError("--ug-flume buffers needs a buffered case (flume.mode = 'buffers')")
     out_dir.mkdir(parents=True, exist_ok=True)
-    if case["flume"]["mode"] == "buffers":
+    if case.flume.mode == "buffers":
         cal, res_p, cal_ub, res = calibrate_buffered(case, out_dir, method=method,
                                                      max_runs=max_runs, gain=gain, quiet=quiet,
                                                      ug_flume=ug_flume, x1=x1)

@@ -14,8 +14,8 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sphflume.output import read_run
     from sphflume import case as case_mod
+    from sphflume.output import read_run
 
     run_path = Path(run_path)
     if run_path.is_dir():
@@ -23,15 +23,13 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     if not run_path.is_file():
         raise ValueError(f"run file {str(run_path)!r} does not exist")
     data = read_run(run_path)
-    import tomllib
-
-    case = tomllib.loads(data["attrs"]["case_toml"])
-    H = case["flow"]["H"]
+    case = case_mod.loads(data["attrs"]["case_toml"], str(run_path))
+    H = case.flow.H
     out = Path(out_dir) if out_dir else run_path.parent
     out.mkdir(parents=True, exist_ok=True)
     prof = data["profiles"]
     written = []
-    name = case["case"]["name"]
+    name = case.name
     if prof:
         xi = prof["y"] / H
         fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), sharey=True)
@@ -42,7 +40,7 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
         ax.set_ylabel("y / H")
         ax.legend()
         ax = axes[1]
-        us2 = case["flow"]["g"] * H * case["flow"]["s"]
+        us2 = case.flow.g * H * case.flow.s
         for key, lab in (("tau_total", "total"), ("tau_sps", "SPS"), ("tau_resolved", "resolved -u'v'"),
                          ("tau_viscous", "viscous")):
             ax.plot(prof[key] / us2, xi, "o-" if key == "tau_total" else ".-", ms=3, label=lab)
@@ -84,5 +82,4 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
         fig.savefig(p, dpi=110)
         plt.close(fig)
         written.append(p)
-    _ = case_mod  # case files are read back with tomllib above
     return written

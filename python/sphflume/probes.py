@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from sphflume import theory
@@ -25,7 +26,7 @@ def wendland_c2(r: np.ndarray, h: float) -> np.ndarray:
     return 7.0 / (4.0 * np.pi * h * h) * t**4 * (2.0 * q + 1.0)
 
 
-def gauge_tilt(x: Sequence[float], depth: Sequence[float], H: float) -> float:
+def gauge_tilt(x: ArrayLike, depth: ArrayLike, H: float) -> float:
     """(h_last - h_first)/H of the least-squares line through the finite gauge depths; NaN
     with fewer than two."""
     x = np.asarray(x, dtype=float)
@@ -227,7 +228,7 @@ class ProfileAccumulator:
                       if "trend_n" in st else None)
 
 
-def running_mean_rsd(series: Sequence[float], window: int) -> np.ndarray:
+def running_mean_rsd(series: ArrayLike, window: int) -> np.ndarray:
     """Relative standard deviation of the running mean over the trailing ``window`` samples
     (paper Fig. 6b): rsd_k = std(M_{k-w+1..k}) / |M_k|, M_k = mean(series[:k+1])."""
     s = np.asarray(series, dtype=float)
@@ -242,11 +243,12 @@ def running_mean_rsd(series: Sequence[float], window: int) -> np.ndarray:
 
 
 def profile_errors(y: np.ndarray, u: np.ndarray, H: float, s: float, ks: float, *,
-                   offset: bool = False, wake: float = 0.0) -> dict[str, float]:
+                   offset: bool = False, wake: float = 0.0, g: float = theory.GRAVITY,
+                   nu: float = theory.NU) -> dict[str, float]:
     """Mean relative error of u(y) against the log law, by the paper's zones."""
     ok = (y > 0) & (y <= H) & np.isfinite(u)
     u_th = np.full_like(u, np.nan)
-    u_th[ok] = theory.log_law(y[ok], H, s, ks, offset=offset, wake=wake)
+    u_th[ok] = theory.log_law(y[ok], H, s, ks, offset=offset, wake=wake, g=g, nu=nu)
     sel = ok & (u_th > 0)
     return theory.mean_relative_error_by_zone(y[sel], u[sel], u_th[sel], H)
 

@@ -26,11 +26,12 @@ import numpy as np
 
 from sphflume import __version__, diagnostics, probes, theory
 from sphflume import case as case_mod
+from sphflume.case import Case
 from sphflume.flume import gauge_positions, scene_from_case, x_window
 from sphflume.output import RunWriter, list_checkpoints, read_checkpoint, write_checkpoint
 from sphflume.output.hdf5 import FRAME_FIELDS
 from sphflume.scenes import Scene
-from sphflume.simulation import Simulation, config_dict
+from sphflume.simulation import Simulation, config_dict, set_threads
 
 #: The embedded default case of ``sphflume run`` with no argument: the paper's validation
 #: condition H50s2ks10 at dp = 4 mm in a periodic flume 4 H long, 3 s simulated (about a
@@ -81,7 +82,7 @@ class SampleHook(Protocol):
 
 @dataclass
 class RunResult:
-    case: dict[str, dict[str, Any]]
+    case: Case
     profiles: dict[str, np.ndarray]
     errors: dict[str, float]
     gauges_mean: np.ndarray
@@ -175,22 +176,22 @@ class _StopFlag:
                 signal.signal(sig, handler)
 
 
-def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | None = None) -> list[str]:
+def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[str]:
     d = scene.meta["derived"]
-    lines = [f"case {case['case']['name']}: H = {case['flow']['H']} m, s = {case['flow']['s']}, "
-             f"ks = {case['flow']['ks']} m, dp = {case['numerics']['dp']} m, "
-             f"{case['flume']['mode']} flume {case['flume']['length_H']:g} H long"]
+    lines = [f"case {case.case.name}: H = {case.flow.H} m, s = {case.flow.s}, "
+             f"ks = {case.flow.ks} m, dp = {case.numerics.dp} m, "
+             f"{case.flume.mode} flume {case.flume.length_H:g} H long"]
     built = scene.meta["length"]
-    if abs(built - case["flume"]["length_H"] * case["flow"]["H"]) > 1e-9 * built:
-        lines[0] += (f" (built {built * 1e3:g} mm = {built / case['flow']['H']:.4g} H: a whole "
-                     f"number of dp columns, {round(built / case['numerics']['dp'])})")
+    if abs(built - case.flume.length_H * case.flow.H) > 1e-9 * built:
+        lines[0] += (f" (built {built * 1e3:g} mm = {built / case.flow.H:.4g} H: a whole "
+                     f"number of dp columns, {round(built / case.numerics.dp)})")
     lines += ["  " + s for s in d.lines()]
     lines.append(f"  particles: {scene.n_fluid} fluid + {scene.n_wall} bed = {scene.n_fluid + scene.n_wall}")
-    lines.append(f"  ghost velocity u_g = {case['flume']['ghost_velocity']} m/s "
-                 f"(u_g/u* = {case['flume']['ghost_velocity'] / d.u_star:.3f})")
-    if case["flume"]["mode"] == "buffers":
+    lines.append(f"  ghost velocity u_g = {case.flume.ghost_velocity} m/s "
+                 f"(u_g/u* = {case.flume.ghost_velocity / d.u_star:.3f})")
+    if case.flume.mode == "buffers":
         ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
-        shape = ("uniform" if case["flume"]["buffer_profile"] == "uniform"
+        shape = ("uniform" if case.flume.buffer_profile == "uniform"
                  else "log-law shape, depth mean U_buf")
         lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s ({shape})")
     if sim is not None:
@@ -201,21 +202,21 @@ def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | No
     return lines
 
 
-def run_folder(case: dict[str, dict[str, Any]], out_dir: str | Path | None = None) -> Path:
+def run_folder(case: Case, out_dir: str | Path | None = None) -> Path:
     """The output folder of a run: ``out_dir``, else output.folder, else runs/<case name>."""
-    return Path(out_dir or case["output"]["folder"] or Path("runs") / _safe(case["case"]["name"]))
+    return Path(out_dir or case.output.folder or Path("runs") / _safe(case.name))
 
 
 class _Probes:
     """The per-sample measurements of a flume run and the profile accumulator."""
 
-    def __init__(self, case: dict[str, dict[str, Any]], scene: Scene) -> None:
-        H = case["flow"]["H"]
+    def __init__(self, case: Case, scene: Scene) -> None:
+        H = case.flow.H
         self.x_window = x_window(case)
         self.gauge_x = gauge_positions(case)
         self.h = scene.params["h"]
         self.rho0 = scene.meta["rho0"]
-        self.period = scene.meta["length"] if case["flume"]["mode"] == "periodic" else None
+        self.period = scene.meta["length"] if case.flume.mode == "periodic" else None
         # Bins one lattice row high (dy = H/round(H/dp), about dp), aligned with the rows, so
         # that every bin holds one layer of particles and the profile does not alias.
         dy = scene.meta["derived"].dy
@@ -236,7 +237,7 @@ class _Probes:
         self.acc.add_flux(sim.shear_stress_flux(self.acc.y_edges, self.x_window))
 
 
-def run_case(case: dict[str, dict[str, Any]] | None, out_dir: str | Path | None = None, *,
+def run_case(case: Case | None, out_dir: str | Path | None = None, *,
              quiet: bool = False, write: bool = True, resume: bool = False,
              hooks: Sequence[SampleHook] = (), max_steps: int | None = None,
              threads: int | None = None) -> RunResult:
@@ -258,7 +259,7 @@ def run_case(case: dict[str, dict[str, Any]] | None, out_dir: str | Path | None 
                     max_steps=max_steps, threads=threads, stop=stop)
 
 
-def _run(case: dict[str, dict[str, Any]] | None, out_dir: str | Path | None, *, quiet: bool,
+def _run(case: Case | None, out_dir: str | Path | None, *, quiet: bool,
          write: bool, resume: bool, hooks: Sequence[SampleHook], max_steps: int | None,
          threads: int | None, stop: _StopFlag) -> RunResult:
     folder: Path | None = None
@@ -279,10 +280,11 @@ def _run(case: dict[str, dict[str, Any]] | None, out_dir: str | Path | None, *, 
     if threads is not None:
         if threads < 0:
             raise ValueError(f"threads = {threads}: must be >= 0 (0 = all cores)")
-        case = {**case, "run": {**case["run"], "threads": int(threads)}}
+        case = case.replace(run={"threads": int(threads)})
     case_toml = case_mod.dumps(case)
     scene = scene_from_case(case)
-    sim = Simulation.from_scene(scene, threads=case["run"]["threads"] or None)
+    set_threads(case.run.threads)
+    sim = Simulation.from_scene(scene)
     prb = _Probes(case, scene)
     loop = _Loop()
     if ckpt is not None:
@@ -348,29 +350,29 @@ def _checkpoint(folder: Path, case_toml: str, sim: Simulation, prb: _Probes, loo
                             version=__version__, groups=groups)
 
 
-def _loop(case: dict[str, dict[str, Any]], sim: Simulation, scene: Scene, prb: _Probes,
+def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
           loop: _Loop, hooks: Sequence[SampleHook], writer: RunWriter | None,
           folder: Path | None, case_toml: str, stop: _StopFlag, max_steps: int | None,
           quiet: bool) -> None:
     """Advance to the end time; between chunks of steps: frames, samples and their hooks,
     checkpoints, the diagnostic checks and a stop on a signal."""
-    r = case["run"]
-    H, dp = case["flow"]["H"], case["numerics"]["dp"]
+    r = case.run
+    H, dp = case.flow.H, case.numerics.dp
     h = scene.params["h"]
     limits = diagnostics.Limits(
-        rho0=scene.meta["rho0"], density_band=r["density_band"], bed_y=0.0,
+        rho0=scene.meta["rho0"], density_band=r.density_band, bed_y=0.0,
         bed_tolerance=0.5 * dp, x_range=(-2 * h, scene.meta["length"] + 2 * h), y_max=3 * H,
-        dt_collapse=r["dt_collapse"])
+        dt_collapse=r.dt_collapse)
     checkpoints = writer is not None and folder is not None
-    progress = _Progress(r["end_time"], quiet)
+    progress = _Progress(r.end_time, quiet)
     last_ckpt_wall = time.perf_counter()
     steps_at_start = sim.step_count
     try:
         while True:
             if sim.time >= loop.next_frame - 1e-12:
-                if writer is not None and case["output"]["frames"]:
+                if writer is not None and case.output.frames:
                     writer.write_frame(sim.time, sim.step_count, _frame(sim))
-                loop.next_frame += r["output_interval"]
+                loop.next_frame += r.output_interval
             if sim.time >= loop.next_sample - 1e-12:
                 sample = prb.sample(sim)
                 loop.gauge_rows.append(sample.gauges)
@@ -378,19 +380,19 @@ def _loop(case: dict[str, dict[str, Any]], sim: Simulation, scene: Scene, prb: _
                 loop.sample_times.append(sample.time)
                 for hook in hooks:
                     hook.on_sample(sim, sample)
-                if sim.time >= r["spinup"]:
+                if sim.time >= r.spinup:
                     prb.accumulate(sim, sample)
                 if writer is not None:
                     writer.append_probes(sim.time, {"gauges": sample.gauges,
                                                     "depth_mean_u": sample.depth_mean_u})
-                loop.next_sample += r["sample_interval"]
+                loop.next_sample += r.sample_interval
             if checkpoints and (sim.time >= loop.next_checkpoint - 1e-12
-                                or time.perf_counter() - last_ckpt_wall >= r["checkpoint_wall_seconds"]):
+                                or time.perf_counter() - last_ckpt_wall >= r.checkpoint_wall_seconds):
                 if sim.time >= loop.next_checkpoint - 1e-12:
-                    loop.next_checkpoint += r["checkpoint_interval"]
+                    loop.next_checkpoint += r.checkpoint_interval
                 _checkpoint(folder, case_toml, sim, prb, loop, hooks)  # type: ignore[arg-type]
                 last_ckpt_wall = time.perf_counter()
-            if sim.time >= r["end_time"] - 1e-12:
+            if sim.time >= r.end_time - 1e-12:
                 return
             if stop.signal is not None or (
                 max_steps is not None and sim.step_count - steps_at_start >= max_steps
@@ -402,8 +404,8 @@ def _loop(case: dict[str, dict[str, Any]], sim: Simulation, scene: Scene, prb: _
                     + (f" by signal {stop.signal}" if stop.signal is not None else "")
                     + "; a checkpoint was written, continue with `sphflume run --resume "
                     + f"{folder}`")
-            target = min(loop.next_sample, loop.next_frame, r["end_time"])
-            chunk = r["check_every"]
+            target = min(loop.next_sample, loop.next_frame, r.end_time)
+            chunk = r.check_every
             if max_steps is not None:
                 chunk = min(chunk, max_steps - (sim.step_count - steps_at_start))
             if target <= sim.time:  # every event time lies ahead once handled above
@@ -423,20 +425,20 @@ def _loop(case: dict[str, dict[str, Any]], sim: Simulation, scene: Scene, prb: _
         progress.close()
 
 
-def _results(case: dict[str, dict[str, Any]], sim: Simulation, prb: _Probes, loop: _Loop,
+def _results(case: Case, sim: Simulation, prb: _Probes, loop: _Loop,
              wall: float, path: Path | None) -> RunResult:
-    f, r = case["flow"], case["run"]
-    H, s, ks = f["H"], f["s"], f["ks"]
-    prof = prb.acc.profiles(nu=f["nu"])
-    offset = case["turbulence"]["offset"]
+    f, r = case.flow, case.run
+    H, s, ks = f.H, f.s, f.ks
+    prof = prb.acc.profiles(nu=f.nu)
+    offset = case.turbulence.offset
     y = prof["y"]
-    prof["u_theory"] = theory.log_law(np.maximum(y, 1e-9), H, s, ks)
-    prof["tau_theory"] = theory.total_shear_stress(y, H, s)
+    prof["u_theory"] = theory.log_law(np.maximum(y, 1e-9), H, s, ks, g=f.g, nu=f.nu)
+    prof["tau_theory"] = theory.total_shear_stress(y, H, s, g=f.g)
     prof["mixing_length_theory"] = theory.mixing_length(
-        y + (theory.OFFSET_FRACTION * ks if offset else 0.0), H, case["turbulence"]["coles_pi"])
-    errors = probes.profile_errors(y, prof["u"], H, s, ks)
+        y + (theory.OFFSET_FRACTION * ks if offset else 0.0), H, case.turbulence.coles_pi)
+    errors = probes.profile_errors(y, prof["u"], H, s, ks, g=f.g, nu=f.nu)
     times = np.asarray(loop.sample_times)
-    spin = times >= r["spinup"]
+    spin = times >= r.spinup
     gauges = np.asarray(loop.gauge_rows, dtype=float).reshape(len(times), -1)
     gmean = np.nanmean(gauges[spin], axis=0) if spin.any() else np.nanmean(gauges, axis=0)
     useries = np.asarray(loop.umean_series)
@@ -445,22 +447,22 @@ def _results(case: dict[str, dict[str, Any]], sim: Simulation, prb: _Probes, loo
     # standard deviation of the running mean over its last 1.75 s (or the whole window).
     rsd = math.nan
     if spin.sum() >= 3:
-        w = max(2, min(int(spin.sum()), int(round(1.75 / r["sample_interval"]))))
+        w = max(2, min(int(spin.sum()), int(round(1.75 / r.sample_interval))))
         rsd = float(probes.running_mean_rsd(useries[spin], w)[-1])
     return RunResult(case, prof, errors, gmean, prb.gauge_x, u_avg, wall, sim.step_count,
                      sim.size, int(sim.is_fluid.sum()), path,
                      extra={"running_mean_rsd": rsd, "sim": sim})
 
 
-def _write_results(writer: RunWriter, case: dict[str, dict[str, Any]], sim: Simulation,
+def _write_results(writer: RunWriter, case: Case, sim: Simulation,
                    res: RunResult) -> None:
-    f = case["flow"]
+    f = case.flow
     e = res.errors
     writer.write_arrays("profiles", res.profiles)
     writer.set_attrs("results", {
         "mre_inner": e["inner"], "mre_main": e["main"], "mre_surface": e["surface"],
         "depth_mean_u": res.depth_mean_u,
-        "depth_mean_u_theory": theory.depth_mean_velocity(f["H"], f["s"], f["ks"]),
+        "depth_mean_u_theory": theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu),
         "gauge_x": np.asarray(res.gauge_x), "gauge_depth": res.gauges_mean,
         "wall_seconds": res.wall_seconds, "steps": sim.step_count, "particles": sim.size,
         "end_time": sim.time,
@@ -471,14 +473,15 @@ def _write_results(writer: RunWriter, case: dict[str, dict[str, Any]], sim: Simu
 
 
 def summary_lines(res: RunResult) -> list[str]:
-    H = res.case["flow"]["H"]
+    f = res.case.flow
+    H = f.H
     e = res.errors
     lines = [
         f"done: {res.steps} steps, {res.particles} particles, wall time {res.wall_seconds:.1f} s",
         f"profile MRE against the log law: inner {e['inner'] * 100:.2f} %, "
         f"main {e['main'] * 100:.2f} %, near-surface {e['surface'] * 100:.2f} %",
         f"depth-mean velocity {res.depth_mean_u:.4f} m/s "
-        f"(log law {theory.depth_mean_velocity(H, res.case['flow']['s'], res.case['flow']['ks']):.4f})",
+        f"(log law {theory.depth_mean_velocity(H, f.s, f.ks, g=f.g, nu=f.nu):.4f})",
         "gauge depths: " + ", ".join(
             f"x = {x / H:.1f} H: {d * 1e3:.2f} mm ({(d / H - 1) * 100:+.2f} %)"
             for x, d in zip(res.gauge_x, res.gauges_mean)),

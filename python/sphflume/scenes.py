@@ -72,11 +72,12 @@ def lattice(x0: float, x1: float, y0: float, y1: float, dp: float) -> np.ndarray
     return np.column_stack([X.ravel(), Y.ravel()])
 
 
-def hydrostatic_density(depth_below_surface: np.ndarray, c0: float, g: float) -> np.ndarray:
+def hydrostatic_density(depth_below_surface: np.ndarray, c0: float, g: float,
+                        rho0: float = RHO0) -> np.ndarray:
     """rho = rho0 (1 + p/B)^(1/gamma), p = rho0 g d (d < 0 gives rho0)."""
-    b = c0 * c0 * RHO0 / GAMMA
-    p = RHO0 * g * np.maximum(depth_below_surface, 0.0)
-    return RHO0 * (1.0 + p / b) ** (1.0 / GAMMA)
+    b = c0 * c0 * rho0 / GAMMA
+    p = rho0 * g * np.maximum(depth_below_surface, 0.0)
+    return rho0 * (1.0 + p / b) ** (1.0 / GAMMA)
 
 
 def _assemble(

@@ -14,6 +14,23 @@ import numpy as np
 
 from sphflume import _core
 
+#: The engine's thread count when the package was imported: OMP_NUM_THREADS when set in the
+#: environment, else all cores. ``set_threads(0)`` returns to it.
+DEFAULT_THREADS: int = int(_core.max_threads())
+
+
+def set_threads(n: int) -> int:
+    """Set the number of OpenMP threads of the engine for the whole process: every
+    :class:`Simulation`, existing or later, runs its loops on ``n`` threads until the next
+    call. ``n = 0`` means all cores (or OMP_NUM_THREADS when the environment sets it). A run
+    gives bitwise the same result on any thread count. Returns the count now in force
+    (1 without OpenMP)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"threads = {n!r}: must be an integer >= 0 (0 = all cores)")
+    _core.set_num_threads(int(n) if n > 0 else DEFAULT_THREADS)
+    return int(_core.max_threads())
+
+
 #: State fields that fully determine the future of a run (besides the clock).
 STATE_FIELDS = ("position", "velocity", "density", "pressure", "mass", "wall_velocity", "kind", "id")
 
@@ -55,14 +72,15 @@ def make_config(params: Mapping[str, Any]) -> _core.Config:
 
 def config_dict(cfg: _core.Config) -> dict[str, Any]:
     """All keys of a configuration with their resolved values."""
-    return {k: getattr(cfg, k) for k in _core.Config.keys()}
+    return {k: getattr(cfg, k) for k in _core.Config.keys()}  # noqa: SIM118 - a list
 
 
 class Simulation:
     """A 2D WCSPH simulation.
 
     Build it from particle arrays and a parameter mapping, or from a scene with
-    :meth:`from_scene`. ``kind`` is 0 for fluid and 1 for wall particles; ``wall_velocity``
+    :meth:`from_scene`. Its loops run on the process-wide thread count of
+    :func:`set_threads`. ``kind`` is 0 for fluid and 1 for wall particles; ``wall_velocity``
     is the velocity wall particles show to the shear terms (the rough bed's ghost velocity).
     """
 
@@ -75,12 +93,8 @@ class Simulation:
         mass: Any,
         kind: Any,
         wall_velocity: Any = None,
-        *,
-        threads: int | None = None,
     ) -> None:
         self.config = make_config(params)
-        if threads is not None:
-            _core.set_num_threads(int(threads))
         arrays = {"position": position, "velocity": velocity, "density": density, "mass": mass}
         for name, arr in arrays.items():
             a = np.asarray(arr)
@@ -94,12 +108,12 @@ class Simulation:
         self._sim.evaluate_rates_now()
 
     @classmethod
-    def from_scene(cls, scene: Any, *, threads: int | None = None, **overrides: Any) -> Simulation:
+    def from_scene(cls, scene: Any, **overrides: Any) -> Simulation:
         params = dict(scene.params)
         params.update(overrides)
         return cls(
             params, scene.position, scene.velocity, scene.density, scene.mass, scene.kind,
-            scene.wall_velocity, threads=threads,
+            scene.wall_velocity,
         )
 
     # -- running -------------------------------------------------------------------------
@@ -198,7 +212,7 @@ class Simulation:
         if not x1 > x0:
             raise ValueError("x_window must have x1 > x0")
         f = np.asarray(self._sim.shear_flux([float(e) for e in y_edges], x0, x1))
-        return f / ((x1 - x0) * 1000.0)
+        return f / ((x1 - x0) * self.config.rho0)
 
     # -- introspection -------------------------------------------------------------------
     @property

@@ -60,7 +60,7 @@ def _check_dam_break(n_across: int, **overrides: object) -> None:
     assert r["x_max"].max() < L, f"fluid through the far wall: x = {r['x_max'].max():.5f}"
     assert r["y_min"].min() > 0.0, f"fluid through the bed: y = {r['y_min'].min():.5f}"
 
-    hit = np.flatnonzero(Z * A >= L - h)
+    hit = np.flatnonzero(L - h <= Z * A)
     assert hit.size, f"the surge never reached the far wall: max Z/a = {Z.max():.3f}"
     before = slice(0, hit[0])
     dev_before = max(RHO0 - r["rho_min"][before].min(), r["rho_max"][before].max() - RHO0) / RHO0
@@ -88,7 +88,7 @@ def test_dam_break_coarse() -> None:
 def test_dam_break_fine() -> None:
     # 3200 fluid + 1938 wall particles, 6.7e3 steps. Serial: just above the engine's
     # threading threshold (5000), 2 threads took 280 s on the busy 2-core test machine and
-    # 1 thread 50 s; results do not depend on it. (Simulation(threads=1) would set the
+    # 1 thread 50 s; results do not depend on it. (sphflume.set_threads(1) would set the
     # engine's thread count for the whole process.)
     _check_dam_break(40, min_parallel_particles=1_000_000)
 

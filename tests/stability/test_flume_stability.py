@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphflume import case as case_mod, theory
+from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.runner import run_case
 
 # name, case source, overrides
@@ -50,7 +51,7 @@ def _run(tmp_path, source: str, overrides: list[str], end_time: float, spinup: f
 
 def _assert_stable(case, res) -> None:
     sim = res.extra["sim"]
-    H, dp = case["flow"]["H"], case["numerics"]["dp"]
+    H, dp = case.flow.H, case.numerics.dp
     f = sim.is_fluid
     pos, vel, rho = sim.field("position")[f], sim.field("velocity")[f], sim.field("density")[f]
     assert np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(rho).all()

@@ -1,0 +1,98 @@
+"""Type stubs of the C++ engine (pybind11 module ``sphflume._core``)."""
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__version__: str
+openmp: bool
+
+def max_threads() -> int: ...
+def set_num_threads(n: int) -> None: ...
+def supported_combinations() -> list[str]: ...
+
+class Config:
+    kernel: str
+    h: float
+    dp: float
+    rho0: float
+    c0: float
+    gamma: float
+    nu0: float
+    gravity: list[float]
+    diffusion: str
+    delta: float
+    viscosity: str
+    alpha: float
+    turbulence: str
+    cs: float
+    ci: float
+    sps_dl: float
+    kappa: float
+    coles_pi: float
+    depth: float
+    bed_y: float
+    log_offset: float
+    pressure_form: str
+    wall_pressure: str
+    no_slip: str
+    clamp_wall_density: bool
+    wall_average_time: float
+    wall_force: bool
+    integrator: str
+    cfl: float
+    fixed_dt: float
+    eta2_factor: float
+    min_parallel_particles: int
+    periodic_x: bool
+    x_min: float
+    x_max: float
+    buffers: bool
+    buffer_width: float
+    buffer_velocity: float
+    buffer_profile: list[float]
+    def __init__(self) -> None: ...
+    @staticmethod
+    def keys() -> list[str]: ...
+    @staticmethod
+    def choices() -> dict[str, list[str]]: ...
+    def validate(self) -> None: ...
+    def combination(self) -> str: ...
+
+class Simulation:
+    def __init__(
+        self,
+        config: Config,
+        position: ArrayLike,
+        velocity: ArrayLike,
+        density: ArrayLike,
+        mass: ArrayLike,
+        kind: ArrayLike,
+        wall_velocity: ArrayLike | None = None,
+    ) -> None: ...
+    def step(self, n: int = 1) -> None: ...
+    def advance(self, until: float, max_steps: int = -1) -> int: ...
+    def evaluate_rates_now(self) -> None: ...
+    def field(self, name: str) -> NDArray[Any]: ...
+    def field_names(self) -> list[str]: ...
+    def field_info(self) -> dict[str, Any]: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def initial_dt(self) -> float: ...
+    @property
+    def step_count(self) -> int: ...
+    @property
+    def size(self) -> int: ...
+    def set_clock(self, time: float, steps: int, dt0: float) -> None: ...
+    def stable_dt(self) -> float: ...
+    def set_buffer_velocity(self, u: float) -> None: ...
+    def shear_flux(self, edges: Sequence[float], x_lo: float, x_hi: float) -> NDArray[np.float64]: ...
+    def stage_names(self) -> list[str]: ...
+    def combination(self) -> str: ...
+    def reset_counters(self) -> None: ...
+    def counters(self) -> dict[str, dict[str, float]]: ...
