@@ -53,17 +53,32 @@ def test_restart_is_bitwise_exact(tmp_path) -> None:
 
 def test_resume_on_another_thread_count(tmp_path) -> None:
     # run_case(resume=True, threads=N) continues a run on N threads, the case stored in the
-    # checkpoint otherwise kept. This flume (250 fluid particles) is below the engine's
-    # parallel threshold, so the thread count cannot change the arithmetic and the resumed
-    # run must end bitwise where the uninterrupted one does.
-    straight = run_case(_case("run.threads=1"), tmp_path / "a", quiet=True)
-    with pytest.raises(RunInterrupted):
-        run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, max_steps=700)
-    resumed = run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, resume=True, threads=2)
+    # checkpoint otherwise kept. This flume (30 H, 5625 particles) is above the engine's
+    # parallel threshold (min_parallel_particles = 5000), so the resumed part runs its loops
+    # on 2 threads; gather-only loops with a static schedule make it end bitwise where the
+    # uninterrupted 1-thread run does.
+    from sphflume import _core
+    from sphflume.simulation import set_threads
+
+    settings = ["flume.length_H=30", "run.end_time=0.05", "run.spinup=0.02",
+                "run.checkpoint_interval=0.02", "run.output_interval=0.05", "run.threads=1"]
+    case = case_mod.load("H50s2ks10(4)", settings)
+    try:
+        straight = run_case(case, tmp_path / "a", quiet=True)
+        sim = straight.extra["sim"]
+        assert sim.size > sim.config.min_parallel_particles
+        with pytest.raises(RunInterrupted):
+            run_case(case, tmp_path / "b", quiet=True, max_steps=120)
+        resumed = run_case(None, tmp_path / "b", quiet=True, resume=True, threads=2)
+        assert _core.max_threads() == (2 if _core.openmp else 1)
+    finally:
+        set_threads(0)
     assert resumed.case.run.threads == 2 and resumed.steps == straight.steps
     a, b = _final_state(straight), _final_state(resumed)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
+    for k in ("u", "tau_sps", "tau_total"):
+        assert np.array_equal(straight.profiles[k], resumed.profiles[k], equal_nan=True), k
     with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
         assert case_mod.loads(f.attrs["case_toml"]).run.threads == 2
     with pytest.raises(ValueError, match="threads = -1"):
