@@ -67,10 +67,10 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     t0 = time.perf_counter()
     resumed = False
     if calibrate and mode == "buffers":
-        cal, _, _, res = calibrate_buffered(case, folder, quiet=True)
+        cal, _, _, res = calibrate_buffered(case, folder, quiet=True, overwrite=True)
         u_g = cal.value
     elif calibrate:
-        cal, res = calibrate_controller(case, folder, quiet=True)
+        cal, res = calibrate_controller(case, folder, quiet=True, overwrite=True)
         u_g = cal.value
     else:
         # Resume an interrupted rung only if its checkpoint holds this very case; the thread
@@ -86,7 +86,8 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
                 return c.replace(run={"threads": 0})
 
             resumed = physics(stored_case) == physics(case)
-        res = run_case(case, folder, quiet=True, resume=resumed, threads=threads)
+        res = run_case(case, folder, quiet=True, resume=resumed, threads=threads,
+                       overwrite=not resumed)
         u_g = case.flume.ghost_velocity
     wall = time.perf_counter() - t0
     U_th = theory.depth_mean_velocity(H, S, KS)

@@ -106,16 +106,16 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         if ref is None:
             raise SystemExit("the buffered row needs the periodic dp = 4 mm row first")
         case = case.replace(flume={"ghost_velocity": ref["u_g"]})
-        cal, res = calibrate_buffer_velocity(case, folder, quiet=True)
+        cal, res = calibrate_buffer_velocity(case, folder, quiet=True, overwrite=True)
         u_g, u_buf = ref["u_g"], cal.value
         wall = cal.cost_seconds
     elif args.method == "controller":
         cal, res = calibrate_controller(case, folder, quiet=True,
-                                        start_time=0.5 * args.spinup)
+                                        start_time=0.5 * args.spinup, overwrite=True)
         u_g, wall = cal.value, cal.cost_seconds
     else:
         cal, res = calibrate_runs(case, folder, method="secant", x1=HINTS.get(label),
-                                  maxiter=args.max_runs, quiet=False)
+                                  maxiter=args.max_runs, quiet=False, overwrite=True)
         u_g, wall = res.case.flume.ghost_velocity, cal.cost_seconds
     u_star = theory.friction_velocity(f.H, f.s, g=f.g)
     p = res.profiles

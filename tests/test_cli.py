@@ -207,3 +207,21 @@ def test_calibrate_u_g_flume_choice_is_checked(tmp_path, capsys) -> None:
     assert main([*base, "--method", "secant"]) == EXIT_BAD_INPUT  # a periodic case
     assert "needs a buffered case" in capsys.readouterr().err
     assert not list((tmp_path / "c").glob("**/run.h5"))
+
+
+def test_exit_codes_of_a_failed_run_and_an_interrupt(tmp_path, capsys, monkeypatch) -> None:
+    # 1: a run that fails a diagnostic check (a density band far below the flow's level)
+    argv = ["run", "H50s2ks10(5)", "--quiet", "--out", str(tmp_path), "--set",
+            "run.density_band=1e-5", *QUICK]
+    assert main(argv) == EXIT_FAILED
+    err = capsys.readouterr().err
+    assert "density outside rho0" in err and "Traceback" not in err
+    # 130: interrupted outside a run (here: while the command starts)
+    from sphflume import cli
+
+    def interrupted(args) -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(cli._COMMANDS, "info", interrupted)
+    assert main(["info"]) == cli.EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err == "sphflume: interrupted\n"

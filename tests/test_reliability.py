@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -168,7 +169,7 @@ def test_sigkill_loses_at_most_one_interval_and_output_stays_readable(tmp_path) 
         step_ckpt = int(f.attrs["step"])
     # Resuming continues from the newest checkpoint (here for 100 more steps).
     with pytest.raises(RunInterrupted):
-        run_case(_case(), tmp_path, quiet=True, resume=True, max_steps=100)
+        run_case(None, tmp_path, quiet=True, resume=True, max_steps=100)
     with h5py.File(list_checkpoints(tmp_path)[-1]) as f:
         assert int(f.attrs["step"]) == step_ckpt + 100
     with h5py.File(tmp_path / "run.h5", "r") as f:
@@ -227,3 +228,175 @@ def test_diagnostics_catch_a_blow_up(tmp_path) -> None:
     sim.field("velocity")[fluid[5], 0] = np.nan
     fail = diagnostics.check(sim, limits)
     assert fail is not None and "non-finite" in fail.what and fail.ids == [int(ids[fluid[5]])]
+
+
+# -- output folders, checkpoints and write failures ---------------------------------------
+
+
+def test_a_second_run_into_a_busy_folder_is_refused_and_the_first_survives(tmp_path) -> None:
+    folder = tmp_path / "F"
+    folder.mkdir()
+    first = _spawn_run(folder)
+    _wait_for_checkpoint(folder, first, 1)
+    args = [sys.executable, "-m", "sphflume", "run", "H50s2ks10(4)", "--out", str(folder),
+            "--quiet", "--overwrite", "--set", "run.end_time=0.3", "--set", "run.spinup=0.1"]
+    second = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2, second.stderr
+    assert f"'{folder}' is in use by another run (pid {first.pid})" in second.stderr
+    assert "Traceback" not in second.stderr
+    first.send_signal(signal.SIGINT)
+    first.wait(timeout=60)
+    err = _stderr(folder, first)
+    assert first.returncode == 3, err
+    with h5py.File(folder / "run.h5", "r") as f:  # the first run's file is whole
+        assert f["probes/time"].shape[0] > 0 and len(f["frames"]) >= 1
+
+
+def test_a_used_folder_is_refused_unless_overwrite_and_resume_checks_the_case(tmp_path) -> None:
+    folder = tmp_path / "F"
+    a = _case("run.end_time=0.1", "run.spinup=0.05")
+    b = _case("flow.ks=0.002", "run.end_time=0.1", "run.spinup=0.05")
+    run_case(a, folder, quiet=True)
+    with pytest.raises(ValueError, match=r"holds another run .*--overwrite"):
+        run_case(b, folder, quiet=True)
+    with pytest.raises(RunInterrupted):
+        run_case(b, folder, quiet=True, overwrite=True, max_steps=200)
+    # the old case's checkpoints are gone; the ones there are b's
+    for p in list_checkpoints(folder):
+        with h5py.File(p) as f:
+            assert case_mod.loads(f.attrs["case_toml"]).flow.ks == 0.002
+    with pytest.raises(ValueError, match="holds another case"):
+        run_case(a, folder, quiet=True, resume=True)
+    res = run_case(None, folder, quiet=True, resume=True)
+    assert res.case.flow.ks == 0.002
+    assert main_exit(["run", "H50s2ks10(4)", "--out", str(folder), "--quiet"]) == 2
+
+
+def main_exit(argv: list[str]) -> int:
+    from sphflume.cli import main
+
+    return main(argv)
+
+
+class _SignalAtTheEnd:
+    """A hook that sends SIGINT to this process at the sample taken at the end time: the
+    signal lands after the last step, as one arriving during the last chunk of steps does."""
+
+    name = "signal"
+
+    def __init__(self, end_time: float) -> None:
+        self.end_time = end_time
+
+    def on_sample(self, sim, sample) -> None:
+        if sample.time >= self.end_time - 1e-12:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    def state(self) -> dict:
+        return {}
+
+    def load_state(self, state: dict) -> None:
+        pass
+
+
+def test_a_signal_in_the_last_chunk_still_writes_the_results(tmp_path) -> None:
+    case = _case("run.end_time=0.06", "run.spinup=0.02")
+    with pytest.raises(RunInterrupted, match="the run is complete and its results are written"):
+        run_case(case, tmp_path, quiet=True, hooks=[_SignalAtTheEnd(0.06)])
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert float(f["results"].attrs["end_time"]) >= 0.06 - 1e-12
+        assert np.isfinite(f["profiles/u"][()]).any()
+    with h5py.File(list_checkpoints(tmp_path)[-1]) as f:
+        assert float(f.attrs["time"]) >= 0.06 - 1e-12
+
+
+def _interrupted_run(folder, case) -> None:
+    with pytest.raises(RunInterrupted):
+        run_case(case, folder, quiet=True, max_steps=500)
+    assert len(list_checkpoints(folder)) == 2
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_damaged_checkpoint_is_skipped_for_the_one_before(tmp_path, seed: int, capsys) -> None:
+    # 4 KB of random bytes at a random offset of the newest checkpoint: it is unreadable, fails
+    # its checksum, or (bytes in unused space) stays intact; in every case the resumed run ends
+    # bitwise where the uninterrupted one does.
+    import shutil
+
+    case = _case("run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03")
+    straight = run_case(case, tmp_path / "a", quiet=True)
+    _interrupted_run(tmp_path / "b", case)
+    newest = list_checkpoints(tmp_path / "b")[-1]
+    rng = np.random.default_rng(seed)
+    data = bytearray(newest.read_bytes())
+    at = int(rng.integers(0, len(data) - 4096))
+    data[at:at + 4096] = rng.integers(0, 256, 4096, dtype=np.uint8).tobytes()
+    newest.write_bytes(bytes(data))
+    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True)
+    a, b = _final_state(straight), _final_state(resumed)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    assert np.array_equal(straight.profiles["u"], resumed.profiles["u"], equal_nan=True)
+    shutil.rmtree(tmp_path)
+
+
+def test_nan_in_the_state_or_a_missing_group_is_caught(tmp_path, capsys) -> None:
+    case = _case("run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03")
+    _interrupted_run(tmp_path, case)
+    older, newest = list_checkpoints(tmp_path)
+    with h5py.File(newest, "a") as f:
+        f["state/velocity"][0, 0] = np.nan
+    with h5py.File(older, "a") as f:
+        del f["accumulator"]
+    with pytest.raises(ValueError, match="no intact checkpoint"):
+        run_case(None, tmp_path, quiet=True, resume=True)
+    err = capsys.readouterr().err
+    assert "fails its checksum" in err and "trying the one before" in err
+
+
+def test_a_missing_or_cut_run_file_is_refused_on_resume(tmp_path) -> None:
+    case = _case("run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03")
+    _interrupted_run(tmp_path, case)
+    with h5py.File(tmp_path / "run.h5", "a") as f:
+        for ds in f["probes"].values():
+            ds.resize(2, axis=0)
+    with pytest.raises(ValueError, match="is cut: 2 probe samples"):
+        run_case(None, tmp_path, quiet=True, resume=True)
+    (tmp_path / "run.h5").unlink()
+    with pytest.raises(ValueError, match=r"run\.h5. is missing.*--overwrite"):
+        run_case(None, tmp_path, quiet=True, resume=True)
+
+
+def test_a_file_size_limit_gives_exit_4_one_message_and_a_readable_file(tmp_path) -> None:
+    import resource
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100 * 1024, 100 * 1024))
+
+    args = [sys.executable, "-m", "sphflume", "run", "H50s2ks10(5)", "--quiet", "--out",
+            str(tmp_path), "--set", "run.end_time=0.5", "--set", "run.spinup=0.2",
+            "--set", "run.output_interval=0.05", "--set", "run.threads=1"]
+    r = subprocess.run(args, capture_output=True, text=True, timeout=300, preexec_fn=limit)
+    assert r.returncode == 4, r.stderr
+    assert r.stderr.count("\n") == 1 and "file-size limit" in r.stderr
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        n = len(f["frames"])
+        assert n >= 1 and f["frames"][sorted(f["frames"])[-1]]["position"].shape[1] == 2
+        assert f["probes/time"].shape[0] == f["probes/gauges"].shape[0] > 0
+
+
+class _NaNAtTheEnd(_SignalAtTheEnd):
+    """A hook that spoils the measurements from ``end_time`` on (their velocities become NaN)."""
+
+    name = "nan"
+
+    def on_sample(self, sim, sample) -> None:
+        if sample.time >= self.end_time - 1e-12:
+            sample.snapshot["velocity"][:] = np.nan
+
+
+def test_undefined_results_end_with_run_failed(tmp_path) -> None:
+    case = _case("run.end_time=0.05", "run.spinup=0.03")  # one sample in the window, at 0.04
+    with pytest.raises(RunFailed, match="results are undefined: the profile error"):
+        run_case(case, tmp_path, quiet=True, hooks=[_NaNAtTheEnd(0.03)])
+    with h5py.File(tmp_path / "run.h5") as f:  # written, for inspection
+        assert np.isnan(f["profiles/u"][()]).all()

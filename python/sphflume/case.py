@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import sys
 from dataclasses import dataclass, field
@@ -156,6 +157,9 @@ class Run:
     checkpoint_wall_seconds: float = _key(300.0, "and at least this often in wall time",
                                           unit="s")
     check_every: int = _key(50, "run-time diagnostics every this many steps")
+    warn_wall_hours: float = _key(24.0, "warn when the estimated wall time of the run exceeds "
+                                        "this", unit="h")
+    warn_particles: int = _key(1_000_000, "warn when the flume holds more particles than this")
     density_band: float = _key(0.05, "stop if any |rho/rho0 - 1| exceeds this")
     dt_collapse: float = _key(0.1, "stop if dt falls below this fraction of its initial value")
 
@@ -339,6 +343,68 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return parts[0], parts[1], value
 
 
+def lattice_length(length: float, dp: float) -> float:
+    """The flume length actually built for a requested ``length`` [m]: the nearest whole number
+    of dp columns (at least one), ``length`` itself when it already is one (to 1e-9)."""
+    columns = max(1, round(length / dp))
+    return length if abs(columns * dp - length) <= 1e-9 * length else columns * dp
+
+
+#: Order of magnitude of the cost and size of one particle, for the estimates made before
+#: anything is built: about 2 us per particle-step on one thread with the flume's effects
+#: (benchmarks/results/bench_step.md: 1.0-1.3 us with 1-2 threads at 1e5 particles), and
+#: about 1 kB of memory per particle (the engine's fields, its neighbour grid and the
+#: arrays the flume is built from, with a margin).
+SECONDS_PER_PARTICLE_STEP = 2e-6
+BYTES_PER_PARTICLE = 1024
+#: A run of more steps than this is refused as a mistyped value (years of CPU).
+MAX_STEPS = 1e9
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The size and cost of a case, estimated before any particle is built."""
+
+    fluid: int
+    wall: int
+    c0: float
+    dt: float
+    steps: float
+    memory_bytes: float
+    wall_hours: float  # on one thread
+
+    @property
+    def particles(self) -> int:
+        return self.fluid + self.wall
+
+
+def estimate(case: Case) -> Estimate:
+    """Particle counts, sound speed, time step, steps, memory and wall time of a case."""
+    f, n, fl = case.flow, case.numerics, case.flume
+    length = lattice_length(fl.length_H * f.H, n.dp)
+    columns = max(1, round(length / n.dp))
+    rows = max(1, round(f.H / n.dp))
+    extra = 0 if fl.mode == "periodic" else math.ceil(2 * n.h_over_dp)
+    fluid = columns * rows
+    wall = (columns + 2 * extra) * fl.wall_layers
+    u_surface = float(theory.log_law(f.H, f.H, f.s, f.ks, g=f.g, nu=f.nu))
+    c0 = float(n.c0) if isinstance(n.c0, float) else 10.0 * max(1.3 * u_surface, math.sqrt(f.g * f.H))
+    h = n.h_over_dp * n.dp
+    # Monaghan & Kos acoustic limit and Morris et al.'s viscous limit (physics.md §4.4)
+    dt = min(n.cfl * h / c0, 0.125 * h * h / f.nu)
+    steps = case.run.end_time / dt
+    particles = fluid + wall
+    return Estimate(fluid, wall, c0, dt, steps, float(particles) * BYTES_PER_PARTICLE,
+                    steps * particles * SECONDS_PER_PARTICLE_STEP / 3600.0)
+
+
+def _machine_memory() -> float:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return math.inf
+
+
 def _bad(key: str, value: Any, allowed: str) -> CaseError:
     return CaseError(f"{key} = {value!r} is not allowed: {allowed}")
 
@@ -381,18 +447,21 @@ def validate(case: Case) -> None:
     H, dp = f.H, n.dp
     if not H > 0:
         raise _bad("flow.H", H, "the depth must be positive [m]")
-    if not 0 < f.s < 0.1:
-        raise _bad("flow.s", f.s, "the slope must lie in (0, 0.1)")
+    if not 1e-5 <= f.s < 0.1:
+        raise _bad("flow.s", f.s, "the slope must lie in [1e-5, 0.1) (the paper's flumes: "
+                   "0.001-0.004)")
     if f.ks < 0:
         raise _bad("flow.ks", f.ks, "the roughness must be >= 0 [m]")
     if f.ks == 0:
         raise _bad("flow.ks", f.ks, "a roughness > 0 is needed by the log law (use 5e-5 for smooth)")
-    if not f.g > 0:
-        raise _bad("flow.g", f.g, "must be positive")
-    if not f.nu > 0:
-        raise _bad("flow.nu", f.nu, "must be positive")
-    if not f.rho0 > 0:
-        raise _bad("flow.rho0", f.rho0, "must be positive [kg/m^3]")
+    if f.ks >= H:
+        raise _bad("flow.ks", f.ks, f"the roughness must be smaller than the depth H = {H:g} m")
+    if not 0.1 <= f.g <= 100:
+        raise _bad("flow.g", f.g, "gravity must lie in [0.1, 100] m/s^2 (9.81 on Earth)")
+    if not 1e-9 <= f.nu <= 1e-2:
+        raise _bad("flow.nu", f.nu, "must lie in [1e-9, 1e-2] m^2/s (water: 1e-6)")
+    if not 1 <= f.rho0 <= 1e5:
+        raise _bad("flow.rho0", f.rho0, "must lie in [1, 1e5] kg/m^3 (water: 1000)")
     if not dp > 0:
         raise _bad("numerics.dp", dp, "the particle spacing must be positive [m]")
     if dp >= H / 4:
@@ -406,6 +475,22 @@ def validate(case: Case) -> None:
             raise _bad("numerics.c0", n.c0, f"must be at least 10 times the expected maximum speed "
                        f"u(H) = {u_max:.4g} m/s (log law), i.e. >= {10 * u_max:.4g} m/s, to keep the "
                        "density within about 1 %")
+        auto = 10.0 * max(1.3 * u_max, math.sqrt(f.g * H))
+        if n.c0 > 10 * auto:
+            raise _bad("numerics.c0", n.c0, f"more than 10 times the automatic sound speed "
+                       f"{auto:.4g} m/s: the time step would shrink as much for no accuracy")
+    for key in ("cs", "ci"):
+        if getattr(t, key) > 1:
+            raise _bad(f"turbulence.{key}", getattr(t, key), "must be at most 1 (Smagorinsky "
+                       "constants are about 0.1-0.2, Yoshizawa's 0.0066)")
+    U_log = theory.depth_mean_velocity(H, f.s, f.ks, g=f.g, nu=f.nu)
+    if abs(fl.ghost_velocity) > 5 * U_log:
+        raise _bad("flume.ghost_velocity", fl.ghost_velocity, f"|u_g| must be at most 5 times the "
+                   f"log-law depth mean U = {U_log:.4g} m/s (calibrated values lie within "
+                   "+-0.3 U)")
+    if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity > 5 * U_log:
+        raise _bad("flume.buffer_velocity", fl.buffer_velocity, f"must be at most 5 times the "
+                   f"log-law depth mean U = {U_log:.4g} m/s")
     if t.model != "none" and n.viscosity != "laminar":
         raise CaseError(
             f"unsupported effect combination: numerics.viscosity = {n.viscosity!r} with "
@@ -417,12 +502,19 @@ def validate(case: Case) -> None:
     if not fl.length_H > 0:
         raise _bad("flume.length_H", fl.length_H, "must be positive")
     support = 2 * n.h_over_dp * dp
+    built = lattice_length(fl.length_H * H, dp)
     # 3 cells of at least one support across the period (the margin keeps floor(L / 2h) = 3
     # safe from rounding when L is exactly three supports).
-    if fl.mode == "periodic" and fl.length_H * H < 3 * support * (1 + 1e-9):
-        raise _bad("flume.length_H", fl.length_H, f"the periodic length must hold 3 kernel supports ({3 * support:g} m)")
+    if fl.mode == "periodic" and built < 3 * support * (1 + 1e-9):
+        raise _bad("flume.length_H", fl.length_H, f"the periodic flume built {built:.6g} m long "
+                   f"(a whole number of dp columns) must hold 3 kernel supports of 2h = "
+                   f"{support:.6g} m ({3 * support:.6g} m)")
     if fl.mode == "buffers" and fl.buffer_width_dp * dp < support - 1e-12:
         raise _bad("flume.buffer_width_dp", fl.buffer_width_dp, f"buffers must be at least the kernel support 2h = {2 * n.h_over_dp:g} dp wide")
+    if fl.mode == "buffers" and built < 2 * fl.buffer_width_dp * dp + 2 * H:
+        raise _bad("flume.length_H", fl.length_H, f"a buffered flume must be at least its two "
+                   f"buffers (2 x {fl.buffer_width_dp:g} dp = {2 * fl.buffer_width_dp * dp:.4g} m) "
+                   f"plus 2 H long, {2 * fl.buffer_width_dp * dp + 2 * H:.4g} m (flume.buffer_width_dp)")
     if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity < 0:
         raise _bad("flume.buffer_velocity", fl.buffer_velocity, "must be >= 0 or 'auto'")
     if not r.end_time > 0:
@@ -444,9 +536,38 @@ def validate(case: Case) -> None:
     xw = r.x_window_H
     if isinstance(xw, list) and (len(xw) != 2 or not 0 <= xw[0] < xw[1] <= fl.length_H):
         raise _bad("run.x_window_H", xw, f"must be [x0, x1] with 0 <= x0 < x1 <= length_H = {fl.length_H}")
+    if isinstance(xw, list) and (xw[1] - xw[0]) * H < 2 * dp:
+        raise _bad("run.x_window_H", xw, f"the profile window must be at least 2 dp = "
+                   f"{2 * dp / H:.4g} H wide")
     gauges = r.gauges_H
+    if isinstance(gauges, list) and not gauges:
+        raise _bad("run.gauges_H", gauges, "give at least one gauge position (or 'auto')")
     if isinstance(gauges, list) and not all(0 <= g <= fl.length_H for g in gauges):
         raise _bad("run.gauges_H", gauges, f"gauges must lie within [0, length_H = {fl.length_H}]")
+    # Samples are taken at k * sample_interval; the averaging window needs at least one.
+    if math.floor(r.end_time / r.sample_interval + 1e-9) * r.sample_interval < r.spinup - 1e-12:
+        raise _bad("run.sample_interval", r.sample_interval, f"no sample would fall in the "
+                   f"averaging window [run.spinup = {r.spinup:g}, run.end_time = {r.end_time:g}] s")
+    if r.warn_particles < 1:
+        raise _bad("run.warn_particles", r.warn_particles, "must be >= 1")
+    if not r.warn_wall_hours > 0:
+        raise _bad("run.warn_wall_hours", r.warn_wall_hours, "must be positive [h]")
+    _check_size(case)
+
+
+def _check_size(case: Case) -> None:
+    """Refuse a case too large for this machine or too long to mean anything."""
+    est = estimate(case)
+    keys = "flow.H, numerics.dp, flume.length_H and flume.wall_layers"
+    memory = _machine_memory()
+    if est.memory_bytes > memory:
+        raise CaseError(f"the flume would hold {est.particles:.4g} particles, about "
+                        f"{est.memory_bytes / 1e9:.3g} GB, beyond this machine's "
+                        f"{memory / 1e9:.3g} GB of memory: reduce {keys}")
+    if est.steps > MAX_STEPS:
+        raise CaseError(f"the run would take about {est.steps:.3g} steps (dt = {est.dt:.3g} s for "
+                        f"run.end_time = {case.run.end_time:g} s), more than {MAX_STEPS:g}: check "
+                        "run.end_time, numerics.c0, numerics.dp and numerics.cfl")
 
 
 def warnings_for(case: Case) -> list[str]:
@@ -463,6 +584,14 @@ def warnings_for(case: Case) -> list[str]:
     fr = theory.froude_number(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     if fr > 1:
         out.append(f"supercritical flow: Fr = {fr:.2f} > 1 (log-law estimate)")
+    est = estimate(case)
+    if est.particles > case.run.warn_particles:
+        out.append(f"{est.particles} particles (about {est.memory_bytes / 1e9:.2g} GB), above "
+                   f"run.warn_particles = {case.run.warn_particles}")
+    if est.wall_hours > case.run.warn_wall_hours:
+        out.append(f"about {est.steps:.3g} steps of {est.particles} particles: an estimated "
+                   f"{est.wall_hours:.3g} h on one thread, above run.warn_wall_hours = "
+                   f"{case.run.warn_wall_hours:g} h")
     # Measured on H50s2ks10, 50 H, u_g = -0.025 m/s: with the plug the runs at H/dp = 10 and
     # 12.5 finish, those at H/dp = 16.7 and 25 stop on the density check at t = 6.2 and 3.3 s.
     # The plug meets near-bed fluid almost at rest just past the inflow buffer and is thrown

@@ -1,22 +1,28 @@
 """The ``sphflume`` command line.
 
-Exit codes: 0 success, 1 the run failed a diagnostic check (a last frame is written),
-2 bad input (case, option or file), 3 stopped by SIGINT/SIGTERM after writing a checkpoint
-(continue with ``--resume``), 130 interrupted outside a run.
+Exit codes: 0 success, 1 the run failed a diagnostic check (a last frame is written), its
+results are undefined, or a calibration did not converge, 2 bad input (case, option, file or
+a folder in use), 3 stopped by SIGINT/SIGTERM after writing a checkpoint (continue with
+``--resume``), 4 writing the output failed (disk full, file-size limit), 130 interrupted
+before a run started.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from sphflume import __version__, _core
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_WRITE, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -34,6 +40,14 @@ def _run_scene(args: argparse.Namespace) -> int:
     import sphflume
     from sphflume.scenes import poiseuille_profile
 
+    t_end = args.time if args.time is not None else 1.0
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"--time {args.time}: the simulated time must be positive [s]")
+    given = [flag for flag, value in (("a case", args.case), ("--set", args.set),
+                                      ("--out", args.out), ("--resume", args.resume),
+                                      ("--overwrite", args.overwrite)) if value]
+    if given:
+        raise ValueError(f"--scene runs a basic scene; {', '.join(given)} cannot be given with it")
     builders: dict[str, Callable[[], sphflume.Scene]] = {
         "still_tank": sphflume.still_tank, "poiseuille_channel": sphflume.poiseuille_channel}
     scene = builders[args.scene]()
@@ -42,7 +56,6 @@ def _run_scene(args: argparse.Namespace) -> int:
     sim = sphflume.Simulation.from_scene(scene)
     print(f"pair loop: {sim.combination}")
     print(f"stages: {', '.join(sim.stages)}")
-    t_end = args.time if args.time is not None else 1.0
     t0 = time.perf_counter()
     sim.advance(t_end)
     wall = time.perf_counter() - t0
@@ -67,17 +80,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from sphflume import case as case_mod
     from sphflume.runner import DEFAULT_CASE_OVERRIDES, run_case
 
+    if args.threads is not None and args.threads < 0:
+        raise ValueError(f"--threads {args.threads}: must be an integer >= 0 (0 = all cores)")
     if args.resume:
-        if args.case is not None or args.set:
-            raise ValueError("--resume continues a run with its own case; give no case or --set")
-        run_case(None, args.resume, quiet=args.quiet, resume=True)
+        given = [flag for flag, value in (("a case", args.case), ("--set", args.set),
+                                          ("--time", args.time), ("--out", args.out),
+                                          ("--overwrite", args.overwrite)) if value]
+        if given:
+            raise ValueError("--resume continues a run with its own case and folder; "
+                             f"{', '.join(given)} cannot be given with it (--threads can)")
+        run_case(None, args.resume, quiet=args.quiet, resume=True, threads=args.threads)
         return EXIT_OK
     overrides = (DEFAULT_CASE_OVERRIDES if args.case is None else []) + list(args.set)
     if args.time is not None:
         overrides.append(f"run.end_time={args.time}")
     if args.threads is not None:
         overrides.append(f"run.threads={args.threads}")
-    run_case(case_mod.load(args.case, overrides), args.out, quiet=args.quiet)
+    run_case(case_mod.load(args.case, overrides), args.out, quiet=args.quiet,
+             overwrite=args.overwrite)
     return EXIT_OK
 
 
@@ -90,8 +110,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     case = case_mod.load(args.case, list(args.set))
     out = Path(args.out or Path("runs") / (case.name + "-calibration"))
     method = {"brent": "bounded-brent"}.get(args.method, args.method)
+    if method != "controller" and args.max_runs < 2:
+        raise ValueError(f"--max-runs {args.max_runs}: a search over runs needs at least 2 runs")
+    if not (math.isfinite(args.gain) and args.gain > 0):
+        raise ValueError(f"--gain {args.gain}: must be a positive number")
     cal = calibrate(case, out, method=method, max_runs=args.max_runs, gain=args.gain,
-                    x1=args.x1, ug_flume=args.ug_flume, quiet=args.quiet)
+                    x1=args.x1, ug_flume=args.ug_flume, quiet=args.quiet,
+                    overwrite=args.overwrite)
     print("\n".join(cal.lines))
     if args.write_case:
         print(f"wrote {write_case(case, cal.ghost_velocity, args.write_case, cal.buffer_velocity)}")
@@ -161,6 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, help="OpenMP threads (default: all)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
     r.add_argument("--resume", metavar="RUN", help="continue the run in folder RUN from its newest checkpoint")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the run an output folder holds (refused without it)")
     c = sub.add_parser("check", help="derived quantities, particle counts, effects, warnings")
     c.add_argument("case", nargs="?", help="TOML case file or paper-style name")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -192,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "the signed outer-flow relative error (default 0.4)")
     cal.add_argument("--out", help="folder for the runs (default: runs/<case>-calibration)")
     cal.add_argument("--write-case", metavar="PATH", help="write the case with the calibrated u_g")
+    cal.add_argument("--overwrite", action="store_true",
+                     help="replace the runs the output folder holds (refused without it)")
     cal.add_argument("--quiet", action="store_true")
     i = sub.add_parser("init", help="write a commented template case file")
     i.add_argument("path", nargs="?", help="file to write (default: print)")
@@ -209,8 +238,11 @@ _COMMANDS = {"info": _cmd_info, "run": _cmd_run, "calibrate": _cmd_calibrate,
 def exit_code(err: BaseException) -> int:
     """The exit code of an error that ended a command (the one mapping of the package's
     exceptions to exit codes)."""
+    from sphflume.output import OutputError
     from sphflume.runner import RunFailed, RunInterrupted
 
+    if isinstance(err, OutputError):
+        return EXIT_WRITE
     if isinstance(err, RunFailed):
         return EXIT_FAILED
     if isinstance(err, RunInterrupted):
@@ -222,7 +254,30 @@ def exit_code(err: BaseException) -> int:
     raise err
 
 
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    # Before any work: SIGINT and SIGTERM end the command with exit 130 until a run installs
+    # its own handler (which finishes the step, writes a checkpoint and exits 3), and a
+    # file-size limit makes a write fail with an error (exit 4) instead of killing the process.
+    import threading
+
+    old: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, _interrupt)
+        if hasattr(signal, "SIGXFSZ"):
+            old[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        return _main(argv)
+    finally:
+        for signum, handler in old.items():
+            signal.signal(signum, handler)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -231,5 +286,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = exit_code(err)
         text = "interrupted" if code == EXIT_INTERRUPTED else str(err)
         prefix = "sphflume: error: " if code == EXIT_BAD_INPUT else "sphflume: "
-        print(prefix + text, file=sys.stderr)
+        print(prefix + " ".join(text.split()), file=sys.stderr, flush=True)
+        if getattr(err, "broken", False) and _is_entry_point():
+            # HDF5 failed inside a write: closing its files at exit can crash the process;
+            # what was flushed before is on disk, so leave at once with the code.
+            sys.stdout.flush()
+            os._exit(code)
         return code
+
+
+def _is_entry_point() -> bool:
+    """True when this process is the ``sphflume`` command (not a caller of main())."""
+    return os.path.basename(sys.argv[0]) in ("sphflume", "__main__.py")

@@ -22,6 +22,9 @@ class Limits:
     x_range: tuple[float, float] | None = None  # allowed fluid x
     y_max: float | None = None  # allowed fluid y (spray above this means blow-up)
     dt_collapse: float = 0.1  # dt below this fraction of the initial dt
+    # Largest fluid speed of the weakly compressible range (c0 / 3, Mach 1/3: the density
+    # error grows as Mach^2, 11 % there); None: not checked.
+    u_max: float | None = None
     worst: int = 5
 
 
@@ -56,6 +59,12 @@ def check(sim: Any, limits: Limits) -> Failure | None:
     if not finite.all():
         return fail(f"{int((~finite).sum())} fluid particles have non-finite position, velocity "
                     "or density", (~finite).astype(float))
+    if limits.u_max is not None:
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        if speed.max() > limits.u_max:
+            return fail(f"the flow left the weakly compressible range: fluid speed up to "
+                        f"{speed.max():.4g} m/s > c0/3 = {limits.u_max:.4g} m/s "
+                        f"({int((speed > limits.u_max).sum())} particles)", speed - limits.u_max)
     dev = np.abs(rho / limits.rho0 - 1)
     if dev.max() > limits.density_band:
         return fail(f"density outside rho0 (1 +- {limits.density_band:g}): |rho/rho0 - 1| up to "

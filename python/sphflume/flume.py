@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from sphflume import theory
-from sphflume.case import AUTO, Case
+from sphflume.case import AUTO, Case, lattice_length
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
@@ -82,13 +82,6 @@ class FlumeDerived:
             f"lattice {self.columns} x {self.rows} (dy = {self.dy * 1e3:.3f} mm)",
             f"log-law offset (reference bed below the numerical bed) = {self.log_offset * 1e3:.3f} mm",
         ]
-
-
-def lattice_length(length: float, dp: float) -> float:
-    """The flume length actually built for a requested ``length`` [m]: the nearest whole number
-    of dp columns (at least one), ``length`` itself when it already is one (to 1e-9)."""
-    columns = max(1, round(length / dp))
-    return length if abs(columns * dp - length) <= 1e-9 * length else columns * dp
 
 
 def derive(H: float, s: float, ks: float, dp: float, length: float, *, h_over_dp: float = 1.5,

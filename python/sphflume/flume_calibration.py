@@ -109,7 +109,8 @@ def _with_ug(case: Case, u_g: float) -> Case:
 
 def calibrate_runs(case: Case, out_dir: Path, *, method: str = "bounded-brent",
                    x1: float | None = None, maxiter: int = 6, quiet: bool = False,
-                   xtol: float = 1e-3) -> tuple[calibration.CalibrationResult, RunResult]:
+                   xtol: float = 1e-3, overwrite: bool = False
+                   ) -> tuple[calibration.CalibrationResult, RunResult]:
     """u_g by a search over full runs at fixed u_g (``bounded-brent`` or ``secant``), from the
     case's u_g and ``x1`` (default: the case's minus u*/2); at most ``maxiter`` runs."""
     from scipy.optimize import minimize_scalar
@@ -126,7 +127,8 @@ def calibrate_runs(case: Case, out_dir: Path, *, method: str = "bounded-brent",
             return results[u_g]
         k = len(results)
         t0 = time.perf_counter()
-        res = run_case(_with_ug(case, u_g), out_dir / f"run-{k:02d}", quiet=True)
+        res = run_case(_with_ug(case, u_g), out_dir / f"run-{k:02d}", quiet=True,
+                       overwrite=overwrite)
         results[u_g] = res
         signed = outer_error(res)
         mre = 0.5 * (res.errors["main"] + res.errors["surface"])
@@ -207,7 +209,8 @@ def memory_bias(history: list[tuple[float, float, float]], initial: float, final
 
 def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
                          interval: float = 0.5, predict: bool = False,
-                         start_time: float | None = None, quiet: bool = False
+                         start_time: float | None = None, quiet: bool = False,
+                         overwrite: bool = False
                          ) -> tuple[calibration.CalibrationResult, RunResult]:
     """One run, u_g adjusted in spin-up by :class:`GhostVelocityHook`, frozen one second
     before the averaging window (at least two intervals after ``start_time``).
@@ -233,7 +236,8 @@ def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
         initial=case.flume.ghost_velocity, freeze_average=min(1.0, freeze - start_time),
         lag_time=lag_time(case) if predict else 0.0, trend_window=1.0, start_time=start_time)
     t0 = time.perf_counter()
-    res = run_case(case, out_dir, quiet=quiet, hooks=[GhostVelocityHook(ctrl, case)])
+    res = run_case(case, out_dir, quiet=quiet, hooks=[GhostVelocityHook(ctrl, case)],
+                   overwrite=overwrite)
     err = outer_error(res)
     hist = [{"t": t, "measured": m, "u_g": u} for t, m, u in ctrl.history]
     t_mid = 0.5 * (spin + case.run.end_time)
@@ -248,7 +252,8 @@ def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
 
 
 def calibrate_buffer_velocity(case: Case, out_dir: Path, *,
-                              gain: float = 0.3, interval: float = 1.0, quiet: bool = False
+                              gain: float = 0.3, interval: float = 1.0, quiet: bool = False,
+                              overwrite: bool = False
                               ) -> tuple[calibration.CalibrationResult, RunResult]:
     """One buffered run with u_g as given; U_buf adjusted in spin-up by
     :class:`BufferVelocityHook` to flatten the surface across the gauges, starting from the
@@ -266,7 +271,8 @@ def calibrate_buffer_velocity(case: Case, out_dir: Path, *,
         0.0, gain * U, u_min=0.5 * ub, u_max=1.5 * ub, interval=interval, freeze_time=freeze,
         initial=ub, freeze_average=min(1.0, freeze / 2))
     t0 = time.perf_counter()
-    res = run_case(case, out_dir, quiet=quiet, hooks=[BufferVelocityHook(ctrl, case)])
+    res = run_case(case, out_dir, quiet=quiet, hooks=[BufferVelocityHook(ctrl, case)],
+                   overwrite=overwrite)
     tilt = gauge_tilt(res.gauge_x, res.gauges_mean, f.H)
     # The controller was fed -tilt; the evaluations record the tilt itself.
     hist = [{"t": t, "tilt": -m, "U_buf": u} for t, m, u in ctrl.history]
@@ -310,7 +316,8 @@ UG_FLUMES = ("periodic", "buffers")
 
 def calibrate_buffered(case: Case, out_dir: Path, *, method: str = "controller",
                        max_runs: int = 6, gain: float = 0.4, quiet: bool = False,
-                       ug_flume: str = "periodic", x1: float | None = None
+                       ug_flume: str = "periodic", x1: float | None = None,
+                       overwrite: bool = False
                        ) -> tuple[calibration.CalibrationResult, RunResult,
                                   calibration.CalibrationResult, RunResult]:
     """Buffers mode: u_g (by ``method``), then U_buf from the gauges in the buffered flume.
@@ -340,7 +347,7 @@ def calibrate_buffered(case: Case, out_dir: Path, *, method: str = "controller",
         if not quiet:
             print(f"step 1: u_g in the buffered flume ({method}, U_buf fixed)", flush=True)
         cal_ug, res_b = calibrate_runs(case, out_dir / "buffers-ug", method=method,
-                                       maxiter=max_runs, quiet=quiet, x1=x1)
+                                       maxiter=max_runs, quiet=quiet, x1=x1, overwrite=overwrite)
         H = case.flow.H
         worst = worst_gauge_error(res_b, H)
         if worst <= GAUGE_TOLERANCE:
@@ -356,21 +363,22 @@ def calibrate_buffered(case: Case, out_dir: Path, *, method: str = "controller",
             print(f"  u_g = {cal_ug.value:+.5f} m/s; gauges off by up to {worst * 100:.2f} %\n"
                   "step 2: U_buf from the gauges in the buffered flume", flush=True)
         cal_ub, res = calibrate_buffer_velocity(_with_ug(case, cal_ug.value), out_dir / "buffers",
-                                                quiet=quiet)
+                                                quiet=quiet, overwrite=overwrite)
         return cal_ug, res_b, cal_ub, res
     periodic = periodic_twin(case)
     if not quiet:
         print(f"step 1: u_g in the periodic 4 H flume ({method})", flush=True)
     if method == "controller":
-        cal_ug, res_p = calibrate_controller(periodic, out_dir / "periodic", gain=gain, quiet=quiet)
+        cal_ug, res_p = calibrate_controller(periodic, out_dir / "periodic", gain=gain, quiet=quiet,
+                                             overwrite=overwrite)
     else:
         cal_ug, res_p = calibrate_runs(periodic, out_dir / "periodic", method=method,
-                                       maxiter=max_runs, quiet=quiet, x1=x1)
+                                       maxiter=max_runs, quiet=quiet, x1=x1, overwrite=overwrite)
     if not quiet:
         print(f"  u_g = {cal_ug.value:+.5f} m/s\nstep 2: U_buf from the gauges in the buffered "
               f"flume", flush=True)
     cal_ub, res = calibrate_buffer_velocity(_with_ug(case, cal_ug.value), out_dir / "buffers",
-                                            quiet=quiet)
+                                            quiet=quiet, overwrite=overwrite)
     return cal_ug, res_p, cal_ub, res
 
 
@@ -446,7 +454,8 @@ class Calibration:
 
 def calibrate(case: Case, out_dir: Path, *, method: str = "bounded-brent",
               max_runs: int = 6, gain: float = 0.4, x1: float | None = None,
-              ug_flume: str = "periodic", quiet: bool = False) -> Calibration:
+              ug_flume: str = "periodic", quiet: bool = False,
+              overwrite: bool = False) -> Calibration:
     """Calibrate u_g of a case (and, in buffers mode, U_buf), store the results in the runs'
     HDF5 files and return the report."""
     if ug_flume == "buffers" and case.flume.mode != "buffers":
@@ -455,7 +464,8 @@ def calibrate(case: Case, out_dir: Path, *, method: str = "bounded-brent",
     if case.flume.mode == "buffers":
         cal, res_p, cal_ub, res = calibrate_buffered(case, out_dir, method=method,
                                                      max_runs=max_runs, gain=gain, quiet=quiet,
-                                                     ug_flume=ug_flume, x1=x1)
+                                                     ug_flume=ug_flume, x1=x1,
+                                                     overwrite=overwrite)
         store(cal, res_p)
         if res is not res_p:
             store(cal, res)
@@ -469,9 +479,10 @@ def calibrate(case: Case, out_dir: Path, *, method: str = "bounded-brent",
                  + ["  " + x for x in buffer_report_lines(case, cal_ub, res)])
         return Calibration(lines, cal.value, cal_ub.value, cal.converged and cal_ub.converged)
     if method == "controller":
-        cal, res = calibrate_controller(case, out_dir, gain=gain, quiet=quiet)
+        cal, res = calibrate_controller(case, out_dir, gain=gain, quiet=quiet,
+                                        overwrite=overwrite)
     else:
         cal, res = calibrate_runs(case, out_dir, method=method, maxiter=max_runs, quiet=quiet,
-                                  x1=x1)
+                                  x1=x1, overwrite=overwrite)
     store(cal, res)
     return Calibration(report_lines(case, cal, res), cal.value, None, cal.converged)

@@ -10,8 +10,11 @@ the command line: errors are raised as :class:`RunFailed`, :class:`RunInterrupte
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import math
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -28,7 +31,13 @@ from sphflume import __version__, diagnostics, probes, theory
 from sphflume import case as case_mod
 from sphflume.case import Case
 from sphflume.flume import gauge_positions, scene_from_case, x_window
-from sphflume.output import RunWriter, list_checkpoints, read_checkpoint, write_checkpoint
+from sphflume.output import (
+    CheckpointError,
+    RunWriter,
+    list_checkpoints,
+    read_checkpoint,
+    write_checkpoint,
+)
 from sphflume.output.hdf5 import FRAME_FIELDS
 from sphflume.scenes import Scene
 from sphflume.simulation import Simulation, config_dict, set_threads
@@ -50,6 +59,47 @@ class RunFailed(RuntimeError):
 
 class RunInterrupted(RuntimeError):
     """SIGINT or SIGTERM: the current step was finished and a checkpoint written."""
+
+
+def case_hash(case: Case) -> str:
+    """SHA-256 of a case's TOML with run.threads left out (the thread count does not change
+    the result): what checkpoints and run files carry to tell their case."""
+    return hashlib.sha256(case_mod.dumps(case.replace(run={"threads": 0})).encode()).hexdigest()
+
+
+class _FolderLock:
+    """An exclusive lock on a run folder (``.lock``, flock): a second run into the same folder
+    is refused before it touches anything, with the pid of the one that holds it."""
+
+    def __init__(self, folder: Path, *, create: bool) -> None:
+        self.folder = folder
+        if create:
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                raise ValueError(f"output folder {str(folder)!r} cannot be created: {err}") from None
+        elif not folder.is_dir():
+            raise ValueError(f"run folder {str(folder)!r} does not exist")
+        if not os.access(folder, os.W_OK):
+            raise ValueError(f"output folder {str(folder)!r} is not writable")
+        path = folder / ".lock"
+        self.fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(self.fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(self.fd)
+            raise ValueError(f"output folder {str(folder)!r} is in use by another run (pid "
+                             f"{holder}); wait for it to end or choose another folder") from None
+        os.ftruncate(self.fd, 0)
+        os.pwrite(self.fd, f"{os.getpid()}\n".encode(), 0)
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            os.ftruncate(self.fd, 0)
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = -1
 
 
 @dataclass
@@ -240,7 +290,7 @@ class _Probes:
 def run_case(case: Case | None, out_dir: str | Path | None = None, *,
              quiet: bool = False, write: bool = True, resume: bool = False,
              hooks: Sequence[SampleHook] = (), max_steps: int | None = None,
-             threads: int | None = None) -> RunResult:
+             threads: int | None = None, overwrite: bool = False) -> RunResult:
     """Run a resolved case; returns the averaged profiles and their errors.
 
     With ``resume`` the run continues from the newest complete checkpoint in ``out_dir``
@@ -252,31 +302,115 @@ def run_case(case: Case | None, out_dir: str | Path | None = None, *,
     as if interrupted (tests). Raises RunFailed when a diagnostic check fails and
     RunInterrupted on SIGINT/SIGTERM, in both cases after writing what is needed to inspect
     or resume.
+
+    The folder is locked for the run (a second run into it is refused). A new run into a
+    folder that holds another run is refused unless ``overwrite``, which clears it; a resume
+    verifies the checkpoints' checksums (a damaged one is skipped for the one before) and
+    refuses a checkpoint of another case or a missing or cut run.h5.
     """
     stop = _StopFlag()
     with stop.installed():
-        return _run(case, out_dir, quiet=quiet, write=write, resume=resume, hooks=hooks,
-                    max_steps=max_steps, threads=threads, stop=stop)
+        folder: Path | None = None
+        if resume:
+            if out_dir is None and case is None:
+                raise ValueError("resume needs the run folder")
+            folder = Path(out_dir) if out_dir is not None else run_folder(case)  # type: ignore[arg-type]
+        elif case is None:
+            raise ValueError("run_case needs a case (or resume=True)")
+        elif write:
+            folder = run_folder(case, out_dir)
+        lock = _FolderLock(folder, create=not resume) if folder is not None else None
+        try:
+            ckpt = None
+            if resume:
+                assert folder is not None
+                ckpt, case = _resume_point(folder, case, check_run_file=write, quiet=quiet)
+            elif folder is not None:
+                _clear_or_refuse(folder, overwrite)
+            assert case is not None
+            return _run(case, folder, ckpt, quiet=quiet, write=write, hooks=hooks,
+                        max_steps=max_steps, threads=threads, stop=stop)
+        finally:
+            if lock is not None:
+                lock.release()
 
 
-def _run(case: Case | None, out_dir: str | Path | None, *, quiet: bool,
-         write: bool, resume: bool, hooks: Sequence[SampleHook], max_steps: int | None,
+def _clear_or_refuse(folder: Path, overwrite: bool) -> None:
+    """A new run into ``folder``: refuse one that holds another run, unless ``overwrite``."""
+    held = [p for p in (folder / "run.h5", folder / "checkpoints") if p.exists()]
+    if not held:
+        return
+    if not overwrite:
+        raise ValueError(
+            f"output folder {str(folder)!r} holds another run ({', '.join(p.name for p in held)}); "
+            "give --overwrite to replace it, --resume to continue it, or another --out")
+    for p in (folder / "run.h5", folder / "run.xdmf"):
+        p.unlink(missing_ok=True)
+    shutil.rmtree(folder / "checkpoints", ignore_errors=True)
+
+
+def _resume_point(folder: Path, case: Case | None, *, check_run_file: bool,
+                  quiet: bool) -> tuple[dict[str, Any], Case]:
+    """The newest intact checkpoint of ``folder`` and its case; damaged ones are skipped
+    with a message, one of another case or a run.h5 that cannot be continued is refused."""
+    where = str(folder / "checkpoints")
+    cps = list_checkpoints(folder)
+    listed = {p.name for p in cps}
+    for p in sorted((folder / "checkpoints").glob("ckpt-*.h5")):
+        if p.name not in listed:
+            print(f"sphflume: warning: checkpoint {str(p)!r} is incomplete or unreadable; "
+                  "skipped", file=sys.stderr, flush=True)
+    if not cps:
+        raise ValueError(f"no complete checkpoint in {where!r} to resume from")
+    ckpt = None
+    for p in reversed(cps):
+        try:
+            ckpt = read_checkpoint(p)
+            stored = case_mod.loads(ckpt["case_toml"], str(p))
+            missing = {"state", "accumulator", "loop"} - set(ckpt)
+            if missing:
+                raise CheckpointError(f"checkpoint {str(p)!r} lacks {', '.join(sorted(missing))}")
+            if ckpt["case_hash"] and ckpt["case_hash"] != case_hash(stored):
+                raise CheckpointError(f"checkpoint {str(p)!r}: its case does not match its hash")
+            break
+        except (CheckpointError, case_mod.CaseError) as err:
+            print(f"sphflume: warning: {err}; trying the one before", file=sys.stderr, flush=True)
+            ckpt = None
+    if ckpt is None:
+        raise ValueError(f"no intact checkpoint in {where!r} to resume from")
+    if case is not None and case_hash(case) != case_hash(stored):
+        raise ValueError(f"the checkpoint in {where!r} holds another case ({stored.name!r}); "
+                         "resume it without a case, or start the new one in another folder")
+    if check_run_file:
+        _check_run_file(folder / "run.h5", stored, len(ckpt["loop"]["sample_times"]))
+    return ckpt, stored
+
+
+def _check_run_file(path: Path, case: Case, samples: int) -> None:
+    """A resume appends to run.h5: it must exist, be readable, hold this case and at least
+    the samples of the checkpoint."""
+    import h5py
+
+    fix = ("; the checkpoint cannot restore what it held (frames and probe series): start the "
+           "run again with --overwrite")
+    if not path.exists():
+        raise ValueError(f"{str(path)!r} is missing" + fix)
+    try:
+        with h5py.File(path, "r") as f:
+            stored = str(f.attrs.get("case_hash", ""))
+            rows = f["probes/time"].shape[0] if "probes/time" in f else 0
+    except (OSError, KeyError) as err:
+        raise ValueError(f"{str(path)!r} is unreadable ({err})" + fix) from None
+    if stored and stored != case_hash(case):
+        raise ValueError(f"{str(path)!r} holds another case than its checkpoints" + fix)
+    if rows < samples:
+        raise ValueError(f"{str(path)!r} is cut: {rows} probe samples where the checkpoint "
+                         f"has {samples}" + fix)
+
+
+def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet: bool,
+         write: bool, hooks: Sequence[SampleHook], max_steps: int | None,
          threads: int | None, stop: _StopFlag) -> RunResult:
-    folder: Path | None = None
-    ckpt: dict[str, Any] | None = None
-    if resume:
-        if out_dir is None and case is None:
-            raise ValueError("resume needs the run folder")
-        folder = Path(out_dir) if out_dir is not None else run_folder(case)  # type: ignore[arg-type]
-        cps = list_checkpoints(folder)
-        if not cps:
-            raise ValueError(f"no complete checkpoint in {str(folder / 'checkpoints')!r} to resume from")
-        ckpt = read_checkpoint(cps[-1])
-        case = case_mod.loads(ckpt["case_toml"], str(cps[-1]))
-    elif case is None:
-        raise ValueError("run_case needs a case (or resume=True)")
-    elif write:
-        folder = run_folder(case, out_dir)
     if threads is not None:
         if threads < 0:
             raise ValueError(f"threads = {threads}: must be >= 0 (0 = all cores)")
@@ -304,56 +438,77 @@ def _run(case: Case | None, out_dir: str | Path | None, *, quiet: bool,
                     print(f"warning: the checkpoint holds a {name.replace('_', ' ')} state that "
                           "this resume does not continue; its value stays as it was at the "
                           "checkpoint", flush=True)
-    writer = _open_writer(folder, case_toml, sim, loop, resumed=ckpt is not None) if write else None
+    digest = case_hash(case)
+    writer = (_open_writer(folder, case_toml, sim, loop, resumed=ckpt is not None, digest=digest)
+              if write else None)
     t_wall = time.perf_counter()
     try:
         _loop(case, sim, scene, prb, loop, hooks, writer, folder, case_toml, stop, max_steps,
-              quiet)
-    except BaseException:
+              quiet, digest)
+        result = _results(case, sim, prb, loop, time.perf_counter() - t_wall,
+                          writer.path if writer is not None else None)
+        if writer is not None:
+            _write_results(writer, case, sim, result)
+    finally:
         if writer is not None:
             writer.close()
-        raise
-    result = _results(case, sim, prb, loop, time.perf_counter() - t_wall,
-                      writer.path if writer is not None else None)
-    if writer is not None:
-        _write_results(writer, case, sim, result)
-        writer.close()
     if not quiet:
         print("\n".join(summary_lines(result)), flush=True)
+    if stop.signal is not None:  # it came during the last chunk of steps: the run is complete
+        if writer is not None and folder is not None:
+            _checkpoint(folder, case_toml, sim, prb, loop, hooks, digest)
+        raise RunInterrupted(f"stopped by signal {stop.signal} at the end time t = {sim.time:.6g} s, "
+                             f"step {sim.step_count}; the run is complete and its results are "
+                             "written" + (f" to {writer.path}" if writer is not None else ""))
+    undefined = _undefined(result)
+    if undefined:
+        raise RunFailed("the run's results are undefined: " + "; ".join(undefined)
+                        + (f" (written to {writer.path})" if writer is not None else ""))
     return result
 
 
+def _undefined(res: RunResult) -> list[str]:
+    """What of a run's results is not a finite number, and why that can be."""
+    out = []
+    e = res.errors
+    if not (math.isfinite(e["main"]) and math.isfinite(e["surface"])):
+        out.append("the profile error of the main and near-surface zones is not finite (no "
+                   "sample in the averaging window, or no particle in the x-window)")
+    if not math.isfinite(res.depth_mean_u):
+        out.append("the depth-mean velocity is not finite (no sample after run.spinup in the "
+                   "x-window)")
+    if not np.isfinite(np.asarray(res.gauges_mean, dtype=float)).all():
+        out.append("a gauge saw no water")
+    return out
+
+
 def _open_writer(folder: Path | None, case_toml: str, sim: Simulation, loop: _Loop, *,
-                 resumed: bool) -> RunWriter:
+                 resumed: bool, digest: str) -> RunWriter:
     assert folder is not None
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"output folder {str(folder)!r} cannot be created: {err}") from None
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"output folder {str(folder)!r} is not writable")
     path = folder / "run.h5"
     params = config_dict(sim.config)
     if resumed and path.exists():
-        writer = RunWriter(path, case_toml=case_toml, params=params, version=__version__, mode="a")
+        writer = RunWriter(path, case_toml=case_toml, params=params, version=__version__,
+                           mode="a", case_hash=digest)
         writer.truncate(len(loop.sample_times), sim.time)
         return writer
-    return RunWriter(path, case_toml=case_toml, params=params, version=__version__)
+    return RunWriter(path, case_toml=case_toml, params=params, version=__version__,
+                     case_hash=digest)
 
 
 def _checkpoint(folder: Path, case_toml: str, sim: Simulation, prb: _Probes, loop: _Loop,
-                hooks: Sequence[SampleHook]) -> Path:
+                hooks: Sequence[SampleHook], digest: str) -> Path:
     groups: dict[str, dict[str, Any] | None] = {
         "state": sim.get_state(), "accumulator": prb.acc.state(), "loop": loop.state()}
     groups.update({hook.name: hook.state() for hook in hooks})
     return write_checkpoint(folder, step=sim.step_count, time_s=sim.time, case_toml=case_toml,
-                            version=__version__, groups=groups)
+                            version=__version__, groups=groups, case_hash=digest)
 
 
 def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
           loop: _Loop, hooks: Sequence[SampleHook], writer: RunWriter | None,
           folder: Path | None, case_toml: str, stop: _StopFlag, max_steps: int | None,
-          quiet: bool) -> None:
+          quiet: bool, digest: str) -> None:
     """Advance to the end time; between chunks of steps: frames, samples and their hooks,
     checkpoints, the diagnostic checks and a stop on a signal."""
     r = case.run
@@ -362,7 +517,7 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
     limits = diagnostics.Limits(
         rho0=scene.meta["rho0"], density_band=r.density_band, bed_y=0.0,
         bed_tolerance=0.5 * dp, x_range=(-2 * h, scene.meta["length"] + 2 * h), y_max=3 * H,
-        dt_collapse=r.dt_collapse)
+        dt_collapse=r.dt_collapse, u_max=scene.params["c0"] / 3)
     checkpoints = writer is not None and folder is not None
     progress = _Progress(r.end_time, quiet)
     last_ckpt_wall = time.perf_counter()
@@ -390,7 +545,7 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
                                 or time.perf_counter() - last_ckpt_wall >= r.checkpoint_wall_seconds):
                 if sim.time >= loop.next_checkpoint - 1e-12:
                     loop.next_checkpoint += r.checkpoint_interval
-                _checkpoint(folder, case_toml, sim, prb, loop, hooks)  # type: ignore[arg-type]
+                _checkpoint(folder, case_toml, sim, prb, loop, hooks, digest)  # type: ignore[arg-type]
                 last_ckpt_wall = time.perf_counter()
             if sim.time >= r.end_time - 1e-12:
                 return
@@ -398,7 +553,7 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
                 max_steps is not None and sim.step_count - steps_at_start >= max_steps
             ):
                 if checkpoints:
-                    _checkpoint(folder, case_toml, sim, prb, loop, hooks)  # type: ignore[arg-type]
+                    _checkpoint(folder, case_toml, sim, prb, loop, hooks, digest)  # type: ignore[arg-type]
                 raise RunInterrupted(
                     f"stopped at t = {sim.time:.6g} s, step {sim.step_count}"
                     + (f" by signal {stop.signal}" if stop.signal is not None else "")

@@ -3,6 +3,8 @@ an XDMF file beside run.h5 for ParaView."""
 
 from sphflume.output.hdf5 import (
     CHECKPOINT_KEEP,
+    CheckpointError,
+    OutputError,
     RunWriter,
     list_checkpoints,
     read_checkpoint,
@@ -13,6 +15,8 @@ from sphflume.output.hdf5 import (
 
 __all__ = [
     "CHECKPOINT_KEEP",
+    "CheckpointError",
+    "OutputError",
     "RunWriter",
     "list_checkpoints",
     "read_checkpoint",
