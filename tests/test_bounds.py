@@ -93,3 +93,31 @@ def test_flags_are_refused_not_ignored(argv: list[str], message: str, capsys) ->
     assert main(argv) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_case_file_messages_name_the_file(tmp_path) -> None:
+    import os
+
+    cases = {"a directory": tmp_path / "dir.toml", "not a regular file": tmp_path / "fifo.toml"}
+    cases["a directory"].mkdir()
+    os.mkfifo(cases["not a regular file"])
+    for message, path in cases.items():
+        with pytest.raises(CaseError, match=f"{path.name}' is {message}"):
+            case_mod.load(path)
+    with pytest.raises(CaseError, match="'/dev/null' is not a regular file"):
+        case_mod.load("/dev/null")
+    utf16 = tmp_path / "utf16.toml"
+    utf16.write_text("[flow]\nH = 0.05\n", encoding="utf-16")
+    with pytest.raises(CaseError, match=r"utf16\.toml' is not UTF-8 text"):
+        case_mod.load(utf16)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)))
+    with pytest.raises(CaseError, match=r"binary\.toml' is not UTF-8 text"):
+        case_mod.load(binary)
+
+
+def test_plot_of_a_file_that_is_not_hdf5(tmp_path, capsys) -> None:
+    bogus = tmp_path / "run.h5"
+    bogus.write_text("not hdf5")
+    assert main(["plot", str(bogus)]) == EXIT_BAD_INPUT
+    assert "is not an HDF5 run file" in capsys.readouterr().err

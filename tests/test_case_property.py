@@ -6,11 +6,14 @@ from __future__ import annotations
 import contextlib
 import re
 
+import numpy as np
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from sphflume import case as case_mod
-from sphflume.runner import RunInterrupted, run_case
+from sphflume.flume import scene_from_case
+from sphflume.runner import RunFailed, RunInterrupted, run_case
 
 KEY = re.compile(r"\b(case|flow|flume|numerics|turbulence|run|output)\.\w+|--set|effect combination")
 
@@ -22,11 +25,7 @@ BAD = [
 ]
 
 
-# derandomize: CI sees the same 40 cases every run; explore more with
-# `pytest tests/test_case_property.py --hypothesis-seed=random` (or raise max_examples).
-@settings(max_examples=40, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
-@given(
+STRATEGIES = dict(
     H=st.floats(0.01, 0.12),
     s=st.floats(0.0005, 0.01),
     ks=st.floats(5e-5, 0.012),
@@ -38,7 +37,25 @@ BAD = [
     ug=st.floats(-0.1, 0.1),
     bad=st.sampled_from([None] * len(BAD) + BAD),  # half the cases carry one invalid key
 )
-def test_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, model, ug, bad):
+
+
+class _Grab:
+    """A hook that keeps the simulation, to look at its state after the run."""
+
+    name = "grab"
+    sim = None
+
+    def on_sample(self, sim, sample) -> None:
+        self.sim = sim
+
+    def state(self) -> dict:
+        return {}
+
+    def load_state(self, state: dict) -> None:
+        pass
+
+
+def _run_or_refuse(H, s, ks, rows, cfl, layers, mode, model, ug, bad):
     dp = H / rows
     overrides = [
         f"flow.H={H!r}", f"flow.s={s!r}", f"flow.ks={ks!r}", f"numerics.dp={dp!r}",
@@ -61,6 +78,37 @@ def test_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, mode
     legal = {"numerics.c0=0.5"} | ({"numerics.viscosity='none'"} if model == "none" else set())
     assert bad is None or bad in legal, f"{bad} was accepted"
     event("ran")
-    # ran its 20 steps cleanly (a failed check raises RunFailed instead)
-    with contextlib.suppress(RunInterrupted):
-        run_case(case, None, quiet=True, write=False, max_steps=20)
+    # 20 steps: clean, or stopped by a check with one message (RunFailed, exit 1)
+    grab = _Grab()
+    try:
+        with contextlib.suppress(RunInterrupted):
+            run_case(case, None, quiet=True, write=False, max_steps=20, hooks=[grab])
+    except RunFailed as err:
+        assert "\n" not in str(err) and "run stopped at step" in str(err), str(err)
+        event("stopped by a check")
+        return
+    sim = grab.sim
+    assert sim is not None and sim.step_count == 20
+    fluid = sim.is_fluid
+    scene = scene_from_case(case)
+    mass0 = float(np.sum(scene.mass[scene.kind == 0]))
+    assert float(np.sum(sim.field("mass")[fluid])) == pytest.approx(mass0, rel=1e-12)
+    assert np.isfinite(sim.field("position")).all() and np.isfinite(sim.field("velocity")).all()
+    assert sim.field("position")[fluid, 1].min() >= -0.5 * case.numerics.dp  # none below the bed
+
+
+# derandomize: CI sees the same 40 cases every run; explore more with
+# `pytest tests/test_case_property.py --hypothesis-seed=random` (or raise max_examples).
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(**STRATEGIES)
+def test_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, model, ug, bad):
+    _run_or_refuse(H, s, ks, rows, cfl, layers, mode, model, ug, bad)
+
+
+@pytest.mark.slow
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(**STRATEGIES)
+def test_many_random_cases_run_or_are_refused(H, s, ks, rows, cfl, layers, mode, model, ug, bad):
+    _run_or_refuse(H, s, ks, rows, cfl, layers, mode, model, ug, bad)

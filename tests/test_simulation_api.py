@@ -231,3 +231,24 @@ def test_a_run_with_threads_0_does_not_inherit_an_earlier_setting(tmp_path) -> N
         assert _core.max_threads() == (DEFAULT_THREADS if _core.openmp else 1)
     finally:
         sphflume.set_threads(0)
+
+
+def test_the_api_refuses_garbage_at_the_boundary() -> None:
+    scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
+    args = (scene.params, scene.position, scene.velocity, scene.density, scene.mass)
+    kind = scene.kind.astype(float)
+    kind[0] = 0.5
+    with pytest.raises(ValueError, match="kind must be 0"):
+        sphflume.Simulation(*args, kind)
+    with pytest.raises(ValueError, match="kind must be 0"):
+        sphflume.Simulation(*args, np.where(scene.kind == 1, 7, 0))
+    wv = np.zeros_like(scene.position)
+    wv[3, 0] = np.nan
+    with pytest.raises(ValueError, match="wall_velocity holds 1 non-finite"):
+        sphflume.Simulation(*args, scene.kind, wv)
+    sim = sphflume.Simulation.from_scene(scene)
+    for bad in (-5, 1.5, True):
+        with pytest.raises(ValueError, match="max_steps"):
+            sim.advance(0.01, max_steps=bad)
+    with pytest.raises(ValueError, match="more than 4 times"):
+        sphflume.set_threads(10**6)

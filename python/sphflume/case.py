@@ -511,10 +511,10 @@ def validate(case: Case) -> None:
                    f"{support:.6g} m ({3 * support:.6g} m)")
     if fl.mode == "buffers" and fl.buffer_width_dp * dp < support - 1e-12:
         raise _bad("flume.buffer_width_dp", fl.buffer_width_dp, f"buffers must be at least the kernel support 2h = {2 * n.h_over_dp:g} dp wide")
-    if fl.mode == "buffers" and built < 2 * fl.buffer_width_dp * dp + 2 * H:
+    if fl.mode == "buffers" and built < 2 * fl.buffer_width_dp * dp + H:
         raise _bad("flume.length_H", fl.length_H, f"a buffered flume must be at least its two "
                    f"buffers (2 x {fl.buffer_width_dp:g} dp = {2 * fl.buffer_width_dp * dp:.4g} m) "
-                   f"plus 2 H long, {2 * fl.buffer_width_dp * dp + 2 * H:.4g} m (flume.buffer_width_dp)")
+                   f"plus H long, {2 * fl.buffer_width_dp * dp + H:.4g} m (flume.buffer_width_dp)")
     if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity < 0:
         raise _bad("flume.buffer_velocity", fl.buffer_velocity, "must be >= 0 or 'auto'")
     if not r.end_time > 0:
@@ -622,12 +622,7 @@ def load(source: str | Path | None = None, overrides: list[str] | None = None) -
         src = str(source)
         path = Path(src)
         if src.endswith(".toml") or path.exists():
-            if not path.is_file():
-                raise CaseError(f"case file {src!r} does not exist")
-            try:
-                parsed = tomllib.loads(path.read_text())
-            except tomllib.TOMLDecodeError as err:
-                raise CaseError(f"case file {src!r} is not valid TOML: {err}") from None
+            parsed = tomllib.loads(_read_case_file(path, src))
             merge(data, parsed, src)
             if not data["case"]["name"]:
                 data["case"]["name"] = path.stem
@@ -650,6 +645,32 @@ def load(source: str | Path | None = None, overrides: list[str] | None = None) -
             name = f"H{f.H * 1e3:g}mm_s{f.s:g}_ks{f.ks * 1e3:g}mm_dp{case.numerics.dp * 1e3:g}mm"
         case = dataclasses.replace(case, case=CaseInfo(name=name))
     return case
+
+
+def _read_case_file(path: Path, src: str) -> str:
+    """The text of a case file, with one message naming the file for whatever is wrong."""
+    if not path.exists():
+        raise CaseError(f"case file {src!r} does not exist")
+    if path.is_dir():
+        raise CaseError(f"case file {src!r} is a directory; give a TOML file or a paper-style name")
+    if not path.is_file():
+        raise CaseError(f"case file {src!r} is not a regular file (a device or a pipe)")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise CaseError(f"case file {src!r} cannot be read: {err.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise CaseError(f"case file {src!r} is not UTF-8 text (byte {err.start}); TOML files "
+                        "are UTF-8") from None
+    if "\x00" in text:
+        raise CaseError(f"case file {src!r} holds NUL bytes: not a TOML text file")
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise CaseError(f"case file {src!r} is not valid TOML: {err}") from None
+    return text
 
 
 def loads(text: str, source: str = "<case>") -> Case:

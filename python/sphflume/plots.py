@@ -22,6 +22,10 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
         run_path = run_path / "run.h5"
     if not run_path.is_file():
         raise ValueError(f"run file {str(run_path)!r} does not exist")
+    import h5py
+
+    if not h5py.is_hdf5(run_path):
+        raise ValueError(f"{str(run_path)!r} is not an HDF5 run file (sphflume run writes run.h5)")
     data = read_run(run_path)
     case = case_mod.loads(data["attrs"]["case_toml"], str(run_path))
     H = case.flow.H

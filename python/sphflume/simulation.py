@@ -7,6 +7,7 @@ The engine reorders particles every step (cell sort), so follow a particle by it
 from __future__ import annotations
 
 import difflib
+import os
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,6 +28,9 @@ def set_threads(n: int) -> int:
     (1 without OpenMP)."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise ValueError(f"threads = {n!r}: must be an integer >= 0 (0 = all cores)")
+    cores = os.cpu_count() or 1
+    if n > 4 * cores:
+        raise ValueError(f"threads = {n}: more than 4 times the {cores} cores of this machine")
     _core.set_num_threads(int(n) if n > 0 else DEFAULT_THREADS)
     return int(_core.max_threads())
 
@@ -96,10 +100,17 @@ class Simulation:
     ) -> None:
         self.config = make_config(params)
         arrays = {"position": position, "velocity": velocity, "density": density, "mass": mass}
+        if wall_velocity is not None:
+            arrays["wall_velocity"] = wall_velocity
         for name, arr in arrays.items():
             a = np.asarray(arr)
             if not np.issubdtype(a.dtype, np.number):
                 raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"{name} holds {int((~np.isfinite(a)).sum())} non-finite values")
+        k = np.asarray(kind)
+        if not np.issubdtype(k.dtype, np.number) or not np.isin(k, (0, 1)).all():
+            raise ValueError("kind must be 0 (fluid) or 1 (wall) for every particle")
         self._sim = _core.Simulation(
             self.config, position, velocity, density, mass, np.asarray(kind, dtype=np.int64),
             wall_velocity,
@@ -122,6 +133,10 @@ class Simulation:
         until = float(until)
         if not np.isfinite(until):
             raise ValueError(f"until must be a finite time, got {until}")
+        if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps
+                                      or max_steps < 0):
+            raise ValueError(f"max_steps = {max_steps!r}: must be an integer >= 0 or None "
+                             "(no limit)")
         return int(self._sim.advance(until, -1 if max_steps is None else int(max_steps)))
 
     def step(self, n: int = 1) -> None:
