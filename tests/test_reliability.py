@@ -61,15 +61,15 @@ def test_resume_on_another_thread_count(tmp_path) -> None:
     from sphflume import _core
     from sphflume.simulation import set_threads
 
-    settings = ["flume.length_H=30", "run.end_time=0.05", "run.spinup=0.02",
-                "run.checkpoint_interval=0.02", "run.output_interval=0.05", "run.threads=1"]
+    settings = ["flume.length_H=30", "run.end_time=0.03", "run.spinup=0.01",
+                "run.checkpoint_interval=0.01", "run.output_interval=0.03", "run.threads=1"]
     case = case_mod.load("H50s2ks10(4)", settings)
     try:
         straight = run_case(case, tmp_path / "a", quiet=True)
         sim = straight.extra["sim"]
         assert sim.size > sim.config.min_parallel_particles
         with pytest.raises(RunInterrupted):
-            run_case(case, tmp_path / "b", quiet=True, max_steps=120)
+            run_case(case, tmp_path / "b", quiet=True, max_steps=80)
         resumed = run_case(None, tmp_path / "b", quiet=True, resume=True, threads=2)
         assert _core.max_threads() == (2 if _core.openmp else 1)
     finally:
@@ -315,28 +315,42 @@ def _interrupted_run(folder, case) -> None:
     assert len(list_checkpoints(folder)) == 2
 
 
+DAMAGE_CASE = ["run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03"]
+
+
+@pytest.fixture(scope="module")
+def interrupted_and_straight(tmp_path_factory):
+    """An uninterrupted run and the same run stopped after 500 steps (two checkpoints)."""
+    root = tmp_path_factory.mktemp("damage")
+    case = _case(*DAMAGE_CASE)
+    straight = run_case(case, root / "straight", quiet=True)
+    _interrupted_run(root / "stopped", case)
+    return root / "stopped", _final_state(straight), straight.profiles["u"]
+
+
 @pytest.mark.parametrize("seed", range(6))
-def test_a_damaged_checkpoint_is_skipped_for_the_one_before(tmp_path, seed: int, capsys) -> None:
+def test_a_damaged_checkpoint_is_skipped_for_the_one_before(tmp_path, seed: int,
+                                                            interrupted_and_straight) -> None:
     # 4 KB of random bytes at a random offset of the newest checkpoint: it is unreadable, fails
     # its checksum, or (bytes in unused space) stays intact; in every case the resumed run ends
     # bitwise where the uninterrupted one does.
     import shutil
 
-    case = _case("run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03")
-    straight = run_case(case, tmp_path / "a", quiet=True)
-    _interrupted_run(tmp_path / "b", case)
-    newest = list_checkpoints(tmp_path / "b")[-1]
+    stopped, state, u = interrupted_and_straight
+    folder = tmp_path / "run"
+    shutil.copytree(stopped, folder)
+    (folder / ".lock").unlink(missing_ok=True)
+    newest = list_checkpoints(folder)[-1]
     rng = np.random.default_rng(seed)
     data = bytearray(newest.read_bytes())
     at = int(rng.integers(0, len(data) - 4096))
     data[at:at + 4096] = rng.integers(0, 256, 4096, dtype=np.uint8).tobytes()
     newest.write_bytes(bytes(data))
-    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True)
-    a, b = _final_state(straight), _final_state(resumed)
-    for k in a:
-        assert np.array_equal(a[k], b[k]), k
-    assert np.array_equal(straight.profiles["u"], resumed.profiles["u"], equal_nan=True)
-    shutil.rmtree(tmp_path)
+    resumed = run_case(None, folder, quiet=True, resume=True)
+    b = _final_state(resumed)
+    for k in state:
+        assert np.array_equal(state[k], b[k]), k
+    assert np.array_equal(u, resumed.profiles["u"], equal_nan=True)
 
 
 def test_nan_in_the_state_or_a_missing_group_is_caught(tmp_path, capsys) -> None:
