@@ -252,3 +252,20 @@ def test_the_api_refuses_garbage_at_the_boundary() -> None:
             sim.advance(0.01, max_steps=bad)
     with pytest.raises(ValueError, match="more than 4 times"):
         sphflume.set_threads(10**6)
+
+
+def test_a_state_written_into_the_views_is_checked_naming_the_field() -> None:
+    scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
+    for field, index, value, message in [
+        ("pressure", (0,), np.nan, "field 'pressure' holds 1 non-finite"),
+        ("velocity", (1, 0), np.nan, "field 'velocity' holds 1 non-finite"),
+        ("kind", (0,), 7, "field 'kind' holds values other than 0"),
+        ("id", (0,), -1, "field 'id' holds negative"),
+        ("velocity", (2, 0), 1e6, "not below the sound speed"),
+    ]:
+        sim = sphflume.Simulation.from_scene(scene)
+        sim.field(field)[index] = value
+        with pytest.raises(ValueError, match=message):
+            sim.advance(0.001)
+        with pytest.raises(ValueError, match=message):
+            sim.step()

@@ -69,8 +69,8 @@ def make_config(params: Mapping[str, Any]) -> _core.Config:
             setattr(cfg, key, value)
         except TypeError as err:
             raise ValueError(f"{key} = {value!r}: {err}") from None
-    cfg.validate()
-    _core.Config.combination(cfg)  # a supported pair loop exists (raises ValueError)
+    cfg.validate()  # an unsupported combination of effects is refused by the engine when the
+    # simulation is built (no pair loop for it), with a message naming the keys
     return cfg
 
 
@@ -137,10 +137,35 @@ class Simulation:
                                       or max_steps < 0):
             raise ValueError(f"max_steps = {max_steps!r}: must be an integer >= 0 or None "
                              "(no limit)")
+        self.check_state()
         return int(self._sim.advance(until, -1 if max_steps is None else int(max_steps)))
 
     def step(self, n: int = 1) -> None:
+        self.check_state()
         self._sim.step(int(n))
+
+    def check_state(self) -> None:
+        """Refuse a state written into the views that the engine cannot step, naming the
+        field: non-finite values, a kind other than 0 or 1, a negative id, a non-positive
+        density or mass, a speed of the order of the sound speed c0 or more."""
+        for name in ("position", "velocity", "density", "pressure", "mass", "wall_velocity"):
+            bad = ~np.isfinite(self.field(name))
+            if bad.any():
+                raise ValueError(f"field '{name}' holds {int(bad.sum())} non-finite values")
+        kind = self.field("kind")
+        if not np.isin(kind, (0, 1)).all():
+            raise ValueError("field 'kind' holds values other than 0 (fluid) and 1 (wall)")
+        if (self.field("id") < 0).any():
+            raise ValueError("field 'id' holds negative values")
+        for name in ("density", "mass"):
+            if (self.field(name) <= 0).any():
+                raise ValueError(f"field '{name}' holds values <= 0")
+        v = self.field("velocity")
+        speed = float(np.sqrt((v * v).sum(axis=1)).max()) if len(v) else 0.0
+        if speed >= self.config.c0:
+            raise ValueError(f"field 'velocity' holds a speed of {speed:.4g} m/s, not below the "
+                             f"sound speed c0 = {self.config.c0:.4g} m/s of a weakly "
+                             "compressible fluid")
 
     # -- state ---------------------------------------------------------------------------
     def field(self, name: str) -> np.ndarray:
