@@ -414,3 +414,34 @@ def test_undefined_results_end_with_run_failed(tmp_path) -> None:
         run_case(case, tmp_path, quiet=True, hooks=[_NaNAtTheEnd(0.03)])
     with h5py.File(tmp_path / "run.h5") as f:  # written, for inspection
         assert np.isnan(f["profiles/u"][()]).all()
+
+
+def test_a_signal_before_the_first_step_gives_exit_130_or_a_checkpoint(tmp_path, monkeypatch,
+                                                                       capsys) -> None:
+    import sphflume.case
+    import sphflume.runner
+    from sphflume.cli import EXIT_INTERRUPTED, EXIT_STOPPED, main
+
+    real_load, real_scene = sphflume.case.load, sphflume.runner.scene_from_case
+
+    def load_then_signal(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # while the case is read: before any run
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(sphflume.case, "load", load_then_signal)
+    assert main(["run", "H50s2ks10(5)", "--quiet", "--out", str(tmp_path / "a")]) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "sphflume: interrupted\n"
+    assert not (tmp_path / "a").exists()
+    monkeypatch.setattr(sphflume.case, "load", real_load)
+
+    def scene_then_signal(case):
+        os.kill(os.getpid(), signal.SIGTERM)  # while the flume is built: inside the run
+        return real_scene(case)
+
+    monkeypatch.setattr(sphflume.runner, "scene_from_case", scene_then_signal)
+    argv = ["run", "H50s2ks10(5)", "--quiet", "--out", str(tmp_path / "b"), "--set",
+            "flume.length_H=2"]
+    assert main(argv) == EXIT_STOPPED
+    assert "by signal 15" in capsys.readouterr().err
+    with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
+        assert int(f.attrs["step"]) == 0
