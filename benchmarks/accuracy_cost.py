@@ -29,9 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sphflume import case as case_mod, theory
+from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.flume_calibration import calibrate_buffered, calibrate_controller
-from sphflume.runner import list_checkpoints, run_case
+from sphflume.output import list_checkpoints
+from sphflume.runner import run_case
 
 RESULTS = Path(__file__).parent / "results"
 H, S, KS = 0.05, 0.002, 0.01
@@ -65,10 +67,10 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     t0 = time.perf_counter()
     resumed = False
     if calibrate and mode == "buffers":
-        cal, _, _, res = calibrate_buffered(case, folder, quiet=True)
+        cal, _, _, res = calibrate_buffered(case, folder, quiet=True, overwrite=True)
         u_g = cal.value
     elif calibrate:
-        cal, res = calibrate_controller(case, folder, quiet=True)
+        cal, res = calibrate_controller(case, folder, quiet=True, overwrite=True)
         u_g = cal.value
     else:
         # Resume an interrupted rung only if its checkpoint holds this very case; the thread
@@ -80,12 +82,13 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
             with h5py.File(cps[-1], "r") as f:
                 stored_case = case_mod.loads(f.attrs["case_toml"], str(cps[-1]))
 
-            def physics(c: dict) -> dict:
-                return {**c, "run": {k: v for k, v in c["run"].items() if k != "threads"}}
+            def physics(c: case_mod.Case) -> case_mod.Case:
+                return c.replace(run={"threads": 0})
 
             resumed = physics(stored_case) == physics(case)
-        res = run_case(case, folder, quiet=True, resume=resumed, threads=threads)
-        u_g = case["flume"]["ghost_velocity"]
+        res = run_case(case, folder, quiet=True, resume=resumed, threads=threads,
+                       overwrite=not resumed)
+        u_g = case.flume.ghost_velocity
     wall = time.perf_counter() - t0
     U_th = theory.depth_mean_velocity(H, S, KS)
     scale = 1.0 if cost_only is None else end_time / cost_only
@@ -105,7 +108,7 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
         "threads": threads, "projected_from_s": cost_only,
         # wall_s of a resumed rung counts only the part after the resume
         "resumed": resumed,
-        **({"threads_before_resume": stored_case["run"]["threads"]} if resumed else {}),
+        **({"threads_before_resume": stored_case.run.threads} if resumed else {}),
     }
     stored.write_text(json.dumps(row, indent=1))
     return row

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import sphflume
-from sphflume import case as case_mod, probes, theory
+from sphflume import case as case_mod
+from sphflume import probes, theory
 from sphflume.flume import build_flume
 from sphflume.runner import run_case
 from sphflume.scenes import film_profile
@@ -138,7 +139,7 @@ def test_periodic_seam_joins_the_lattice(dp: float, length_H: float, columns: in
     H = 0.05
     scene = build_flume(H, 0.002, 0.01, dp, length_H=length_H, ghost_velocity=-0.025)
     L = scene.meta["length"]
-    assert L == pytest.approx(columns * dp, rel=1e-12)
+    assert pytest.approx(columns * dp, rel=1e-12) == L
     assert scene.params["x_max"] - scene.params["x_min"] == pytest.approx(L, rel=1e-12)
     for kind in (0, 1):
         x = scene.position[scene.kind == kind][:, 0]
@@ -168,7 +169,7 @@ def test_buffered_flume_bed_keeps_its_hydrostatic_pressure_at_the_ends() -> None
     # 2 % in the interior, up to 32 % in the columns next to the buffers, where the plug meets
     # the developing flow; the unforced bed reached 100-400 times it).
     from sphflume import case as case_mod
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     H = 0.05
     case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8"])

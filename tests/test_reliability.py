@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from sphflume import case as case_mod
-from sphflume.runner import RunFailed, RunInterrupted, list_checkpoints, run_case
+from sphflume.output import list_checkpoints
+from sphflume.runner import RunFailed, RunInterrupted, run_case
 
 QUICK = ["run.end_time=0.3", "run.spinup=0.1", "run.output_interval=0.1",
          "run.checkpoint_interval=0.05", "flume.length_H=2", "run.sample_interval=0.02"]
@@ -53,19 +54,34 @@ def test_restart_is_bitwise_exact(tmp_path) -> None:
 
 def test_resume_on_another_thread_count(tmp_path) -> None:
     # run_case(resume=True, threads=N) continues a run on N threads, the case stored in the
-    # checkpoint otherwise kept. This flume (250 fluid particles) is below the engine's
-    # parallel threshold, so the thread count cannot change the arithmetic and the resumed
-    # run must end bitwise where the uninterrupted one does.
-    straight = run_case(_case("run.threads=1"), tmp_path / "a", quiet=True)
-    with pytest.raises(RunInterrupted):
-        run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, max_steps=700)
-    resumed = run_case(_case("run.threads=1"), tmp_path / "b", quiet=True, resume=True, threads=2)
-    assert resumed.case["run"]["threads"] == 2 and resumed.steps == straight.steps
+    # checkpoint otherwise kept. This flume (30 H, 5625 particles) is above the engine's
+    # parallel threshold (min_parallel_particles = 5000), so the resumed part runs its loops
+    # on 2 threads; gather-only loops with a static schedule make it end bitwise where the
+    # uninterrupted 1-thread run does.
+    from sphflume import _core
+    from sphflume.simulation import set_threads
+
+    settings = ["flume.length_H=30", "run.end_time=0.03", "run.spinup=0.01",
+                "run.checkpoint_interval=0.01", "run.output_interval=0.03", "run.threads=1"]
+    case = case_mod.load("H50s2ks10(4)", settings)
+    try:
+        straight = run_case(case, tmp_path / "a", quiet=True)
+        sim = straight.extra["sim"]
+        assert sim.size > sim.config.min_parallel_particles
+        with pytest.raises(RunInterrupted):
+            run_case(case, tmp_path / "b", quiet=True, max_steps=80)
+        resumed = run_case(None, tmp_path / "b", quiet=True, resume=True, threads=2)
+        assert _core.max_threads() == (2 if _core.openmp else 1)
+    finally:
+        set_threads(0)
+    assert resumed.case.run.threads == 2 and resumed.steps == straight.steps
     a, b = _final_state(straight), _final_state(resumed)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
+    for k in ("u", "tau_sps", "tau_total"):
+        assert np.array_equal(straight.profiles[k], resumed.profiles[k], equal_nan=True), k
     with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
-        assert case_mod.loads(f.attrs["case_toml"])["run"]["threads"] == 2
+        assert case_mod.loads(f.attrs["case_toml"]).run.threads == 2
     with pytest.raises(ValueError, match="threads = -1"):
         run_case(_case(), tmp_path / "c", quiet=True, threads=-1)
 
@@ -73,30 +89,31 @@ def test_resume_on_another_thread_count(tmp_path) -> None:
 def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
     # A buffered flume with the u_g and the U_buf controllers, stopped mid-spin-up and
     # resumed with fresh controllers: their states, U_buf and the fields continue exactly.
-    from sphflume.calibration import GhostVelocityController
+    from sphflume.calibration import IntegratingController
+    from sphflume.flume_calibration import BufferVelocityHook, GhostVelocityHook
 
     settings = ["flume.mode=buffers", "flume.length_H=6", "numerics.dp=0.005",
                 "run.end_time=0.5", "run.spinup=0.4", "run.checkpoint_interval=0.1",
                 "run.sample_interval=0.02", "output.frames=false"]
 
     def controllers():
-        ug = GhostVelocityController(0.0, 0.1, u_min=-0.3, u_max=0.3, interval=0.05,
+        ug = IntegratingController(0.0, 0.1, u_min=-0.3, u_max=0.3, interval=0.05,
                                      freeze_time=0.35, initial=-0.025)
-        ug.measure = "outer_relative"  # type: ignore[attr-defined]
-        ub = GhostVelocityController(0.0, 0.2, u_min=0.1, u_max=0.5, interval=0.05,
+        ub = IntegratingController(0.0, 0.2, u_min=0.1, u_max=0.5, interval=0.05,
                                      freeze_time=0.35, initial=0.3128)
         return ug, ub
 
     case = case_mod.load("H50s2ks10", settings)
     ug_a, ub_a = controllers()
-    straight = run_case(case, tmp_path / "a", quiet=True, controller=ug_a, buffer_controller=ub_a)
+    def hooks(ug, ub):
+        return [GhostVelocityHook(ug, case), BufferVelocityHook(ub, case)]
+
+    straight = run_case(case, tmp_path / "a", quiet=True, hooks=hooks(ug_a, ub_a))
     ug_b, ub_b = controllers()
     with pytest.raises(RunInterrupted):
-        run_case(case, tmp_path / "b", quiet=True, controller=ug_b, buffer_controller=ub_b,
-                 max_steps=1500)
+        run_case(case, tmp_path / "b", quiet=True, hooks=hooks(ug_b, ub_b), max_steps=1500)
     ug_c, ub_c = controllers()
-    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True, controller=ug_c,
-                       buffer_controller=ub_c)
+    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True, hooks=hooks(ug_c, ub_c))
     assert ub_a.value != 0.3128 and ug_a.value != -0.025  # both acted
     assert ub_c.history == ub_a.history and ug_c.history == ug_a.history
     assert resumed.extra["sim"].buffer_velocity == straight.extra["sim"].buffer_velocity == ub_a.value
@@ -152,7 +169,7 @@ def test_sigkill_loses_at_most_one_interval_and_output_stays_readable(tmp_path) 
         step_ckpt = int(f.attrs["step"])
     # Resuming continues from the newest checkpoint (here for 100 more steps).
     with pytest.raises(RunInterrupted):
-        run_case(_case(), tmp_path, quiet=True, resume=True, max_steps=100)
+        run_case(None, tmp_path, quiet=True, resume=True, max_steps=100)
     with h5py.File(list_checkpoints(tmp_path)[-1]) as f:
         assert int(f.attrs["step"]) == step_ckpt + 100
     with h5py.File(tmp_path / "run.h5", "r") as f:
@@ -193,7 +210,7 @@ def test_diagnostics_stop_with_one_clear_message(tmp_path) -> None:
 
 def test_diagnostics_catch_a_blow_up(tmp_path) -> None:
     from sphflume import diagnostics
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
     from sphflume.simulation import Simulation
 
     case = _case()
@@ -211,3 +228,220 @@ def test_diagnostics_catch_a_blow_up(tmp_path) -> None:
     sim.field("velocity")[fluid[5], 0] = np.nan
     fail = diagnostics.check(sim, limits)
     assert fail is not None and "non-finite" in fail.what and fail.ids == [int(ids[fluid[5]])]
+
+
+# -- output folders, checkpoints and write failures ---------------------------------------
+
+
+def test_a_second_run_into_a_busy_folder_is_refused_and_the_first_survives(tmp_path) -> None:
+    folder = tmp_path / "F"
+    folder.mkdir()
+    first = _spawn_run(folder)
+    _wait_for_checkpoint(folder, first, 1)
+    args = [sys.executable, "-m", "sphflume", "run", "H50s2ks10(4)", "--out", str(folder),
+            "--quiet", "--overwrite", "--set", "run.end_time=0.3", "--set", "run.spinup=0.1"]
+    second = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2, second.stderr
+    assert f"'{folder}' is in use by another run (pid {first.pid})" in second.stderr
+    assert "Traceback" not in second.stderr
+    first.send_signal(signal.SIGINT)
+    first.wait(timeout=60)
+    err = _stderr(folder, first)
+    assert first.returncode == 3, err
+    with h5py.File(folder / "run.h5", "r") as f:  # the first run's file is whole
+        assert f["probes/time"].shape[0] > 0 and len(f["frames"]) >= 1
+
+
+def test_a_used_folder_is_refused_unless_overwrite_and_resume_checks_the_case(tmp_path) -> None:
+    folder = tmp_path / "F"
+    a = _case("run.end_time=0.1", "run.spinup=0.05")
+    b = _case("flow.ks=0.002", "run.end_time=0.1", "run.spinup=0.05")
+    run_case(a, folder, quiet=True)
+    with pytest.raises(ValueError, match=r"holds another run .*--overwrite"):
+        run_case(b, folder, quiet=True)
+    with pytest.raises(RunInterrupted):
+        run_case(b, folder, quiet=True, overwrite=True, max_steps=200)
+    # the old case's checkpoints are gone; the ones there are b's
+    for p in list_checkpoints(folder):
+        with h5py.File(p) as f:
+            assert case_mod.loads(f.attrs["case_toml"]).flow.ks == 0.002
+    with pytest.raises(ValueError, match="holds another case"):
+        run_case(a, folder, quiet=True, resume=True)
+    res = run_case(None, folder, quiet=True, resume=True)
+    assert res.case.flow.ks == 0.002
+    assert main_exit(["run", "H50s2ks10(4)", "--out", str(folder), "--quiet"]) == 2
+
+
+def main_exit(argv: list[str]) -> int:
+    from sphflume.cli import main
+
+    return main(argv)
+
+
+class _SignalAtTheEnd:
+    """A hook that sends SIGINT to this process at the sample taken at the end time: the
+    signal lands after the last step, as one arriving during the last chunk of steps does."""
+
+    name = "signal"
+
+    def __init__(self, end_time: float) -> None:
+        self.end_time = end_time
+
+    def on_sample(self, sim, sample) -> None:
+        if sample.time >= self.end_time - 1e-12:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    def state(self) -> dict:
+        return {}
+
+    def load_state(self, state: dict) -> None:
+        pass
+
+
+def test_a_signal_in_the_last_chunk_still_writes_the_results(tmp_path) -> None:
+    case = _case("run.end_time=0.06", "run.spinup=0.02")
+    with pytest.raises(RunInterrupted, match="the run is complete and its results are written"):
+        run_case(case, tmp_path, quiet=True, hooks=[_SignalAtTheEnd(0.06)])
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert float(f["results"].attrs["end_time"]) >= 0.06 - 1e-12
+        assert np.isfinite(f["profiles/u"][()]).any()
+    with h5py.File(list_checkpoints(tmp_path)[-1]) as f:
+        assert float(f.attrs["time"]) >= 0.06 - 1e-12
+
+
+def _interrupted_run(folder, case) -> None:
+    with pytest.raises(RunInterrupted):
+        run_case(case, folder, quiet=True, max_steps=500)
+    assert len(list_checkpoints(folder)) == 2
+
+
+DAMAGE_CASE = ["run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03"]
+
+
+@pytest.fixture(scope="module")
+def interrupted_and_straight(tmp_path_factory):
+    """An uninterrupted run and the same run stopped after 500 steps (two checkpoints)."""
+    root = tmp_path_factory.mktemp("damage")
+    case = _case(*DAMAGE_CASE)
+    straight = run_case(case, root / "straight", quiet=True)
+    _interrupted_run(root / "stopped", case)
+    return root / "stopped", _final_state(straight), straight.profiles["u"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_damaged_checkpoint_is_skipped_for_the_one_before(tmp_path, seed: int,
+                                                            interrupted_and_straight) -> None:
+    # 4 KB of random bytes at a random offset of the newest checkpoint: it is unreadable, fails
+    # its checksum, or (bytes in unused space) stays intact; in every case the resumed run ends
+    # bitwise where the uninterrupted one does.
+    import shutil
+
+    stopped, state, u = interrupted_and_straight
+    folder = tmp_path / "run"
+    shutil.copytree(stopped, folder)
+    (folder / ".lock").unlink(missing_ok=True)
+    newest = list_checkpoints(folder)[-1]
+    rng = np.random.default_rng(seed)
+    data = bytearray(newest.read_bytes())
+    at = int(rng.integers(0, len(data) - 4096))
+    data[at:at + 4096] = rng.integers(0, 256, 4096, dtype=np.uint8).tobytes()
+    newest.write_bytes(bytes(data))
+    resumed = run_case(None, folder, quiet=True, resume=True)
+    b = _final_state(resumed)
+    for k in state:
+        assert np.array_equal(state[k], b[k]), k
+    assert np.array_equal(u, resumed.profiles["u"], equal_nan=True)
+
+
+def test_nan_in_the_state_or_a_missing_group_is_caught(tmp_path, capsys) -> None:
+    case = _case("run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03")
+    _interrupted_run(tmp_path, case)
+    older, newest = list_checkpoints(tmp_path)
+    with h5py.File(newest, "a") as f:
+        f["state/velocity"][0, 0] = np.nan
+    with h5py.File(older, "a") as f:
+        del f["accumulator"]
+    with pytest.raises(ValueError, match="no intact checkpoint"):
+        run_case(None, tmp_path, quiet=True, resume=True)
+    err = capsys.readouterr().err
+    assert "fails its checksum" in err and "trying the one before" in err
+
+
+def test_a_missing_or_cut_run_file_is_refused_on_resume(tmp_path) -> None:
+    case = _case("run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=0.03")
+    _interrupted_run(tmp_path, case)
+    with h5py.File(tmp_path / "run.h5", "a") as f:
+        for ds in f["probes"].values():
+            ds.resize(2, axis=0)
+    with pytest.raises(ValueError, match="is cut: 2 probe samples"):
+        run_case(None, tmp_path, quiet=True, resume=True)
+    (tmp_path / "run.h5").unlink()
+    with pytest.raises(ValueError, match=r"run\.h5. is missing.*--overwrite"):
+        run_case(None, tmp_path, quiet=True, resume=True)
+
+
+def test_a_file_size_limit_gives_exit_4_one_message_and_a_readable_file(tmp_path) -> None:
+    import resource
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100 * 1024, 100 * 1024))
+
+    args = [sys.executable, "-m", "sphflume", "run", "H50s2ks10(5)", "--quiet", "--out",
+            str(tmp_path), "--set", "run.end_time=0.5", "--set", "run.spinup=0.2",
+            "--set", "run.output_interval=0.05", "--set", "run.threads=1"]
+    r = subprocess.run(args, capture_output=True, text=True, timeout=300, preexec_fn=limit)
+    assert r.returncode == 4, r.stderr
+    assert r.stderr.count("\n") == 1 and "file-size limit" in r.stderr
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        n = len(f["frames"])
+        assert n >= 1 and f["frames"][sorted(f["frames"])[-1]]["position"].shape[1] == 2
+        assert f["probes/time"].shape[0] == f["probes/gauges"].shape[0] > 0
+
+
+class _NaNAtTheEnd(_SignalAtTheEnd):
+    """A hook that spoils the measurements from ``end_time`` on (their velocities become NaN)."""
+
+    name = "nan"
+
+    def on_sample(self, sim, sample) -> None:
+        if sample.time >= self.end_time - 1e-12:
+            sample.snapshot["velocity"][:] = np.nan
+
+
+def test_undefined_results_end_with_run_failed(tmp_path) -> None:
+    case = _case("run.end_time=0.05", "run.spinup=0.03")  # one sample in the window, at 0.04
+    with pytest.raises(RunFailed, match="results are undefined: the profile error"):
+        run_case(case, tmp_path, quiet=True, hooks=[_NaNAtTheEnd(0.03)])
+    with h5py.File(tmp_path / "run.h5") as f:  # written, for inspection
+        assert np.isnan(f["profiles/u"][()]).all()
+
+
+def test_a_signal_before_the_first_step_gives_exit_130_or_a_checkpoint(tmp_path, monkeypatch,
+                                                                       capsys) -> None:
+    import sphflume.case
+    import sphflume.runner
+    from sphflume.cli import EXIT_INTERRUPTED, EXIT_STOPPED, main
+
+    real_load, real_scene = sphflume.case.load, sphflume.runner.scene_from_case
+
+    def load_then_signal(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # while the case is read: before any run
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(sphflume.case, "load", load_then_signal)
+    assert main(["run", "H50s2ks10(5)", "--quiet", "--out", str(tmp_path / "a")]) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "sphflume: interrupted\n"
+    assert not (tmp_path / "a").exists()
+    monkeypatch.setattr(sphflume.case, "load", real_load)
+
+    def scene_then_signal(case):
+        os.kill(os.getpid(), signal.SIGTERM)  # while the flume is built: inside the run
+        return real_scene(case)
+
+    monkeypatch.setattr(sphflume.runner, "scene_from_case", scene_then_signal)
+    argv = ["run", "H50s2ks10(5)", "--quiet", "--out", str(tmp_path / "b"), "--set",
+            "flume.length_H=2"]
+    assert main(argv) == EXIT_STOPPED
+    assert "by signal 15" in capsys.readouterr().err
+    with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
+        assert int(f.attrs["step"]) == 0

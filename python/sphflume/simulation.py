@@ -7,12 +7,33 @@ The engine reorders particles every step (cell sort), so follow a particle by it
 from __future__ import annotations
 
 import difflib
+import os
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from sphflume import _core
+
+#: The engine's thread count when the package was imported: OMP_NUM_THREADS when set in the
+#: environment, else all cores. ``set_threads(0)`` returns to it.
+DEFAULT_THREADS: int = int(_core.max_threads())
+
+
+def set_threads(n: int) -> int:
+    """Set the number of OpenMP threads of the engine for the whole process: every
+    :class:`Simulation`, existing or later, runs its loops on ``n`` threads until the next
+    call. ``n = 0`` means all cores (or OMP_NUM_THREADS when the environment sets it). A run
+    gives bitwise the same result on any thread count. Returns the count now in force
+    (1 without OpenMP)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"threads = {n!r}: must be an integer >= 0 (0 = all cores)")
+    cores = os.cpu_count() or 1
+    if n > 4 * cores:
+        raise ValueError(f"threads = {n}: more than 4 times the {cores} cores of this machine")
+    _core.set_num_threads(int(n) if n > 0 else DEFAULT_THREADS)
+    return int(_core.max_threads())
+
 
 #: State fields that fully determine the future of a run (besides the clock).
 STATE_FIELDS = ("position", "velocity", "density", "pressure", "mass", "wall_velocity", "kind", "id")
@@ -48,21 +69,22 @@ def make_config(params: Mapping[str, Any]) -> _core.Config:
             setattr(cfg, key, value)
         except TypeError as err:
             raise ValueError(f"{key} = {value!r}: {err}") from None
-    cfg.validate()
-    _core.Config.combination(cfg)  # a supported pair loop exists (raises ValueError)
+    cfg.validate()  # an unsupported combination of effects is refused by the engine when the
+    # simulation is built (no pair loop for it), with a message naming the keys
     return cfg
 
 
 def config_dict(cfg: _core.Config) -> dict[str, Any]:
     """All keys of a configuration with their resolved values."""
-    return {k: getattr(cfg, k) for k in _core.Config.keys()}
+    return {k: getattr(cfg, k) for k in _core.Config.keys()}  # noqa: SIM118 - a list
 
 
 class Simulation:
     """A 2D WCSPH simulation.
 
     Build it from particle arrays and a parameter mapping, or from a scene with
-    :meth:`from_scene`. ``kind`` is 0 for fluid and 1 for wall particles; ``wall_velocity``
+    :meth:`from_scene`. Its loops run on the process-wide thread count of
+    :func:`set_threads`. ``kind`` is 0 for fluid and 1 for wall particles; ``wall_velocity``
     is the velocity wall particles show to the shear terms (the rough bed's ghost velocity).
     """
 
@@ -75,17 +97,20 @@ class Simulation:
         mass: Any,
         kind: Any,
         wall_velocity: Any = None,
-        *,
-        threads: int | None = None,
     ) -> None:
         self.config = make_config(params)
-        if threads is not None:
-            _core.set_num_threads(int(threads))
         arrays = {"position": position, "velocity": velocity, "density": density, "mass": mass}
+        if wall_velocity is not None:
+            arrays["wall_velocity"] = wall_velocity
         for name, arr in arrays.items():
             a = np.asarray(arr)
             if not np.issubdtype(a.dtype, np.number):
                 raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"{name} holds {int((~np.isfinite(a)).sum())} non-finite values")
+        k = np.asarray(kind)
+        if not np.issubdtype(k.dtype, np.number) or not np.isin(k, (0, 1)).all():
+            raise ValueError("kind must be 0 (fluid) or 1 (wall) for every particle")
         self._sim = _core.Simulation(
             self.config, position, velocity, density, mass, np.asarray(kind, dtype=np.int64),
             wall_velocity,
@@ -94,12 +119,12 @@ class Simulation:
         self._sim.evaluate_rates_now()
 
     @classmethod
-    def from_scene(cls, scene: Any, *, threads: int | None = None, **overrides: Any) -> Simulation:
+    def from_scene(cls, scene: Any, **overrides: Any) -> Simulation:
         params = dict(scene.params)
         params.update(overrides)
         return cls(
             params, scene.position, scene.velocity, scene.density, scene.mass, scene.kind,
-            scene.wall_velocity, threads=threads,
+            scene.wall_velocity,
         )
 
     # -- running -------------------------------------------------------------------------
@@ -108,10 +133,39 @@ class Simulation:
         until = float(until)
         if not np.isfinite(until):
             raise ValueError(f"until must be a finite time, got {until}")
+        if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps
+                                      or max_steps < 0):
+            raise ValueError(f"max_steps = {max_steps!r}: must be an integer >= 0 or None "
+                             "(no limit)")
+        self.check_state()
         return int(self._sim.advance(until, -1 if max_steps is None else int(max_steps)))
 
     def step(self, n: int = 1) -> None:
+        self.check_state()
         self._sim.step(int(n))
+
+    def check_state(self) -> None:
+        """Refuse a state written into the views that the engine cannot step, naming the
+        field: non-finite values, a kind other than 0 or 1, a negative id, a non-positive
+        density or mass, a speed of the order of the sound speed c0 or more."""
+        for name in ("position", "velocity", "density", "pressure", "mass", "wall_velocity"):
+            bad = ~np.isfinite(self.field(name))
+            if bad.any():
+                raise ValueError(f"field '{name}' holds {int(bad.sum())} non-finite values")
+        kind = self.field("kind")
+        if not np.isin(kind, (0, 1)).all():
+            raise ValueError("field 'kind' holds values other than 0 (fluid) and 1 (wall)")
+        if (self.field("id") < 0).any():
+            raise ValueError("field 'id' holds negative values")
+        for name in ("density", "mass"):
+            if (self.field(name) <= 0).any():
+                raise ValueError(f"field '{name}' holds values <= 0")
+        v = self.field("velocity")
+        speed = float(np.sqrt((v * v).sum(axis=1)).max()) if len(v) else 0.0
+        if speed >= self.config.c0:
+            raise ValueError(f"field 'velocity' holds a speed of {speed:.4g} m/s, not below the "
+                             f"sound speed c0 = {self.config.c0:.4g} m/s of a weakly "
+                             "compressible fluid")
 
     # -- state ---------------------------------------------------------------------------
     def field(self, name: str) -> np.ndarray:
@@ -130,6 +184,15 @@ class Simulation:
     def dt(self) -> float:
         return float(self._sim.dt)
 
+    def stable_dt(self) -> float:
+        """The time step the stability limits allow in the current state [s]."""
+        return float(self._sim.stable_dt())
+
+    @property
+    def initial_dt(self) -> float:
+        """The time step of the first step (the reference of the dt-collapse check) [s]."""
+        return float(self._sim.initial_dt)
+
     @property
     def step_count(self) -> int:
         return int(self._sim.step_count)
@@ -147,7 +210,7 @@ class Simulation:
         state: dict[str, Any] = {name: self.field(name).copy() for name in STATE_FIELDS}
         state["time"] = self.time
         state["step_count"] = self.step_count
-        state["initial_dt"] = float(self._sim.initial_dt)
+        state["initial_dt"] = self.initial_dt
         if self.buffer_velocity is not None:
             state["buffer_velocity"] = self.buffer_velocity
         return state
@@ -189,7 +252,7 @@ class Simulation:
         if not x1 > x0:
             raise ValueError("x_window must have x1 > x0")
         f = np.asarray(self._sim.shear_flux([float(e) for e in y_edges], x0, x1))
-        return f / ((x1 - x0) * 1000.0)
+        return f / ((x1 - x0) * self.config.rho0)
 
     # -- introspection -------------------------------------------------------------------
     @property

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphflume import case as case_mod, theory
+from sphflume import case as case_mod
+from sphflume import theory
 from sphflume.runner import run_case
 
 # name, case source, overrides
@@ -50,7 +51,7 @@ def _run(tmp_path, source: str, overrides: list[str], end_time: float, spinup: f
 
 def _assert_stable(case, res) -> None:
     sim = res.extra["sim"]
-    H, dp = case["flow"]["H"], case["numerics"]["dp"]
+    H, dp = case.flow.H, case.numerics.dp
     f = sim.is_fluid
     pos, vel, rho = sim.field("position")[f], sim.field("velocity")[f], sim.field("density")[f]
     assert np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(rho).all()
@@ -58,7 +59,7 @@ def _assert_stable(case, res) -> None:
     # Nobody through the numerical bed (y = 0): the first fluid row starts at dy/2.
     assert pos[:, 1].min() > 0.0, pos[:, 1].min()
     # Exact particle count and mass (the flume recycles, it never adds or removes).
-    from sphflume.runner import scene_from_case
+    from sphflume.flume import scene_from_case
 
     scene = scene_from_case(case)
     assert f.sum() == scene.n_fluid and sim.size == len(scene.kind)
