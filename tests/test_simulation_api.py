@@ -108,7 +108,14 @@ def test_bad_arrays_raise_value_error() -> None:
 
 def test_supported_combinations_listed() -> None:
     combos = _core.supported_combinations()
-    assert len(combos) == 48  # 2 kernels x 3 diffusions x 4 viscosity policies x 2 forms
+    # The full product of the engine's axes (kernel x diffusion x viscosity policy x pressure
+    # form), counted from its own list, with the words the case accepts on each axis.
+    axes = [sorted({c.split("/")[k] for c in combos}) for k in range(4)]
+    assert len(combos) == len(set(combos)) == np.prod([len(a) for a in axes])
+    choices = _core.Config.choices()
+    assert axes[0] == sorted(choices["kernel"])
+    assert axes[1] == sorted(choices["diffusion"])
+    assert axes[3] == sorted(choices["pressure_form"])
     assert "wendland_c2/fourtakas/laminar_sps/over_rho_product" in combos
 
 

@@ -14,7 +14,7 @@ import os as _os
 # loads, so it is set before the import; a value set by the user wins.
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from sphflume._core import __version__ as _core_version  # noqa: E402
+from sphflume._core import __version__ as _core_version
 from sphflume.scenes import Scene, couette_channel, poiseuille_channel, still_tank
 from sphflume.simulation import Simulation, make_config, set_threads
 
@@ -36,8 +36,8 @@ __all__ = [
     "Scene",
     "Simulation",
     "__version__",
-    "make_config",
     "couette_channel",
+    "make_config",
     "poiseuille_channel",
     "set_threads",
     "still_tank",

@@ -232,8 +232,10 @@ class Simulation:
 
     @property
     def buffer_velocity(self) -> float | None:
-        """U_buf of the inflow/outflow buffers [m/s]; None without buffers."""
-        return float(self.config.buffer_velocity) if self.config.buffers else None
+        """U_buf of the inflow/outflow buffers [m/s], as the engine holds it; None without
+        buffers. (The engine's Config keeps the value the run started with.)"""
+        u = self._sim.buffer_velocity
+        return None if u is None else float(u)
 
     def set_buffer_velocity(self, u: float) -> None:
         """Change U_buf between steps (buffers mode only)."""
@@ -243,7 +245,6 @@ class Simulation:
         if not np.isfinite(u):
             raise ValueError(f"U_buf must be finite, got {u}")
         self._sim.set_buffer_velocity(u)
-        self.config.buffer_velocity = u
 
     def shear_stress_flux(self, y_edges: np.ndarray, x_window: tuple[float, float]) -> np.ndarray:
         """tau/rho0 [m²/s²] transmitted by the pair forces across each plane y = y_edges[k],
