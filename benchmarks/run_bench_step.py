@@ -451,6 +451,8 @@ def main() -> int:
                     help="total budget of such waits [s]")
     ap.add_argument("--baseline-exe", type=Path,
                     help="bench_step of the previous engine, for the A/B section (d)")
+    ap.add_argument("--baseline-label", default=None,
+                    help="how section (d) names the previous engine (default: its path)")
     ap.add_argument("--rounds", type=int, default=5, help="A/B rounds of section (d)")
     ap.add_argument("--no-busy", action="store_true", help="skip section (e), the busy core")
     args = ap.parse_args()
@@ -499,6 +501,8 @@ def main() -> int:
         log("(d) against the previous engine")
         versus = ab_rounds(args.baseline_exe.resolve(), exe, 1 if args.quick else args.rounds,
                            timing)
+        if args.baseline_label:
+            versus["baseline"] = args.baseline_label
     busy = None
     if not args.no_busy:
         log("(e) a busy second core")
