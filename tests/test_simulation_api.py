@@ -261,6 +261,21 @@ def test_the_api_refuses_garbage_at_the_boundary() -> None:
         sphflume.set_threads(10**6)
 
 
+def test_fields_recomputed_every_step_are_read_only_views() -> None:
+    scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
+    sim = sphflume.Simulation.from_scene(scene)
+    for name in ("acceleration", "density_rate", "position_n", "kind", "id"):
+        with pytest.raises(ValueError, match="read-only"):
+            sim.field(name)[0] = 1
+    for name in ("position", "velocity", "density", "pressure", "mass", "wall_velocity"):
+        assert sim.field(name).flags.writeable, name
+    # A write into the bed's ghost velocity is what the next step sees.
+    wv = sim.field("wall_velocity")
+    wv[~sim.is_fluid, 0] = 0.5
+    sim.step()
+    assert np.all(sim.field("wall_velocity")[~sim.is_fluid, 0] == 0.5)
+
+
 def test_a_state_written_into_the_views_is_checked_naming_the_field() -> None:
     scene = sphflume.still_tank(depth=0.05, width=0.05, dp=0.005)
     for field, index, value, message in [
@@ -271,7 +286,13 @@ def test_a_state_written_into_the_views_is_checked_naming_the_field() -> None:
         ("velocity", (2, 0), 1e6, "not below the sound speed"),
     ]:
         sim = sphflume.Simulation.from_scene(scene)
-        sim.field(field)[index] = value
+        if field in ("kind", "id"):
+            # Read-only views; a writable one (as set_state uses) still cannot smuggle one in.
+            with pytest.raises(ValueError, match="read-only"):
+                sim.field(field)[index] = value
+            sim._sim.field(field, True)[index] = value
+        else:
+            sim.field(field)[index] = value
         with pytest.raises(ValueError, match=message):
             sim.advance(0.001)
         with pytest.raises(ValueError, match=message):

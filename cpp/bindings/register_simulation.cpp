@@ -27,7 +27,12 @@ std::vector<Real> take(const py::object& obj, py::ssize_t n, py::ssize_t comps, 
   return std::vector<Real>(a.data(), a.data() + n * comps);
 }
 
-py::array field_view(Simulation& sim, const std::string& name, py::handle owner) {
+// Fields a caller may change between steps are writable views: the state (position,
+// velocity, density, pressure, mass, wall_velocity, ...). kind and id, and the fields each
+// step recomputes before it reads them (rates, integrator copies, SPS stress), are read-only:
+// a write into them would be lost or would break the engine's bookkeeping. `writable` lifts
+// that for restoring a saved state (Simulation.set_state).
+py::array field_view(Simulation& sim, const std::string& name, py::handle owner, bool writable) {
   auto& f = sim.particles().fields;
   const auto n = static_cast<py::ssize_t>(sim.particles().size());
   if (!f.has(name)) {
@@ -36,16 +41,27 @@ py::array field_view(Simulation& sim, const std::string& name, py::handle owner)
     for (const auto& r : f.int_fields()) names += " " + r.name;
     throw py::value_error("no field '" + name + "'; fields:" + names);
   }
+  py::array out;
+  bool state = false, found = false;
   for (auto& r : f.real_fields()) {
     if (r.name != name) continue;
-    if (r.components == 1) return py::array_t<Real>({n}, {sizeof(Real)}, r.data.data(), owner);
-    const auto c = static_cast<py::ssize_t>(r.components);
-    return py::array_t<Real>({n, c}, {static_cast<py::ssize_t>(sizeof(Real)) * c,
-                                      static_cast<py::ssize_t>(sizeof(Real))},
-                             r.data.data(), owner);
+    found = true;
+    state = r.state;
+    if (r.components == 1) {
+      out = py::array_t<Real>({n}, {sizeof(Real)}, r.data.data(), owner);
+    } else {
+      const auto c = static_cast<py::ssize_t>(r.components);
+      out = py::array_t<Real>({n, c}, {static_cast<py::ssize_t>(sizeof(Real)) * c,
+                                       static_cast<py::ssize_t>(sizeof(Real))},
+                              r.data.data(), owner);
+    }
   }
-  auto& i = f.integer(name);
-  return py::array_t<std::int64_t>({n}, {sizeof(std::int64_t)}, i.data.data(), owner);
+  if (!found) {
+    auto& i = f.integer(name);
+    out = py::array_t<std::int64_t>({n}, {sizeof(std::int64_t)}, i.data.data(), owner);
+  }
+  if (!(state || writable)) out.attr("flags").attr("writeable") = false;
+  return out;
 }
 
 }  // namespace
@@ -87,9 +103,11 @@ void register_simulation(py::module_& m) {
            "Step until time >= until (or max_steps steps); returns the steps taken.")
       .def("evaluate_rates_now", &Simulation::evaluate_rates_now,
            py::call_guard<py::gil_scoped_release>())
-      .def("field", [](py::object self, const std::string& name) {
-             return field_view(self.cast<Simulation&>(), name, self);
-           }, py::arg("name"), "Zero-copy NumPy view of a particle field.")
+      .def("field", [](py::object self, const std::string& name, bool writable) {
+             return field_view(self.cast<Simulation&>(), name, self, writable);
+           }, py::arg("name"), py::arg("writable") = false,
+           "Zero-copy NumPy view of a particle field; kind, id and the fields recomputed "
+           "every step are read-only unless writable = True.")
       .def("field_names", [](Simulation& s) {
              std::vector<std::string> out;
              for (const auto& r : s.particles().fields.real_fields()) out.push_back(r.name);

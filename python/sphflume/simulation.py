@@ -220,7 +220,7 @@ class Simulation:
         for name in STATE_FIELDS:
             if name not in state:
                 raise ValueError(f"state lacks field '{name}'")
-            view = self.field(name)
+            view = self._sim.field(name, True)
             value = np.asarray(state[name])
             if value.shape != view.shape:
                 raise ValueError(f"state field '{name}' has shape {value.shape}, expected {view.shape}")
