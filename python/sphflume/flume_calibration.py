@@ -117,9 +117,104 @@ def _with_ug(case: dict[str, dict[str, Any]], u_g: float) -> dict[str, dict[str,
     return c
 
 
+def _same_case(stored_toml: str, case: dict[str, dict[str, Any]]) -> bool:
+    """Whether a case stored in a run file is ``case``, up to run.threads (results are
+    bitwise identical for any thread count) and output.folder (where it was written)."""
+    import tomllib
+
+    try:
+        a = case_mod.loads(stored_toml)
+    except case_mod.CaseError:
+        return False
+    b = tomllib.loads(case_mod.dumps(case))
+    for c in (a, b):
+        c["run"].pop("threads", None)
+        c["output"].pop("folder", None)
+    return a == b
+
+
+def completed_run(case: dict[str, dict[str, Any]], folder: Path) -> RunResult | None:
+    """The result of ``case`` from ``folder/run.h5`` when that file holds the complete
+    results of the same case (its stored case TOML compared key by key); otherwise None.
+
+    The results group is written only when a run reaches its end time (and is removed when
+    a run is resumed), so a file cut by a kill or a failure is never taken for a result."""
+    import h5py
+    import numpy as np
+
+    from sphflume.probes import profile_errors
+
+    path = Path(folder) / "run.h5"
+    if not path.is_file():
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            text = f.attrs.get("case_toml", "")
+            text = text.decode() if isinstance(text, bytes) else str(text)
+            if "results" not in f or "profiles" not in f or not _same_case(text, case):
+                return None
+            r = dict(f["results"].attrs)
+            if float(r.get("end_time", -1.0)) < case["run"]["end_time"] - 1e-9:
+                return None
+            prof = {k: f["profiles"][k][()] for k in f["profiles"]}
+            fluid = 0
+            if "frames" in f and len(f["frames"]):
+                first = f["frames"][sorted(f["frames"])[0]]
+                if "kind" in first:
+                    fluid = int(np.count_nonzero(first["kind"][()] == 0))
+    except OSError:
+        return None  # a file cut by a crash
+    H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
+    errors = profile_errors(prof["y"], prof["u"], H, s, ks)
+    return RunResult(case, prof, errors, np.asarray(r["gauge_depth"], dtype=float),
+                     [float(x) for x in np.atleast_1d(r["gauge_x"])], float(r["depth_mean_u"]),
+                     float(r["wall_seconds"]), int(r["steps"]), int(r["particles"]), fluid, path,
+                     extra={"running_mean_rsd": float(r.get("running_mean_rsd", float("nan"))),
+                            "reused": True})
+
+
+def run_or_reuse(case: dict[str, dict[str, Any]], folder: Path, *, quiet: bool = True
+                 ) -> RunResult:
+    """Run ``case`` in ``folder``, unless the folder already holds its complete result.
+
+    A run of the same case stopped midway (a kill, a crashed worker) continues from its
+    newest checkpoint; a folder holding another case, or a checkpoint that cannot be read,
+    is started afresh."""
+    done = completed_run(case, folder)
+    if done is not None:
+        return done
+    from sphflume.runner import _read_checkpoint, list_checkpoints
+
+    cps = list_checkpoints(Path(folder))
+    if cps:
+        try:
+            same = _same_case(_read_checkpoint(cps[-1])["case_toml"], case)
+        except (OSError, KeyError):
+            same = False
+        if same:
+            try:
+                return run_case(case, folder, quiet=quiet, resume=True,
+                                threads=case["run"]["threads"])
+            except OSError:
+                pass  # the run file was cut by the kill: start afresh below
+    import shutil
+
+    # Checkpoints of another case (or of a run that could not continue) must not be taken
+    # for this run's by a later resume.
+    shutil.rmtree(Path(folder) / "checkpoints", ignore_errors=True)
+    return run_case(case, folder, quiet=quiet)
+
+
 def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: str = "brent",
                    x1: float | None = None, maxiter: int = 6, quiet: bool = False,
-                   xtol: float = 1e-3) -> tuple[calibration.CalibrationResult, RunResult]:
+                   xtol: float = 1e-3, reuse: bool = False
+                   ) -> tuple[calibration.CalibrationResult, RunResult]:
+    """u_g over full runs (module docstring), run k in ``out_dir/run-kk``.
+
+    With ``reuse`` a run folder that already holds the complete result of the same case
+    (same u_g) is read instead of run again, and a run of it stopped midway continues
+    from its checkpoint (:func:`run_or_reuse`): the iteration is deterministic, so a
+    calibration stopped after k runs repeats its first k steps from the files."""
     import time as _time
 
     from scipy.optimize import minimize_scalar
@@ -127,17 +222,22 @@ def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: st
     H, s, ks = case["flow"]["H"], case["flow"]["s"], case["flow"]["ks"]
     results: dict[float, RunResult] = {}
     evals: list[dict[str, float]] = []
+    reused: list[float] = []
 
     def run(u_g: float) -> RunResult:
         if u_g in results:
             return results[u_g]
         k = len(results)
         t0 = _time.perf_counter()
-        res = run_case(_with_ug(case, u_g), out_dir / f"run-{k:02d}", quiet=True)
+        folder = out_dir / f"run-{k:02d}"
+        res = (run_or_reuse(_with_ug(case, u_g), folder) if reuse
+               else run_case(_with_ug(case, u_g), folder, quiet=True))
         results[u_g] = res
         signed = outer_relative_objective(res.profiles["y"], res.profiles["u"], H, s, ks)
         mre = 0.5 * (res.errors["main"] + res.errors["surface"])
         evals.append({"x": u_g, "f": signed, "mre": mre, "seconds": _time.perf_counter() - t0})
+        if res.extra.get("reused", False):
+            reused.append(u_g)
         if not quiet:
             print(f"  run {k}: u_g = {u_g:+.5f} m/s -> MRE main {res.errors['main'] * 100:.2f} %, "
                   f"near-surface {res.errors['surface'] * 100:.2f} %, signed outer error "
@@ -163,6 +263,10 @@ def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: st
         cal = calibration.calibrate_by_runs(
             lambda u: outer_relative_objective(run(u).profiles["y"], run(u).profiles["u"], H, s, ks),
             x0, x1, method=method, maxiter=maxiter, xtol=xtol, bounds=(-3 * U, U))
+    if reuse:
+        cal.info["runs"] = len(results)
+        cal.info["runs_reused"] = len(reused)
+        cal.info["runs_wall_seconds"] = sum(r.wall_seconds for r in results.values())
     near = min(results, key=lambda u: abs(u - cal.value))
     return cal, results[near]
 

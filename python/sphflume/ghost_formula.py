@@ -1,0 +1,568 @@
+"""sphflume's own formula for the bed's ghost velocity, by evolutionary polynomial
+regression (EPR) with a multi-objective genetic algorithm, the paper's method (its
+eqs. 17-19 as printed are corrupt: physics.md §8, :func:`sphflume.theory.epr_ghost_velocity`).
+
+The model, for u*_g = u_g/u* in one regime (smooth Re* < 5, transitional, rough Re* > 70)::
+
+    u*_g = a0 + sum_j a_j  prod_i X_i^e_ij  [ln(prod_i X_i^f_ij)]
+
+with at most 4 terms, the exponents e, f from :data:`EXPONENTS`, the ln factor present when
+some f is not zero, and the candidate inputs X of physics.md §8 (:data:`INPUTS`: H/dp, ks/dp,
+s, H/ks, h* = H u*/nu, d*p = dp u*/nu, k*s = ks u*/nu). pymoo's NSGA-II searches the term
+structures; for each structure the coefficients a are the least-squares (scipy ``lstsq``) or
+non-negative least-squares (``nnls``, the paper's choice, with a free a0) solution. The
+objectives are the fit error (RMS of u*_g) and the number of terms, so the search returns
+a Pareto front: the best formula with 0, 1, ..., 4 terms.
+
+The formula chosen from the front is the one with the fewest terms whose
+leave-one-condition-out error (LOCO: every hydraulic condition H, s, ks in turn is left
+out with all its dp, the coefficients refitted on the rest and the left-out cases
+predicted) is within :data:`LOCO_MARGIN` of the smallest LOCO error on the front. That error
+is the expected error that :func:`estimate` reports.
+
+The fitted formulas are shipped in ``sphflume/data/ghost_velocity_formula.json``
+(``sphflume fit-ghost-velocity TABLE.csv`` rewrites it from a sweep's results table).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sphflume import theory
+
+#: Candidate inputs (physics.md §8), in genome order.
+INPUTS = ("h_dp", "ks_dp", "s", "h_ks", "h_star", "dp_star", "ks_star")
+#: Exponents a term may give an input (0 leaves it out).
+EXPONENTS = (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0)
+ZERO = EXPONENTS.index(0.0)
+MAX_TERMS = 4
+#: Choose the fewest terms whose LOCO error is within this fraction of the best one. LOCO
+#: refits the coefficients but not the structure, and the search tries thousands of
+#: structures, so a spurious extra term fits the noise and still lowers the LOCO error a
+#: little: on synthetic data with 1 % noise (tests) a spurious third term lowered it by 6 %.
+LOCO_MARGIN = 0.10
+REGIMES = ("smooth", "transitional", "rough")
+DATA_FILE = "ghost_velocity_formula.json"
+#: log of each input over the four independent groups ln(H/dp), ln(ks/dp), ln s, ln d*p
+#: (h* = H/dp d*p, k*s = ks/dp d*p, H/ks = (H/dp)/(ks/dp)): used to tell equivalent terms.
+_BASIS = np.array([
+    [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [1, -1, 0, 0], [1, 0, 0, 1], [0, 0, 0, 1],
+    [0, 1, 0, 1]], dtype=float)
+
+
+def inputs_of(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
+              nu: float = theory.NU) -> dict[str, float]:
+    u_star = math.sqrt(g * H * s)
+    return {"h_dp": H / dp, "ks_dp": ks / dp, "s": s, "h_ks": H / ks, "h_star": H * u_star / nu,
+            "dp_star": dp * u_star / nu, "ks_star": ks * u_star / nu}
+
+
+# ----------------------------------------------------------------------------
+# terms and formulas
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Term:
+    """prod X^outer [ln(prod X^inner)]; exponents per input of :data:`INPUTS`."""
+
+    outer: tuple[float, ...]
+    inner: tuple[float, ...] | None = None
+
+    def values(self, X: np.ndarray) -> np.ndarray:
+        """X: (n, len(INPUTS)) positive inputs."""
+        logs = np.log(X)
+        v = np.exp(logs @ np.asarray(self.outer))
+        if self.inner is not None:
+            v = v * (logs @ np.asarray(self.inner))
+        return v
+
+    def text(self) -> str:
+        def mono(exps: tuple[float, ...]) -> str:
+            parts = []
+            for name, e in zip(INPUTS, exps):
+                if e == 0:
+                    continue
+                parts.append(name if e == 1 else f"{name}^{e:g}")
+            return " ".join(parts) if parts else "1"
+
+        out = mono(self.outer)
+        if self.inner is not None:
+            ln = f"ln({mono(self.inner)})"
+            out = ln if out == "1" else f"{out} {ln}"
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"outer": {n: e for n, e in zip(INPUTS, self.outer) if e},
+                "inner": None if self.inner is None
+                else {n: e for n, e in zip(INPUTS, self.inner) if e}}
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> Term:
+        outer = tuple(float(d["outer"].get(n, 0.0)) for n in INPUTS)
+        inner = (None if d.get("inner") is None
+                 else tuple(float(d["inner"].get(n, 0.0)) for n in INPUTS))
+        return Term(outer, inner)
+
+    def canonical(self) -> tuple[tuple[float, ...], tuple[float, ...] | None, float]:
+        """(outer exponents over the independent groups, unit direction of the ln argument
+        over them, the factor taken out of the ln): equal for equivalent terms."""
+        alpha = tuple(float(round(v, 9)) + 0.0 for v in _BASIS.T @ np.asarray(self.outer))
+        if self.inner is None:
+            return alpha, None, 1.0
+        beta = _BASIS.T @ np.asarray(self.inner)
+        k = int(np.argmax(np.abs(beta)))
+        scale = float(beta[k])
+        if abs(scale) < 1e-12:  # ln(1): the term is zero
+            return alpha, tuple(0.0 for _ in beta), 0.0
+        return alpha, tuple(float(round(v, 9)) + 0.0 for v in beta / scale), scale
+
+
+def _genome_terms(x: np.ndarray) -> list[Term]:
+    """Distinct non-constant terms of a genome (MAX_TERMS slots of 1 + 2 len(INPUTS))."""
+    n = len(INPUTS)
+    terms: list[Term] = []
+    keys = set()
+    for j in range(MAX_TERMS):
+        g = x[j * (1 + 2 * n):(j + 1) * (1 + 2 * n)]
+        if g[0] < 0.5:
+            continue
+        outer = tuple(EXPONENTS[int(v)] for v in g[1:1 + n])
+        inner_e = tuple(EXPONENTS[int(v)] for v in g[1 + n:])
+        inner = inner_e if any(inner_e) else None
+        t = Term(outer, inner)
+        alpha, beta, _ = t.canonical()
+        if beta is None and not any(alpha):
+            continue  # a constant: a0 already has it
+        if beta is not None and not any(beta):
+            continue
+        key = (alpha, beta)
+        if key in keys:
+            continue
+        keys.add(key)
+        terms.append(t)
+    return terms
+
+
+def _design(terms: list[Term], X: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.ones(len(X))] + [t.values(X) for t in terms])
+
+
+def solve(A: np.ndarray, y: np.ndarray, solver: str = "lstsq") -> np.ndarray | None:
+    """Coefficients of y ~ A a (column 0 the intercept); None if A is rank deficient or not
+    finite. The columns are scaled to unit RMS for the solve."""
+    if not np.all(np.isfinite(A)):
+        return None
+    scale = np.sqrt(np.mean(A * A, axis=0))
+    if np.any(scale == 0) or not np.all(np.isfinite(scale)):
+        return None
+    As = A / scale
+    if solver == "lstsq":
+        a, _res, rank, _sv = np.linalg.lstsq(As, y, rcond=1e-9)
+        if rank < A.shape[1]:
+            return None
+    elif solver == "nnls":
+        from scipy.optimize import nnls
+
+        if np.linalg.matrix_rank(As, tol=1e-9 * np.sqrt(len(y))) < A.shape[1]:
+            return None
+        # a0 free in sign: split it into a positive and a negative part.
+        B = np.column_stack([As[:, :1], -As[:, :1], As[:, 1:]])
+        b = nnls(B, y, maxiter=50 * B.shape[1])[0]
+        a = np.concatenate([[b[0] - b[1]], b[2:]])
+    else:
+        raise ValueError(f"solver must be 'lstsq' or 'nnls', got {solver!r}")
+    return a / scale
+
+
+@dataclass
+class Formula:
+    intercept: float
+    coefficients: list[float]
+    terms: list[Term]
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(X)
+        return self.intercept + sum((c * t.values(X) for c, t in zip(self.coefficients, self.terms)),
+                                    np.zeros(len(X)))
+
+    def text(self) -> str:
+        out = f"{self.intercept:+.5g}"
+        for c, t in zip(self.coefficients, self.terms):
+            out += f" {'+' if c >= 0 else '-'} {abs(c):.5g} {t.text()}"
+        return "u_g/u* = " + out.lstrip("+")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"intercept": self.intercept, "text": self.text(),
+                "terms": [{"coefficient": c, **t.as_dict()}
+                          for c, t in zip(self.coefficients, self.terms)]}
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> Formula:
+        return Formula(float(d["intercept"]), [float(t["coefficient"]) for t in d["terms"]],
+                       [Term.from_dict(t) for t in d["terms"]])
+
+
+def fit_structure(terms: list[Term], X: np.ndarray, y: np.ndarray, solver: str = "lstsq"
+                  ) -> Formula | None:
+    a = solve(_design(terms, X), y, solver)
+    if a is None:
+        return None
+    return Formula(float(a[0]), [float(v) for v in a[1:]], list(terms))
+
+
+def loco_rmse(terms: list[Term], X: np.ndarray, y: np.ndarray, groups: np.ndarray,
+              solver: str = "lstsq") -> float:
+    """RMS error of u*_g on each hydraulic condition when it is left out of the fit."""
+    errs = []
+    for g in np.unique(groups):
+        test = groups == g
+        f = fit_structure(terms, X[~test], y[~test], solver)
+        if f is None:
+            return math.inf
+        errs.append(f(X[test]) - y[test])
+    if not errs:
+        return math.nan
+    return float(np.sqrt(np.mean(np.concatenate(errs) ** 2)))
+
+
+# ----------------------------------------------------------------------------
+# the search
+# ----------------------------------------------------------------------------
+
+
+def search(X: np.ndarray, y: np.ndarray, *, solver: str = "lstsq", pop_size: int = 100,
+           generations: int = 150, seed: int = 1, max_terms: int = MAX_TERMS
+           ) -> dict[int, tuple[Formula, float]]:
+    """NSGA-II over term structures; returns the Pareto front as {terms: (formula, rmse)},
+    with the constant (0 terms) always included."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.config import Config
+    from pymoo.core.problem import Problem
+    from pymoo.core.sampling import Sampling
+    from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.mutation.pm import PM
+    from pymoo.operators.repair.rounding import RoundingRepair
+    from pymoo.optimize import minimize
+
+    Config.warnings["not_compiled"] = False
+    n_in = len(INPUTS)
+    slot = 1 + 2 * n_in
+    n_var = MAX_TERMS * slot
+    xu = np.full(n_var, len(EXPONENTS) - 1)
+    xu[::slot] = 1
+    # Slots past max_terms stay off.
+    for j in range(max_terms, MAX_TERMS):
+        xu[j * slot] = 0
+    cache: dict[tuple[Any, ...], tuple[float, int, list[Term]]] = {}
+
+    def evaluate(x: np.ndarray) -> tuple[float, int]:
+        terms = _genome_terms(x)
+        key = tuple(sorted((t.canonical()[:2] for t in terms), key=repr))
+        if key not in cache:
+            f = fit_structure(terms, X, y, solver)
+            err = math.inf if f is None else float(np.sqrt(np.mean((f(X) - y) ** 2)))
+            cache[key] = (err if math.isfinite(err) else 1e30, len(terms), terms)
+        return cache[key][0], cache[key][1]
+
+    class EPR(Problem):
+        def __init__(self) -> None:
+            super().__init__(n_var=n_var, n_obj=2, xl=np.zeros(n_var), xu=xu, vtype=int)
+
+        def _evaluate(self, x: np.ndarray, out: dict[str, Any], *args: Any, **kw: Any) -> None:
+            out["F"] = np.array([evaluate(np.round(row).astype(int)) for row in x], dtype=float)
+
+    class Sparse(Sampling):
+        """Mostly zero exponents: a random formula with few inputs per term."""
+
+        def _do(self, problem: Any, n_samples: int, **kw: Any) -> np.ndarray:
+            rng = np.random.default_rng(seed)
+            x = np.full((n_samples, n_var), ZERO)
+            nz = rng.random((n_samples, n_var)) < 0.15
+            x[nz] = rng.integers(0, len(EXPONENTS), nz.sum())
+            x[:, ::slot] = rng.integers(0, 2, (n_samples, MAX_TERMS))
+            return np.minimum(x, xu)
+
+    algo = NSGA2(pop_size=pop_size, sampling=Sparse(),
+                 crossover=SBX(prob=0.9, eta=3.0, vtype=float, repair=RoundingRepair()),
+                 mutation=PM(prob=1.0, prob_var=2.0 / n_var, eta=3.0, vtype=float,
+                             repair=RoundingRepair()),
+                 eliminate_duplicates=True)
+    res = minimize(EPR(), algo, ("n_gen", generations), seed=seed, verbose=False)
+    # Local refinement (a memetic step: the GA finds the basins, a neighbourhood search
+    # their bottoms). Moves: any one exponent changed, an exponent moved between a term's
+    # power and its ln argument; kept while the error falls at no more terms. Started, for
+    # each term count k, from the best few genomes of the final population with k terms and
+    # from the refined (k-1)-term formula plus the best one-input new term.
+    pop_x = np.round(res.pop.get("X")).astype(int)
+    pop_f = res.pop.get("F")
+
+    nz = [v for v in range(len(EXPONENTS)) if v != ZERO]
+    # The library of simple terms: one power, one ln, or a power times a ln, of one input
+    # each; as (gene, value) settings of a slot.
+    library = [((g, v),) for g in range(1, slot) for v in nz]
+    library += [((1 + a, v), (1 + n_in + b, w)) for a in range(n_in) for b in range(n_in)
+                for v in nz for w in nz]
+
+    def with_term(x: np.ndarray, j: int, mv: tuple[tuple[int, int], ...]) -> np.ndarray:
+        y_ = x.copy()
+        y_[j * slot:(j + 1) * slot] = ZERO
+        y_[j * slot] = 1
+        for g, v in mv:
+            y_[j * slot + g] = v
+        return y_
+
+    def climb(x: np.ndarray) -> tuple[np.ndarray, tuple[float, int]]:
+        fx = evaluate(x)
+        improved = True
+        while improved:
+            improved = False
+            for j in range(MAX_TERMS):
+                if x[j * slot] == 0:
+                    continue
+                for i in range(n_in):
+                    a, b = j * slot + 1 + i, j * slot + 1 + n_in + i
+                    cands: list[tuple[int, ...]] = [(a, v) for v in range(len(EXPONENTS)) if v != x[a]]
+                    cands += [(b, v) for v in range(len(EXPONENTS)) if v != x[b]]
+                    cands.append((a, b, -1))
+                    for c in cands:
+                        y_ = x.copy()
+                        if len(c) == 3:
+                            y_[a], y_[b] = x[b], x[a]
+                        else:
+                            y_[c[0]] = c[1]
+                        fy = evaluate(y_)
+                        if fy[1] <= fx[1] and fy[0] < fx[0] * (1 - 1e-9):
+                            x, fx, improved = y_, fy, True
+        return x, fx
+
+    def extend(x: np.ndarray, n_best: int = 2) -> list[np.ndarray]:
+        """The best genomes of x plus one new term from the library."""
+        free = [j for j in range(max_terms) if x[j * slot] == 0]
+        if not free:
+            return []
+        k0 = evaluate(x)[1]
+        scored = [(evaluate(y_)[0], y_) for y_ in (with_term(x, free[0], mv) for mv in library)
+                  if evaluate(y_)[1] == k0 + 1]
+        scored.sort(key=lambda e: e[0])
+        return [y_ for _, y_ in scored[:n_best]]
+
+    refined: dict[int, np.ndarray] = {0: np.full(n_var, ZERO) * (np.arange(n_var) % slot != 0)}
+    for k in range(1, max_terms + 1):
+        sel = np.flatnonzero(pop_f[:, 1] == k)
+        starts = [pop_x[i].copy() for i in sel[np.argsort(pop_f[sel, 0])][:2]]
+        if k - 1 in refined:
+            starts += extend(refined[k - 1])
+        done = [climb(x) for x in starts]
+        done = [d for d in done if d[1][1] == k]
+        if done:
+            refined[k] = min(done, key=lambda d: d[1][0])[0]
+    # The front over everything evaluated (the cache), best per term count.
+    best: dict[int, tuple[float, list[Term]]] = {}
+    for err, k, terms in cache.values():
+        if err < 1e30 and (k not in best or err < best[k][0]):
+            best[k] = (err, terms)
+    front: dict[int, tuple[Formula, float]] = {}
+    const = fit_structure([], X, y, solver)
+    assert const is not None
+    front[0] = (const, float(np.sqrt(np.mean((const(X) - y) ** 2))))
+    for k in sorted(best):
+        if k == 0:
+            continue
+        f = fit_structure(best[k][1], X, y, solver)
+        if f is not None and best[k][0] < min(e for _, e in front.values()):
+            front[k] = (f, best[k][0])  # keep only members that improve on fewer terms
+    return front
+
+
+# ----------------------------------------------------------------------------
+# fitting a table
+# ----------------------------------------------------------------------------
+
+
+def table_arrays(rows: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X, u*_g, condition index) of the rows of a results table."""
+    X = np.array([[float(r[k]) for k in INPUTS] for r in rows], dtype=float)
+    y = np.array([float(r["u_g_over_u_star"]) for r in rows], dtype=float)
+    cond = [(round(float(r["H"]), 9), round(float(r["s"]), 9), round(float(r["ks"]), 12))
+            for r in rows]
+    index = {c: i for i, c in enumerate(dict.fromkeys(cond))}
+    return X, y, np.array([index[c] for c in cond])
+
+
+def fit_rows(rows: list[dict[str, Any]], *, solver: str = "lstsq", generations: int = 150,
+             pop_size: int = 100, seed: int = 1) -> dict[str, Any]:
+    """Fit one regime (or any set of rows): the Pareto front with R^2 and LOCO error of each
+    member, and the chosen formula."""
+    X, y, groups = table_arrays(rows)
+    n_cond = len(np.unique(groups))
+    # A structure needs at least two conditions beyond its coefficients to be judged by
+    # leaving one out.
+    max_terms = max(0, min(MAX_TERMS, n_cond - 3))
+    front = (search(X, y, solver=solver, generations=generations, pop_size=pop_size,
+                    seed=seed, max_terms=max_terms) if max_terms > 0 and len(y) > 2 else
+             {0: (fit_structure([], X, y, solver), float(np.std(y)))})
+    sst = float(np.sum((y - y.mean()) ** 2))
+    members = []
+    for k, (f, rmse) in sorted(front.items()):
+        assert f is not None
+        res = f(X) - y
+        members.append({
+            "n_terms": k, **f.as_dict(), "rmse": rmse,
+            "r2": 1 - float(np.sum(res ** 2)) / sst if sst > 0 else math.nan,
+            "loco_rmse": loco_rmse(f.terms, X, y, groups, solver) if n_cond > 1 else math.nan,
+        })
+    finite = [m["loco_rmse"] for m in members if math.isfinite(m["loco_rmse"])]
+    if finite:
+        target = (1 + LOCO_MARGIN) * min(finite)
+        chosen = next(m for m in members if m["loco_rmse"] <= target)
+    else:
+        chosen = members[0]
+    ranges = {k: [float(X[:, i].min()), float(X[:, i].max())] for i, k in enumerate(INPUTS)}
+    return {"n_cases": int(len(y)), "n_conditions": int(n_cond), "solver": solver,
+            "chosen": chosen, "pareto": members, "ranges": ranges,
+            "u_g_over_u_star_range": [float(y.min()), float(y.max())]}
+
+
+def fit_table(rows: list[dict[str, Any]], *, solver: str = "lstsq", generations: int = 150,
+              pop_size: int = 100, seed: int = 1, source: str = "") -> dict[str, Any]:
+    """The formula data of a results table: one fit per regime with data, and one over all
+    rows (used where a regime has none). Only rows of status ``done`` count."""
+    ok = [r for r in rows if r.get("status") == "done"
+          and math.isfinite(float(r.get("u_g_over_u_star", math.nan)))]
+    if not ok:
+        raise ValueError("the table has no finished calibration (status 'done')")
+    data: dict[str, Any] = {
+        "format": 1, "target": "u_g/u*", "inputs": list(INPUTS), "exponents": list(EXPONENTS),
+        "source": {"table": source, "rows": len(ok),
+                   "dp": sorted({float(r["dp"]) for r in ok}),
+                   "protocols": sorted({str(r.get("protocol", "")) for r in ok}),
+                   "modes": sorted({str(r.get("mode", "")) for r in ok})},
+        "regimes": {},
+    }
+    for reg in REGIMES:
+        sel = [r for r in ok if theory.regime(float(r["Re_star"])) == reg]
+        if sel:
+            data["regimes"][reg] = fit_rows(sel, solver=solver, generations=generations,
+                                            pop_size=pop_size, seed=seed)
+    data["all"] = fit_rows(ok, solver=solver, generations=generations, pop_size=pop_size,
+                           seed=seed)
+    return data
+
+
+def report_lines(data: dict[str, Any]) -> list[str]:
+    lines = [f"fitted on {data['source']['rows']} case(s) of {data['source']['table'] or 'a table'}"
+             f" (dp = {', '.join(f'{d * 1e3:g}' for d in data['source']['dp'])} mm)"]
+    for reg, fit in list(data["regimes"].items()) + [("all regimes", data["all"])]:
+        lines.append(f"{reg}: {fit['n_cases']} cases, {fit['n_conditions']} conditions; "
+                     "Pareto front (terms, RMS, R^2, leave-one-condition-out RMS):")
+        for m in fit["pareto"]:
+            mark = "*" if m["n_terms"] == fit["chosen"]["n_terms"] else " "
+            lines.append(f"  {mark} {m['n_terms']}: rms {m['rmse']:.4f}, R^2 {m['r2']:.3f}, "
+                         f"LOCO {m['loco_rmse']:.4f}: {m['text']}")
+    return lines
+
+
+# ----------------------------------------------------------------------------
+# the shipped formula
+# ----------------------------------------------------------------------------
+
+
+def data_path() -> Path:
+    return Path(str(resources.files("sphflume") / "data" / DATA_FILE))
+
+
+_CACHE: dict[str, Any] = {}
+
+
+def load_data(path: str | Path | None = None) -> dict[str, Any]:
+    p = Path(path) if path is not None else data_path()
+    key = str(p)
+    if key not in _CACHE:
+        if not p.is_file():
+            raise ValueError(f"no fitted ghost-velocity formula at {p}; run `sphflume "
+                             "fit-ghost-velocity TABLE.csv` on a sweep's results table")
+        _CACHE[key] = json.loads(p.read_text())
+    return _CACHE[key]
+
+
+def write_data(data: dict[str, Any], path: str | Path | None = None) -> Path:
+    p = Path(path) if path is not None else data_path()
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(data, indent=1, default=float) + "\n")
+    _CACHE.pop(str(p), None)
+    return p
+
+
+def explain(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
+            nu: float = theory.NU, *, path: str | Path | None = None) -> dict[str, Any]:
+    """The fitted estimate with where it comes from: u_g [m/s], expected error [m/s]
+    (the LOCO RMS of the chosen formula times u*), regime, the fit used, whether the case
+    lies outside the fitted input ranges."""
+    data = load_data(path)
+    re_star = float(theory.roughness_reynolds(H, s, ks, nu=nu, g=g))
+    reg = str(theory.regime(re_star))
+    fit = data["regimes"].get(reg)
+    used = reg
+    if fit is None:
+        fit, used = data["all"], "all regimes (none fitted for this one)"
+    f = Formula.from_dict(fit["chosen"])
+    x = inputs_of(H, s, ks, dp, g, nu)
+    X = np.array([[x[k] for k in INPUTS]])
+    u_star = math.sqrt(g * H * s)
+    ugs = float(f(X)[0])
+    err = fit["chosen"]["loco_rmse"]
+    if not math.isfinite(err):
+        err = fit["chosen"]["rmse"] if fit["n_cases"] > 1 else math.nan
+    outside = [k for k in INPUTS
+               if not fit["ranges"][k][0] * (1 - 1e-9) <= x[k] <= fit["ranges"][k][1] * (1 + 1e-9)]
+    return {"u_g": ugs * u_star, "u_g_over_u_star": ugs, "expected_error": err * u_star,
+            "expected_error_over_u_star": err, "regime": reg, "fit": used,
+            "formula": f.text(), "n_cases": fit["n_cases"], "outside": outside}
+
+
+def estimate(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
+             nu: float = theory.NU, *, formula: str = "fitted",
+             path: str | Path | None = None) -> tuple[float, float]:
+    """(u_g [m/s], expected error [m/s]) for a flume case.
+
+    ``formula="fitted"``: sphflume's EPR formula (module docstring), its expected error the
+    leave-one-condition-out RMS of the fit. ``formula="paper"``: the paper's eqs. 17-19 as
+    printed (:func:`sphflume.theory.epr_ghost_velocity`, which warns that they are corrupt),
+    expected error unknown (NaN)."""
+    if formula == "paper":
+        return theory.epr_ghost_velocity(H, s, ks, dp, g=g, nu=nu), math.nan
+    if formula != "fitted":
+        raise ValueError(f"formula must be 'fitted' or 'paper', got {formula!r}")
+    e = explain(H, s, ks, dp, g, nu, path=path)
+    return e["u_g"], e["expected_error"]
+
+
+def check_lines(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
+                nu: float = theory.NU) -> list[str]:
+    """What ``sphflume check`` prints about the formula estimates."""
+    lines = []
+    try:
+        e = explain(H, s, ks, dp, g, nu)
+        lines.append(f"  ghost velocity by sphflume's fitted formula ({e['fit']}, {e['n_cases']} "
+                     f"calibrated cases): u_g = {e['u_g']:+.4f} m/s +- {e['expected_error']:.4f} "
+                     f"(u_g/u* = {e['u_g_over_u_star']:+.3f}); {e['formula']}")
+        if e["outside"]:
+            lines.append("  warning: the case lies outside the inputs the formula was fitted "
+                         "on (" + ", ".join(e["outside"]) + "): an extrapolation")
+    except ValueError as err:
+        lines.append(f"  ghost velocity formula: {err}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", theory.UnverifiedFormulaWarning)
+        paper = theory.epr_ghost_velocity(H, s, ks, dp, g=g, nu=nu)
+    lines.append(f"  the paper's eqs. 17-19 as printed give u_g = {paper:+.4g} m/s (corrupt: "
+                 "they cannot reproduce the paper's own -0.025 m/s; not used)")
+    return lines
