@@ -35,7 +35,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "mode": "periodic",  # periodic | buffers
         "length_H": 4.0,  # flume length in units of H (paper: 50 with buffers)
         "wall_layers": 3,  # bed particle layers
-        "ghost_velocity": -0.025,  # u_g of the bed in the shear terms [m/s]; `sphflume calibrate` finds it
+        "ghost_velocity": -0.025,  # u_g of the bed in the shear terms [m/s]; `sphflume calibrate` finds it; auto = sphflume's fitted formula
         "buffer_velocity": "auto",  # U_buf [m/s]; auto = log-law depth mean; calibrated from the gauges
         "buffer_width_dp": 3.0,  # buffer width in dp (at least the kernel support 2h)
         "buffer_profile": "uniform",  # velocity in the buffers: uniform (paper) | log_law (log-law shape, depth mean U_buf)
@@ -98,7 +98,7 @@ _CHOICES = {
     ("turbulence", "model"): ("none", "smagorinsky", "mixing_length", "gotoh"),
 }
 _LIST_AUTO = {("run", "x_window_H"), ("run", "gauges_H")}
-_AUTO = {("flume", "buffer_velocity"), ("numerics", "c0")} | _LIST_AUTO
+_AUTO = {("flume", "buffer_velocity"), ("numerics", "c0"), ("flume", "ghost_velocity")} | _LIST_AUTO
 
 NAME_RE = re.compile(r"^H(\d+(?:\.\d+)?)s(\d+)ks(\d+(?:\.\d+)?)(?:\((\d+(?:\.\d+)?)\))?$")
 
@@ -335,6 +335,35 @@ def warnings_for(case: dict[str, dict[str, Any]]) -> list[str]:
             "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_profile = \"log_law\" "
             "runs there")
     return out
+
+
+# --- flume.ghost_velocity = "auto" -----------------------------------------------------------
+# "auto" is resolved by sphflume's fitted formula (sphflume.ghost_formula, fitted by
+# `sphflume fit-ghost-velocity` on a sweep's results table) just before a flume is built;
+# the case keeps the word, the run file stores the value used (/results ghost_velocity).
+
+
+def ghost_velocity_estimate(case: dict[str, dict[str, Any]]) -> tuple[float, float]:
+    """(u_g, expected error) [m/s] of the fitted formula for the case's H, s, ks, dp, g, nu."""
+    from sphflume import ghost_formula
+
+    f = case["flow"]
+    return ghost_formula.estimate(f["H"], f["s"], f["ks"], case["numerics"]["dp"], f["g"], f["nu"])
+
+
+def resolved_ghost_velocity(case: dict[str, dict[str, Any]]) -> float:
+    """flume.ghost_velocity as a number [m/s] ("auto": the fitted formula's estimate)."""
+    u = case["flume"]["ghost_velocity"]
+    return ghost_velocity_estimate(case)[0] if u == "auto" else float(u)
+
+
+def with_resolved_ghost_velocity(case: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The case with flume.ghost_velocity a number (a copy if it was "auto")."""
+    if case["flume"]["ghost_velocity"] != "auto":
+        return case
+    c = copy.deepcopy(case)
+    c["flume"]["ghost_velocity"] = resolved_ghost_velocity(case)
+    return c
 
 
 def load(source: str | Path | None = None, overrides: list[str] | None = None) -> dict[str, dict[str, Any]]:

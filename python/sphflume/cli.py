@@ -81,6 +81,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     xw = x_window(case)
     print(f"  profile x-window: {xw[0] / H:.1f}-{xw[1] / H:.1f} H; gauges at "
           + ", ".join(f"{x / H:.1f} H" for x in gauge_positions(case)))
+    from sphflume.ghost_formula import check_lines
+
+    f = case["flow"]
+    print("\n".join(check_lines(f["H"], f["s"], f["ks"], case["numerics"]["dp"], f["g"], f["nu"])))
     r = case["run"]
     print(f"  run: {r['end_time']} s, averaging after {r['spinup']} s, initial dt = "
           f"{sim.dt if sim.dt > 0 else sim._sim.stable_dt():.3e} s "
@@ -165,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="PNG figures of a run (profiles, stresses, gauges)")
     pl.add_argument("run", help="run folder or its run.h5")
     pl.add_argument("--out", help="folder for the PNG files (default: beside the run)")
+    from sphflume.sweep_cli import add_subcommands
+
+    add_subcommands(sub)  # sweep, fit-ghost-velocity
     return p
 
 
@@ -186,6 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_init(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if hasattr(args, "handler"):
+            return int(args.handler(args))
     except ValueError as err:
         print(f"sphflume: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -244,6 +244,7 @@ def calibrate_runs(case: dict[str, dict[str, Any]], out_dir: Path, *, method: st
                   f"{signed * 100:+.2f} %, {res.wall_seconds:.0f} s", flush=True)
         return res
 
+    case = case_mod.with_resolved_ghost_velocity(case)
     x0 = case["flume"]["ghost_velocity"]
     u_star = theory.friction_velocity(H, s)
     U = theory.depth_mean_velocity(H, s, ks)
@@ -333,6 +334,7 @@ def calibrate_controller(case: dict[str, dict[str, Any]], out_dir: Path, *, gain
     controller acting in it overshot (u_g -0.08 m/s where the steady answer is about -0.03).
     """
     start_time = 0.5 * case["run"]["spinup"] if start_time is None else float(start_time)
+    case = case_mod.with_resolved_ghost_velocity(case)
     if case["flume"]["mode"] != "periodic":
         raise ValueError("the u_g controller runs in the periodic flume; for buffers mode use "
                          "calibrate_buffered (u_g from the periodic flume, U_buf from the gauges)")
@@ -566,7 +568,8 @@ def buffer_report_lines(case: dict[str, dict[str, Any]], cal: calibration.Calibr
 
 
 def calibrate_command(args: Any) -> int:
-    case = case_mod.load(args.case, list(args.set))
+    # "auto": the fitted formula's estimate is the first point of the calibration.
+    case = case_mod.with_resolved_ghost_velocity(case_mod.load(args.case, list(args.set)))
     out = Path(args.out or Path("runs") / (case["case"]["name"] + "-calibration"))
     if getattr(args, "ug_flume", "periodic") == "buffers" and case["flume"]["mode"] != "buffers":
         raise ValueError("--ug-flume buffers needs a buffered case (flume.mode = 'buffers')")

@@ -29,6 +29,7 @@ DEFAULT_CASE_OVERRIDES = [
 
 
 def scene_from_case(case: dict[str, dict[str, Any]]) -> Scene:
+    case = case_mod.with_resolved_ghost_velocity(case)  # "auto": the fitted formula
     f, n, fl, t = case["flow"], case["numerics"], case["flume"], case["turbulence"]
     engine = {
         "kernel": n["kernel"], "integrator": n["integrator"], "cfl": n["cfl"],
@@ -133,8 +134,13 @@ def describe(case: dict[str, dict[str, Any]], scene: Scene, sim: Simulation | No
                      f"number of dp columns, {round(built / case['numerics']['dp'])})")
     lines += ["  " + s for s in d.lines()]
     lines.append(f"  particles: {scene.n_fluid} fluid + {scene.n_wall} bed = {scene.n_fluid + scene.n_wall}")
-    lines.append(f"  ghost velocity u_g = {case['flume']['ghost_velocity']} m/s "
-                 f"(u_g/u* = {case['flume']['ghost_velocity'] / d.u_star:.3f})")
+    if case["flume"]["ghost_velocity"] == "auto":
+        u_g, err = case_mod.ghost_velocity_estimate(case)
+        lines.append(f"  ghost velocity u_g = auto: {u_g:+.4f} m/s +- {err:.4f} from the fitted "
+                     f"formula (u_g/u* = {u_g / d.u_star:.3f})")
+    else:
+        lines.append(f"  ghost velocity u_g = {case['flume']['ghost_velocity']} m/s "
+                     f"(u_g/u* = {case['flume']['ghost_velocity'] / d.u_star:.3f})")
     if case["flume"]["mode"] == "buffers":
         ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
         shape = ("uniform" if case["flume"]["buffer_profile"] == "uniform"

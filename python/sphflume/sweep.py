@@ -12,7 +12,9 @@ list, less the combinations a filter refuses::
     mode = ["calibrate"]                  # calibrate | fixed | formula
     protocol = ["paper"]                  # a name of [protocol.NAME] (built in: paper)
     ghost_velocity = [-0.025]             # start of the secant, or the u_g of a fixed run
-    filters = ["0.25 * ks < dp"]          # expressions that a case must satisfy
+    filters = ["0.25 * ks < dp"]          # expressions that a case must satisfy (names: the
+                                          # inputs, u_star, Re_star, regime, h_dp, ..., T, U,
+                                          # mode, protocol, and swept case keys by key name)
     set = ["flume.length_H=4"]            # case overrides applied to every case
     "turbulence.model" = ["mixing_length"]  # any SECTION.KEY may be swept as a list
 
@@ -225,6 +227,7 @@ class Grid:
                   "nu": flow["nu"], "dp": num["dp"]}
         overrides = list(self.overrides)
         extra_name = []
+        swept: dict[str, Any] = {}
         for key, val in point.items():
             if key in ("mode", "protocol"):
                 continue
@@ -235,10 +238,11 @@ class Grid:
             else:
                 sec, k = key.split(".", 1)
                 extra_name.append(f"{k}={val}")
+                swept[k] = val
             overrides.append(f"{sec}.{k}={_toml_value(val)}")
         dims = dimensionless(inputs["H"], inputs["s"], inputs["ks"], inputs["dp"], inputs["g"],
                              inputs["nu"])
-        env = {**inputs, **dims, "mode": mode, "protocol": proto_name,
+        env = {**swept, **inputs, **dims, "mode": mode, "protocol": proto_name,
                "regime": str(theory.regime(dims["Re_star"])), "T": dims["lag_time"],
                "U": dims["U_log"]}
         if not all(evaluate_filter(f, env) for f in self.filters):
