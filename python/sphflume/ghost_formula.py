@@ -152,6 +152,100 @@ def _genome_terms(x: np.ndarray) -> list[Term]:
     return terms
 
 
+def _library(n_in: int) -> list[tuple[tuple[int, int], ...]]:
+    """Simple terms as (gene, value) settings of a slot: one power, one ln, or a power
+    times a ln, of one input each."""
+    nz = [v for v in range(len(EXPONENTS)) if v != ZERO]
+    lib = [((g, v),) for g in range(1, 1 + 2 * n_in) for v in nz]
+    lib += [((1 + a, v), (1 + n_in + b, w)) for a in range(n_in) for b in range(n_in)
+            for v in nz for w in nz]
+    return lib
+
+
+def _stepwise_seeds(X: np.ndarray, y: np.ndarray, max_terms: int, n_pairs: int = 300
+                    ) -> list[np.ndarray]:
+    """Genomes of the best formulas of 1..max_terms simple terms (:func:`_library`): the
+    best single term, the best pair among the n_pairs best singles and every other term
+    (exact least squares, by projection), then greedy additions with swaps. They seed the
+    GA's first population: exact where the structure is simple, a start where it is not."""
+    n_in = len(INPUTS)
+    slot = 1 + 2 * n_in
+    lib = _library(n_in)
+    cols = []
+    keep = []
+    for i, mv in enumerate(lib):
+        g = np.full(slot, ZERO)
+        g[0] = 1
+        for k, v in mv:
+            g[k] = v
+        (term,) = _genome_terms(np.concatenate([g, np.zeros((MAX_TERMS - 1) * slot, int)]))[:1] or [None]
+        if term is None:
+            continue
+        c = term.values(X)
+        if np.all(np.isfinite(c)) and np.ptp(c) > 1e-12 * max(1.0, float(np.max(np.abs(c)))):
+            cols.append(c)
+            keep.append(i)
+    if not cols or max_terms < 1:
+        return []
+    B = np.column_stack(cols)
+    B = B - B.mean(axis=0)
+    B = B / np.linalg.norm(B, axis=0)
+    yc = y - y.mean()
+
+    def sse_adding(chosen: list[int]) -> np.ndarray:
+        """Residual sum of squares of y ~ 1 + B[chosen] + B[j], for every j."""
+        if chosen:
+            Q, _ = np.linalg.qr(B[:, chosen])
+            r = yc - Q @ (Q.T @ yc)
+            P = B - Q @ (Q.T @ B)
+        else:
+            r, P = yc, B
+        norm2 = np.einsum("ij,ij->j", P, P)
+        score = np.where(norm2 > 1e-10, (r @ P) ** 2 / np.maximum(norm2, 1e-300), 0.0)
+        return float(r @ r) - score
+
+    best_sets: dict[int, list[int]] = {}
+    s1 = sse_adding([])
+    best_sets[1] = [int(np.argmin(s1))]
+    if max_terms >= 2:
+        best = (math.inf, [])
+        for a in np.argsort(s1)[:n_pairs]:
+            s2 = sse_adding([int(a)])
+            s2[a] = math.inf
+            b = int(np.argmin(s2))
+            if s2[b] < best[0]:
+                best = (float(s2[b]), [int(a), b])
+        best_sets[2] = best[1]
+    for k in range(3, max_terms + 1):
+        cur = list(best_sets[k - 1])
+        s = sse_adding(cur)
+        s[cur] = math.inf
+        cur.append(int(np.argmin(s)))
+        sse = float(np.min(s))
+        floor = 1e-12 * float(yc @ yc)  # below it, a "better" swap is round-off
+        improved, passes = True, 0
+        while improved and passes < 20:  # swap each member for the best replacement
+            improved, passes = False, passes + 1
+            for i in range(len(cur)):
+                rest = cur[:i] + cur[i + 1:]
+                s = sse_adding(rest)
+                s[rest] = math.inf
+                j = int(np.argmin(s))
+                if s[j] < sse * (1 - 1e-9) - floor:
+                    cur, sse, improved = rest[:i] + [j] + rest[i:], float(s[j]), True
+        best_sets[k] = cur
+    genomes = []
+    for k, idx in sorted(best_sets.items()):
+        x = np.full(MAX_TERMS * slot, ZERO)
+        x[::slot] = 0
+        for j, col in enumerate(idx):
+            x[j * slot] = 1
+            for g, v in lib[keep[col]]:
+                x[j * slot + g] = v
+        genomes.append(x)
+    return genomes
+
+
 def _design(terms: list[Term], X: np.ndarray) -> np.ndarray:
     return np.column_stack([np.ones(len(X))] + [t.values(X) for t in terms])
 
@@ -280,8 +374,11 @@ def search(X: np.ndarray, y: np.ndarray, *, solver: str = "lstsq", pop_size: int
         def _evaluate(self, x: np.ndarray, out: dict[str, Any], *args: Any, **kw: Any) -> None:
             out["F"] = np.array([evaluate(np.round(row).astype(int)) for row in x], dtype=float)
 
+    seeds = _stepwise_seeds(X, y, max_terms)
+
     class Sparse(Sampling):
-        """Mostly zero exponents: a random formula with few inputs per term."""
+        """The stepwise formulas of :func:`_stepwise_seeds`, then random formulas with
+        mostly zero exponents (few inputs per term)."""
 
         def _do(self, problem: Any, n_samples: int, **kw: Any) -> np.ndarray:
             rng = np.random.default_rng(seed)
@@ -289,6 +386,8 @@ def search(X: np.ndarray, y: np.ndarray, *, solver: str = "lstsq", pop_size: int
             nz = rng.random((n_samples, n_var)) < 0.15
             x[nz] = rng.integers(0, len(EXPONENTS), nz.sum())
             x[:, ::slot] = rng.integers(0, 2, (n_samples, MAX_TERMS))
+            for i, g in enumerate(seeds[:n_samples // 2]):
+                x[i] = g
             return np.minimum(x, xu)
 
     algo = NSGA2(pop_size=pop_size, sampling=Sparse(),
@@ -296,75 +395,7 @@ def search(X: np.ndarray, y: np.ndarray, *, solver: str = "lstsq", pop_size: int
                  mutation=PM(prob=1.0, prob_var=2.0 / n_var, eta=3.0, vtype=float,
                              repair=RoundingRepair()),
                  eliminate_duplicates=True)
-    res = minimize(EPR(), algo, ("n_gen", generations), seed=seed, verbose=False)
-    # Local refinement (a memetic step: the GA finds the basins, a neighbourhood search
-    # their bottoms). Moves: any one exponent changed, an exponent moved between a term's
-    # power and its ln argument; kept while the error falls at no more terms. Started, for
-    # each term count k, from the best few genomes of the final population with k terms and
-    # from the refined (k-1)-term formula plus the best one-input new term.
-    pop_x = np.round(res.pop.get("X")).astype(int)
-    pop_f = res.pop.get("F")
-
-    nz = [v for v in range(len(EXPONENTS)) if v != ZERO]
-    # The library of simple terms: one power, one ln, or a power times a ln, of one input
-    # each; as (gene, value) settings of a slot.
-    library = [((g, v),) for g in range(1, slot) for v in nz]
-    library += [((1 + a, v), (1 + n_in + b, w)) for a in range(n_in) for b in range(n_in)
-                for v in nz for w in nz]
-
-    def with_term(x: np.ndarray, j: int, mv: tuple[tuple[int, int], ...]) -> np.ndarray:
-        y_ = x.copy()
-        y_[j * slot:(j + 1) * slot] = ZERO
-        y_[j * slot] = 1
-        for g, v in mv:
-            y_[j * slot + g] = v
-        return y_
-
-    def climb(x: np.ndarray) -> tuple[np.ndarray, tuple[float, int]]:
-        fx = evaluate(x)
-        improved = True
-        while improved:
-            improved = False
-            for j in range(MAX_TERMS):
-                if x[j * slot] == 0:
-                    continue
-                for i in range(n_in):
-                    a, b = j * slot + 1 + i, j * slot + 1 + n_in + i
-                    cands: list[tuple[int, ...]] = [(a, v) for v in range(len(EXPONENTS)) if v != x[a]]
-                    cands += [(b, v) for v in range(len(EXPONENTS)) if v != x[b]]
-                    cands.append((a, b, -1))
-                    for c in cands:
-                        y_ = x.copy()
-                        if len(c) == 3:
-                            y_[a], y_[b] = x[b], x[a]
-                        else:
-                            y_[c[0]] = c[1]
-                        fy = evaluate(y_)
-                        if fy[1] <= fx[1] and fy[0] < fx[0] * (1 - 1e-9):
-                            x, fx, improved = y_, fy, True
-        return x, fx
-
-    def extend(x: np.ndarray, n_best: int = 2) -> list[np.ndarray]:
-        """The best genomes of x plus one new term from the library."""
-        free = [j for j in range(max_terms) if x[j * slot] == 0]
-        if not free:
-            return []
-        k0 = evaluate(x)[1]
-        scored = [(evaluate(y_)[0], y_) for y_ in (with_term(x, free[0], mv) for mv in library)
-                  if evaluate(y_)[1] == k0 + 1]
-        scored.sort(key=lambda e: e[0])
-        return [y_ for _, y_ in scored[:n_best]]
-
-    refined: dict[int, np.ndarray] = {0: np.full(n_var, ZERO) * (np.arange(n_var) % slot != 0)}
-    for k in range(1, max_terms + 1):
-        sel = np.flatnonzero(pop_f[:, 1] == k)
-        starts = [pop_x[i].copy() for i in sel[np.argsort(pop_f[sel, 0])][:2]]
-        if k - 1 in refined:
-            starts += extend(refined[k - 1])
-        done = [climb(x) for x in starts]
-        done = [d for d in done if d[1][1] == k]
-        if done:
-            refined[k] = min(done, key=lambda d: d[1][0])[0]
+    minimize(EPR(), algo, ("n_gen", generations), seed=seed, verbose=False)
     # The front over everything evaluated (the cache), best per term count.
     best: dict[int, tuple[float, list[Term]]] = {}
     for err, k, terms in cache.values():
@@ -512,8 +543,9 @@ def explain(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
     reg = str(theory.regime(re_star))
     fit = data["regimes"].get(reg)
     used = reg
-    if fit is None:
-        fit, used = data["all"], "all regimes (none fitted for this one)"
+    if fit is None or not math.isfinite(fit["chosen"]["loco_rmse"]):
+        # no fit for this regime, or one over a single condition that nothing can check
+        fit, used = data["all"], f"all regimes ({'too few' if fit else 'no'} {reg} cases)"
     f = Formula.from_dict(fit["chosen"])
     x = inputs_of(H, s, ks, dp, g, nu)
     X = np.array([[x[k] for k in INPUTS]])

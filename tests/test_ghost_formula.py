@@ -1,0 +1,127 @@
+"""sphflume's ghost-velocity formula: the EPR search recovers a known formula from noisy
+synthetic data; the fitted file round-trips; flume.ghost_velocity = "auto" in a case."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from sphflume import case as case_mod, ghost_formula as gf, theory
+
+
+def _synthetic_rows(noise: float, seed: int = 11) -> list[dict]:
+    """The paper's grid (36 conditions x 3 dp, 0.25 ks < dp) with u*_g from a known formula
+    of two terms, u*_g = -1 + 0.6 ln(d*p) - 0.004 (H/dp) ln(k*s), plus Gaussian noise."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for ks in theory.GRID_KS:
+        for H in theory.GRID_H:
+            for s in theory.GRID_S:
+                for dp in (0.002, 0.003, 0.004):
+                    if 0.25 * ks >= dp:
+                        continue
+                    x = gf.inputs_of(H, s, ks, dp)
+                    y = -1.0 + 0.6 * math.log(x["dp_star"]) - 0.004 * x["h_dp"] * math.log(x["ks_star"])
+                    re = x["ks_star"]
+                    rows.append({**x, "H": H, "s": s, "ks": ks, "dp": dp, "Re_star": re,
+                                 "status": "done", "protocol": "synthetic", "mode": "calibrate",
+                                 "u_g_over_u_star": y + noise * rng.standard_normal()})
+    return rows
+
+
+TRUE_TERMS = {  # canonical (outer over h_dp, ks_dp, s, d*p; unit ln direction) -> coefficient
+    ((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)): 0.6,
+    ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 1.0)): -0.004,
+}
+
+
+def _canonical(formula: dict) -> dict:
+    out = {}
+    for t in formula["terms"]:
+        alpha, beta, scale = gf.Term.from_dict(t).canonical()
+        out[(alpha, beta)] = t["coefficient"] * scale
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_epr_recovers_a_known_formula(seed):
+    rows = _synthetic_rows(noise=0.01)
+    fit = gf.fit_rows(rows, generations=60, seed=seed)
+    chosen = fit["chosen"]
+    assert chosen["n_terms"] == 2, chosen["text"]
+    got = _canonical(chosen)
+    assert set(got) == set(TRUE_TERMS), chosen["text"]
+    for key, coef in TRUE_TERMS.items():
+        assert got[key] == pytest.approx(coef, rel=0.03)
+    assert chosen["intercept"] == pytest.approx(-1.0, abs=0.05)
+    # the error left is the noise: RMS and LOCO within 20 % of 0.01
+    assert 0.008 < chosen["rmse"] < 0.012 and 0.008 < chosen["loco_rmse"] < 0.012
+    assert chosen["r2"] > 0.999
+    # the Pareto front: error falls with the number of terms
+    errs = [m["rmse"] for m in fit["pareto"]]
+    assert errs == sorted(errs, reverse=True) and fit["pareto"][0]["n_terms"] == 0
+
+
+def test_fit_table_round_trip_and_estimate(tmp_path):
+    rows = _synthetic_rows(noise=0.0)
+    rough = [r for r in rows if r["Re_star"] > 70]
+    data = gf.fit_table(rough, generations=30, source="synthetic")
+    assert set(data["regimes"]) == {"rough"}
+    p = gf.write_data(data, tmp_path / "f.json")
+    H, s, ks, dp = 0.05, 0.002, 0.01, 0.004
+    u_g, err = gf.estimate(H, s, ks, dp, path=p)
+    x = gf.inputs_of(H, s, ks, dp)
+    exact = (-1 + 0.6 * math.log(x["dp_star"]) - 0.004 * x["h_dp"] * math.log(x["ks_star"]))
+    assert u_g / math.sqrt(9.81 * H * s) == pytest.approx(exact, abs=1e-3)
+    assert err < 1e-3 * math.sqrt(9.81 * H * s)
+    with pytest.warns(theory.UnverifiedFormulaWarning):
+        paper, perr = gf.estimate(0.05, 0.002, 0.01, 0.002, formula="paper")
+    assert paper == pytest.approx(2.23, abs=0.01) and math.isnan(perr)  # physics.md §8
+
+
+def test_nnls_solver_keeps_coefficients_non_negative():
+    X = np.column_stack([np.linspace(1, 10, 40)] * len(gf.INPUTS))
+    y = 1.0 - 0.5 * np.log(X[:, 0])
+    t = gf.Term(tuple(0.0 for _ in gf.INPUTS), tuple(1.0 if i == 0 else 0.0 for i in range(7)))
+    f = gf.fit_structure([t], X, y, solver="nnls")
+    assert f.coefficients[0] >= 0  # the ln term cannot take the -0.5
+    g = gf.fit_structure([t], X, y, solver="lstsq")
+    assert g.coefficients[0] == pytest.approx(-0.5) and g.intercept == pytest.approx(1.0)
+
+
+def test_shipped_formula_and_auto_ghost_velocity(tmp_path):
+    """flume.ghost_velocity = "auto": the run uses the shipped formula's estimate."""
+    from sphflume.runner import describe, run_case, scene_from_case
+
+    case = case_mod.load("H50s2ks10(5)", ["flume.ghost_velocity='auto'", "run.end_time=0.1",
+                                          "run.spinup=0.05", "run.threads=1",
+                                          "output.frames=false"])
+    assert case["flume"]["ghost_velocity"] == "auto"
+    u_g, err = gf.estimate(0.05, 0.002, 0.01, 0.005)
+    assert math.isfinite(u_g) and err > 0
+    u_star = theory.friction_velocity(0.05, 0.002)
+    assert abs(u_g) < 5 * u_star  # a ghost velocity of the order of u*, not the paper's 2 m/s
+    scene = scene_from_case(case)
+    assert any("auto" in line and f"{u_g:+.4f}" in line for line in describe(case, scene))
+    res = run_case(case, tmp_path / "run", quiet=True)
+    import h5py
+
+    with h5py.File(res.path) as f:
+        assert f["results"].attrs["ghost_velocity"] == pytest.approx(u_g)
+        assert "ghost_velocity = \"auto\"" in f.attrs["case_toml"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lines = gf.check_lines(0.05, 0.002, 0.01, 0.005)
+    assert "fitted formula" in lines[0] and "corrupt" in lines[-1]
+
+
+def test_check_prints_the_estimate(capsys):
+    from sphflume.cli import main
+
+    assert main(["check", "H50s2ks10(4)", "--set", "flume.ghost_velocity='auto'"]) == 0
+    out = capsys.readouterr().out
+    assert "ghost velocity u_g = auto" in out and "fitted formula" in out
+    assert "the paper's eqs. 17-19 as printed" in out
