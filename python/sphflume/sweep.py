@@ -255,7 +255,7 @@ class Grid:
         name = case_mod.make_name(inputs["H"], inputs["s"], inputs["ks"], inputs["dp"])
         if mode == "fixed":
             ug = point.get("ghost_velocity", base["flume"]["ghost_velocity"])
-            extra_name.insert(0, f"ug{float(ug):+g}")
+            extra_name.insert(0, "ugauto" if ug == "auto" else f"ug{float(ug):+g}")
         name = "-".join([name, mode, proto_name] + extra_name)
         name = "".join(c if c.isalnum() or c in "-_.()+=" else "_" for c in name)
         overrides.append(f"case.name={json.dumps(name)}")
