@@ -101,12 +101,21 @@ def test_grid_errors(tmp_path, text, message):
 
 
 def test_tiny_sweep_on_a_local_cluster(tmp_path):
-    """Three cases on two worker processes: two calibrations and one run that fails a
+    """Three cases on a two-worker cluster: two calibrations and one run that fails a
     check; the table, the failure's message, the figures; a second sweep recomputes
     nothing."""
+    import logging
+
+    from distributed import LocalCluster
+
     grid = sweep.load_grid(_grid(tmp_path))
     out = tmp_path / "out"
-    rows = sweep.run_sweep(grid, out, workers=2, memory_limit="1GiB", quiet=True)
+    # An existing cluster, reached by its address as with --scheduler (the sweep's own
+    # LocalCluster is the SIGKILL test's).
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="1GiB",
+                      dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+        rows = sweep.run_sweep(grid, out, scheduler=cluster.scheduler_address, quiet=True)
+        assert len(cluster.workers) == 2  # the sweep leaves a cluster it did not start
     by_name = {r["name"]: r for r in rows}
     failed = by_name["H50s2ks10(5)-fixed-tiny-ug-0.025-density_band=0.0001"]
     assert failed["status"] == "failed"
