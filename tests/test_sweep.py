@@ -144,6 +144,17 @@ def test_tiny_sweep_on_a_local_cluster(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 
+def _run_stamp(path: Path) -> tuple[str, float, int]:
+    """When the run file was created, and its run's measured wall time and steps: a run
+    made again differs (the file's mtime does not tell: the calibration's result is added
+    to the reported run's file)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        r = f["results"].attrs
+        return str(f.attrs["created"]), float(r["wall_seconds"]), int(r["steps"])
+
+
 def test_sweep_resumes_after_sigkill(tmp_path):
     """The sweep (a real process) is killed with SIGKILL while the second run of a
     calibration is in flight; the rerun reads the finished run, does not run it again, and
@@ -173,7 +184,7 @@ def test_sweep_resumes_after_sigkill(tmp_path):
         assert proc.returncode == -signal.SIGKILL
         assert not (case_dir / "result.json").exists()
         first = case_dir / "run-00" / "run.h5"
-        stamp = first.stat().st_mtime_ns
+        stamp = _run_stamp(first)
         # The kill took the worker processes with it (they exit when their nanny's pipe
         # closes); had one lived on, the case lock would make the rerun wait for it.
         rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
@@ -185,7 +196,7 @@ def test_sweep_resumes_after_sigkill(tmp_path):
             pass
     (row,) = sweep.read_table(out / "results.csv")
     assert row["status"] in ("done", "not_converged"), row["error"]
-    assert first.stat().st_mtime_ns == stamp  # the finished run was read, not rerun
+    assert _run_stamp(first) == stamp  # the finished run was read, not rerun
     assert row["runs_reused"] >= 1 and row["runs"] >= 2
 
 

@@ -16,6 +16,8 @@ list, less the combinations a filter refuses::
                                           # inputs, u_star, Re_star, regime, h_dp, ..., T, U,
                                           # mode, protocol, and swept case keys by key name)
     set = ["flume.length_H=4"]            # case overrides applied to every case
+    formula = "fit.json"                  # formula file of mode formula / ghost_velocity
+                                          # "auto" (default: the one shipped)
     "turbulence.model" = ["mixing_length"]  # any SECTION.KEY may be swept as a list
 
     [protocol.paper]                      # 8 s from the log law, averaged over 6-8 s
@@ -62,7 +64,7 @@ SHORT_KEYS = {
 }
 MODES = ("calibrate", "fixed", "formula")
 #: Options of the [sweep] table that are not swept.
-OPTIONS = {"filters", "set", "method", "max_runs", "x1", "threads", "name"}
+OPTIONS = {"filters", "set", "method", "max_runs", "x1", "threads", "name", "formula"}
 #: The paper's protocol: start from the log law, 8 s, averaged over the last 2 s (§11).
 BUILTIN_PROTOCOLS = {"paper": {"end_time": 8.0, "spinup": 6.0, "lags": 0.0}}
 #: Columns of the results table, in order.
@@ -172,6 +174,7 @@ class CaseSpec:
     method: str = "secant"
     max_runs: int = 6
     x1: float | None = None
+    formula: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -189,6 +192,7 @@ class Grid:
     threads: int = 1
     name: str = ""
     source: str = ""
+    formula: str | None = None
 
     def cases(self) -> list[CaseSpec]:
         """The cases of the grid, in file order of the lists, filters applied."""
@@ -261,7 +265,7 @@ class Grid:
         overrides.append(f"case.name={json.dumps(name)}")
         return CaseSpec(name=name, mode=mode, protocol=proto_name, end_time=end, spinup=spin,
                         overrides=overrides, inputs=inputs, method=self.method,
-                        max_runs=self.max_runs, x1=self.x1)
+                        max_runs=self.max_runs, x1=self.x1, formula=self.formula)
 
 
 def _toml_value(val: Any) -> str:
@@ -363,8 +367,19 @@ def parse_grid(data: dict[str, Any], source: str = "<grid>") -> Grid:
     x1 = opts.get("x1")
     if x1 is not None and not isinstance(x1, (int, float)):
         raise GridError(f"sweep.x1 = {x1!r}: a number [m/s]")
+    formula = opts.get("formula")
+    if formula is not None:
+        if not isinstance(formula, str):
+            raise GridError(f"sweep.formula = {formula!r}: the path of a formula file (JSON)")
+        fp = Path(formula)
+        if not fp.is_absolute() and source and Path(source).is_file():
+            fp = Path(source).parent / fp
+        if not fp.is_file():
+            raise GridError(f"sweep.formula: no formula file {str(fp)!r}")
+        formula = str(fp.resolve())
     grid = Grid(values, protocols, filters, overrides, method, max_runs,
-                None if x1 is None else float(x1), threads, str(opts.get("name", "")), source)
+                None if x1 is None else float(x1), threads, str(opts.get("name", "")), source,
+                formula)
     return grid
 
 
@@ -427,7 +442,7 @@ def _calibrate_case(case: dict[str, Any], folder: Path, spec: CaseSpec) -> dict[
         from sphflume import ghost_formula
 
         u_g, _err = ghost_formula.estimate(H, s, ks, case["numerics"]["dp"], case["flow"]["g"],
-                                           case["flow"]["nu"])
+                                           case["flow"]["nu"], path=spec.formula)
         case = copy.deepcopy(case)
         case["flume"]["ghost_velocity"] = u_g
     u_start = float(case["flume"]["ghost_velocity"])
