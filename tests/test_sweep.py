@@ -92,6 +92,8 @@ def test_protocol_lags_lengthen_the_spinup():
     ("[sweep]\nfilters = ['depth > 1']\n", "unknown name 'depth'"),
     ("[sweep]\ndp = [0.02]\n", "invalid"),
     ("[sweep]\n'numerics.bogus' = [1]\n", "no case key"),
+    ("[sweep]\nformula = 'nope.json'\n", "no formula file"),
+    ("[sweep]\n'run.end_time' = [2.0]\n", "from the protocol"),
 ])
 def test_grid_errors(tmp_path, text, message):
     p = tmp_path / "bad.toml"
