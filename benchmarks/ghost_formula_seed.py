@@ -5,7 +5,8 @@ replaces it.
 Reads benchmarks/results/reproduce_paper.csv (the periodic rows: H50s2ks10 at dp = 4, 3,
 2 mm and conditions I-IV at dp = 4 mm, each calibrated by the secant over runs of the
 paper's 8 s protocol), writes benchmarks/results/case_grid_seed.csv, then fits it as
-`sphflume fit-ghost-velocity` does and writes python/sphflume/data/ghost_velocity_formula.json.
+`sphflume fit-ghost-velocity` does and writes python/sphflume/data/ghost_velocity_formula.json;
+the sweep's figures of that table go to benchmarks/results/case_grid_seed/.
 
     python benchmarks/ghost_formula_seed.py
 """
@@ -54,6 +55,8 @@ def main() -> None:
     rows = seed_rows()
     table = sweep.write_table(rows, RESULTS / "case_grid_seed.csv")
     print(f"wrote {table} ({len(rows)} rows)")
+    for fig in sweep.plot_table(rows, RESULTS / "case_grid_seed"):
+        print(f"wrote {fig}")
     data = ghost_formula.fit_table(rows, source=table.name)
     print("\n".join(ghost_formula.report_lines(data)))
     here = HERE.parent / "python" / "sphflume" / "data" / ghost_formula.DATA_FILE

@@ -870,7 +870,11 @@ def plot_table(rows: list[dict[str, Any]], out: str | Path) -> list[Path]:
             if sel:
                 ax.plot([float(r[key]) for r in sel], [float(r["u_g_over_u_star"]) for r in sel],
                         "o", color=col, ms=4, label=reg)
-        ax.set_xscale("log")
+        xs = [float(r[key]) for r in ok]
+        if xs and min(xs) > 0 and max(xs) / min(xs) > 10:  # log only over a decade or more
+            ax.set_xscale("log")
+        else:
+            ax.locator_params(axis="x", nbins=4)
         ax.set_xlabel(lab)
         ax.set_ylabel("u_g / u*")
         ax.axhline(0.0, color="k", lw=0.5)
