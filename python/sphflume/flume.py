@@ -28,11 +28,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sphflume import theory
+from sphflume import ghost_formula, theory
 from sphflume.case import AUTO, Case, lattice_length
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
@@ -186,8 +187,33 @@ def build_flume(
 
 # -- the flume of a case --------------------------------------------------------------------
 
+def ghost_velocity_estimate(case: Case, formula_path: str | Path | None = None
+                            ) -> tuple[float, float]:
+    """(u_g, expected error) [m/s] of sphflume's fitted formula for the case's H, s, ks, dp,
+    g and nu (:func:`sphflume.ghost_formula.estimate`; ``formula_path``: another formula
+    file than the shipped one)."""
+    f = case.flow
+    return ghost_formula.estimate(f.H, f.s, f.ks, case.numerics.dp, f.g, f.nu,
+                                  path=formula_path)
+
+
+def resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) -> float:
+    """flume.ghost_velocity as a number [m/s]: "auto" is the fitted formula's estimate."""
+    u = case.flume.ghost_velocity
+    return ghost_velocity_estimate(case, formula_path)[0] if u == AUTO else float(u)
+
+
+def with_resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) -> Case:
+    """The case with flume.ghost_velocity a number (a copy if it was "auto")."""
+    if case.flume.ghost_velocity != AUTO:
+        return case
+    return case.replace(flume={"ghost_velocity": resolved_ghost_velocity(case, formula_path)})
+
+
 def scene_from_case(case: Case) -> Scene:
-    """The flume (particles and engine parameters) of a resolved case."""
+    """The flume (particles and engine parameters) of a resolved case; flume.ghost_velocity =
+    "auto" is resolved here, from the fitted formula (the case keeps the word, the run
+    file's /results holds the value used)."""
     f, n, fl, t = case.flow, case.numerics, case.flume, case.turbulence
     engine = {
         "kernel": n.kernel, "integrator": n.integrator, "cfl": n.cfl,
@@ -200,7 +226,8 @@ def scene_from_case(case: Case) -> Scene:
     }
     return build_flume(
         f.H, f.s, f.ks, n.dp, mode=fl.mode, length_H=fl.length_H,
-        wall_layers=fl.wall_layers, ghost_velocity=fl.ghost_velocity, initial=fl.initial,
+        wall_layers=fl.wall_layers, ghost_velocity=resolved_ghost_velocity(case),
+        initial=fl.initial,
         buffer_velocity=None if fl.buffer_velocity == AUTO else float(fl.buffer_velocity),
         buffer_width_dp=fl.buffer_width_dp, buffer_profile=fl.buffer_profile,
         h_over_dp=n.h_over_dp, c0=None if n.c0 == AUTO else float(n.c0), offset=t.offset,

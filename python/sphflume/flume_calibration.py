@@ -34,8 +34,9 @@ import numpy as np
 from sphflume import calibration, theory
 from sphflume import case as case_mod
 from sphflume.case import AUTO, Case
-from sphflume.output import write_attrs
-from sphflume.probes import gauge_tilt, outer_relative_error
+from sphflume.flume import with_resolved_ghost_velocity
+from sphflume.output import CheckpointError, list_checkpoints, read_checkpoint, write_attrs
+from sphflume.probes import gauge_tilt, outer_relative_error, profile_errors
 from sphflume.runner import RunResult, Sample, run_case
 from sphflume.simulation import Simulation
 
@@ -107,29 +108,132 @@ def _with_ug(case: Case, u_g: float) -> Case:
     return case.replace(flume={"ghost_velocity": float(u_g)})
 
 
+def _comparable(case: Case) -> Case:
+    """A case with what does not change a run's result left out: run.threads (results are
+    bitwise identical for any thread count) and output.folder (where it was written)."""
+    return case.replace(run={"threads": 0}, output={"folder": ""})
+
+
+def _stored_case(text: Any) -> Case | None:
+    text = text.decode() if isinstance(text, bytes) else str(text)
+    try:
+        return case_mod.loads(text)
+    except case_mod.CaseError:
+        return None
+
+
+def completed_run(case: Case, folder: Path) -> RunResult | None:
+    """The result of ``case`` read from ``folder/run.h5`` when that file holds the complete
+    results of the same case (its stored case compared key by key, run.threads and
+    output.folder left out); otherwise None.
+
+    The results group is written only when a run reaches its end time (and a resume cuts
+    the file back to its checkpoint), so a file cut by a kill or a failure is never taken
+    for a result."""
+    import h5py
+
+    path = Path(folder) / "run.h5"
+    if not path.is_file():
+        return None
+    try:
+        with h5py.File(path, "r") as fh:
+            stored = _stored_case(fh.attrs.get("case_toml", ""))
+            if ("results" not in fh or "profiles" not in fh or stored is None
+                    or _comparable(stored) != _comparable(case)):
+                return None
+            r = dict(fh["results"].attrs)
+            if float(r.get("end_time", -1.0)) < case.run.end_time - 1e-9:
+                return None
+            prof = {k: fh["profiles"][k][()] for k in fh["profiles"]}
+            fluid = 0
+            if "frames" in fh and len(fh["frames"]):
+                first = fh["frames"][sorted(fh["frames"])[0]]
+                if "kind" in first:
+                    fluid = int(np.count_nonzero(first["kind"][()] == 0))
+    except (OSError, KeyError):
+        return None  # a file cut by a crash
+    f = case.flow
+    errors = profile_errors(prof["y"], prof["u"], f.H, f.s, f.ks, g=f.g, nu=f.nu)
+    return RunResult(case, prof, errors, np.asarray(r["gauge_depth"], dtype=float),
+                     [float(x) for x in np.atleast_1d(r["gauge_x"])], float(r["depth_mean_u"]),
+                     float(r["wall_seconds"]), int(r["steps"]), int(r["particles"]), fluid, path,
+                     extra={"running_mean_rsd": float(r.get("running_mean_rsd", math.nan)),
+                            "reused": True})
+
+
+def run_or_reuse(case: Case, folder: Path, *, quiet: bool = True,
+                 overwrite: bool = False) -> RunResult:
+    """Run ``case`` in ``folder``, unless the folder already holds its complete result.
+
+    A run of the same case stopped midway (a kill, a crashed worker) continues from its
+    newest intact checkpoint, or starts afresh when it cannot be continued (a run file cut
+    by the kill, no intact checkpoint). A folder that holds a run of another case is
+    replaced only with ``overwrite`` (refused otherwise, as by :func:`run_case`)."""
+    done = completed_run(case, folder)
+    if done is not None:
+        return done
+    folder = Path(folder)
+    cps = list_checkpoints(folder)
+    same = False
+    if cps:
+        try:
+            stored = _stored_case(read_checkpoint(cps[-1])["case_toml"])
+            same = stored is not None and _comparable(stored) == _comparable(case)
+        except (OSError, KeyError, CheckpointError):
+            same = False
+        if same:
+            try:
+                return run_case(case, folder, quiet=quiet, resume=True,
+                                threads=case.run.threads)
+            except (ValueError, OSError, CheckpointError):
+                pass  # cannot be continued (a run file cut by the kill): start afresh below
+    elif (folder / "run.h5").is_file():
+        try:
+            import h5py
+
+            with h5py.File(folder / "run.h5", "r") as fh:
+                stored = _stored_case(fh.attrs.get("case_toml", ""))
+            same = stored is not None and _comparable(stored) == _comparable(case)
+        except OSError:
+            same = True  # a run file cut by the kill before its first checkpoint
+    return run_case(case, folder, quiet=quiet, overwrite=overwrite or same)
+
+
 def calibrate_runs(case: Case, out_dir: Path, *, method: str = "bounded-brent",
                    x1: float | None = None, maxiter: int = 6, quiet: bool = False,
-                   xtol: float = 1e-3, overwrite: bool = False
+                   xtol: float = 1e-3, overwrite: bool = False, reuse: bool = False
                    ) -> tuple[calibration.CalibrationResult, RunResult]:
     """u_g by a search over full runs at fixed u_g (``bounded-brent`` or ``secant``), from the
-    case's u_g and ``x1`` (default: the case's minus u*/2); at most ``maxiter`` runs."""
+    case's u_g ("auto": the fitted formula's estimate) and ``x1`` (default: the first minus
+    u*/2); at most ``maxiter`` runs, run k in ``out_dir/run-kk``.
+
+    With ``reuse`` a run folder that already holds the complete result of the same case
+    (same u_g) is read instead of run again, and a run of it stopped midway continues from
+    its checkpoint (:func:`run_or_reuse`): the search is deterministic, so a calibration
+    stopped after k runs repeats its first k steps from the files. ``info`` of the result
+    then holds the runs made, those reused and their summed wall time."""
     from scipy.optimize import minimize_scalar
 
     if method not in ("bounded-brent", "secant"):
         raise ValueError(f"method = {method!r}: the searches over runs are 'bounded-brent' "
                          "and 'secant'")
+    case = with_resolved_ghost_velocity(case)
     f = case.flow
     results: dict[float, RunResult] = {}
     evals: list[dict[str, float]] = []
+    reused: list[float] = []
 
     def run(u_g: float) -> RunResult:
         if u_g in results:
             return results[u_g]
         k = len(results)
         t0 = time.perf_counter()
-        res = run_case(_with_ug(case, u_g), out_dir / f"run-{k:02d}", quiet=True,
-                       overwrite=overwrite)
+        folder = out_dir / f"run-{k:02d}"
+        res = (run_or_reuse(_with_ug(case, u_g), folder, overwrite=overwrite) if reuse
+               else run_case(_with_ug(case, u_g), folder, quiet=True, overwrite=overwrite))
         results[u_g] = res
+        if res.extra.get("reused", False):
+            reused.append(u_g)
         signed = outer_error(res)
         mre = 0.5 * (res.errors["main"] + res.errors["surface"])
         evals.append({"x": u_g, "f": signed, "mre": mre, "seconds": time.perf_counter() - t0})
@@ -139,7 +243,7 @@ def calibrate_runs(case: Case, out_dir: Path, *, method: str = "bounded-brent",
                   f"{signed * 100:+.2f} %, {res.wall_seconds:.0f} s", flush=True)
         return res
 
-    x0 = case.flume.ghost_velocity
+    x0 = float(case.flume.ghost_velocity)
     u_star = theory.friction_velocity(f.H, f.s, g=f.g)
     U = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     x1 = x0 - 0.5 * u_star if x1 is None else x1
@@ -164,6 +268,9 @@ def calibrate_runs(case: Case, out_dir: Path, *, method: str = "bounded-brent",
 
         cal = calibration.secant_over_runs(signed, x0, x1, maxiter=maxiter, xtol=xtol,
                                            bounds=(-3 * U, U))
+    if reuse:
+        cal.info = {**(cal.info or {}), "runs": len(results), "runs_reused": len(reused),
+                    "runs_wall_seconds": sum(r.wall_seconds for r in results.values())}
     near = min(results, key=lambda u: abs(u - cal.value))
     return cal, results[near]
 
@@ -222,6 +329,7 @@ def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
     behind these defaults.
     """
     start_time = 0.5 * case.run.spinup if start_time is None else float(start_time)
+    case = with_resolved_ghost_velocity(case)  # "auto": the controller starts there
     if case.flume.mode != "periodic":
         raise ValueError("the u_g controller runs in the periodic flume; for buffers mode use "
                          "calibrate_buffered (u_g from the periodic flume, U_buf from the gauges)")
@@ -233,7 +341,7 @@ def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
     freeze = max(start_time + 2 * interval, spin - 1.0)
     ctrl = calibration.IntegratingController(
         0.0, gain * U, u_min=-3 * U, u_max=U, interval=interval, freeze_time=freeze,
-        initial=case.flume.ghost_velocity, freeze_average=min(1.0, freeze - start_time),
+        initial=float(case.flume.ghost_velocity), freeze_average=min(1.0, freeze - start_time),
         lag_time=lag_time(case) if predict else 0.0, trend_window=1.0, start_time=start_time)
     t0 = time.perf_counter()
     res = run_case(case, out_dir, quiet=quiet, hooks=[GhostVelocityHook(ctrl, case)],
@@ -241,7 +349,7 @@ def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
     err = outer_error(res)
     hist = [{"t": t, "measured": m, "u_g": u} for t, m, u in ctrl.history]
     t_mid = 0.5 * (spin + case.run.end_time)
-    bias = memory_bias(ctrl.history, case.flume.ghost_velocity, ctrl.value, t_mid,
+    bias = memory_bias(ctrl.history, float(case.flume.ghost_velocity), ctrl.value, t_mid,
                        lag_time(case), K_OUTER / U)
     cal = calibration.CalibrationResult(
         value=ctrl.value, objective=err,
@@ -457,7 +565,9 @@ def calibrate(case: Case, out_dir: Path, *, method: str = "bounded-brent",
               ug_flume: str = "periodic", quiet: bool = False,
               overwrite: bool = False) -> Calibration:
     """Calibrate u_g of a case (and, in buffers mode, U_buf), store the results in the runs'
-    HDF5 files and return the report."""
+    HDF5 files and return the report. flume.ghost_velocity = "auto" starts the search at the
+    fitted formula's estimate."""
+    case = with_resolved_ghost_velocity(case)
     if ug_flume == "buffers" and case.flume.mode != "buffers":
         raise ValueError("--ug-flume buffers needs a buffered case (flume.mode = 'buffers')")
     out_dir.mkdir(parents=True, exist_ok=True)
