@@ -561,3 +561,44 @@ def test_memory_bias_is_the_first_order_response_to_the_spin_up_history() -> Non
     # A start below the frozen value leaves the run slower than a fresh one: the sign flips.
     mirrored = [(t, m, 2 * final - u) for t, m, u in history]
     assert memory_bias(mirrored, 2 * final - initial, final, t_eval, lag, k) == pytest.approx(-expected, rel=1e-3)
+
+
+def test_calibration_reuses_the_finished_runs_of_its_folder(tmp_path) -> None:
+    """calibrate_runs(reuse=True) in a folder it filled before reads every run (the same
+    u_g sequence, the same result, no run made again); without reuse the folder is refused
+    as holding a run; a folder holding another case's run is refused even with reuse
+    unless overwrite."""
+    from sphflume import case as case_mod
+    from sphflume.flume_calibration import calibrate_runs, completed_run
+
+    settings = ["run.end_time=0.2", "run.spinup=0.1", "output.frames=false", "run.threads=1",
+                "flume.ghost_velocity=auto"]
+    case = case_mod.load("H50s2ks10(5)", settings)
+    first, res1 = calibrate_runs(case, tmp_path, method="secant", maxiter=2, quiet=True,
+                                 reuse=True)
+    assert first.info["runs"] == 2 and first.info["runs_reused"] == 0
+
+    def created(k: int) -> str:
+        with h5py.File(tmp_path / f"run-{k:02d}" / "run.h5", "r") as f:
+            return str(f.attrs["created"]) + str(f["results"].attrs["wall_seconds"])
+
+    stamps = [created(0), created(1)]
+    again, res2 = calibrate_runs(case, tmp_path, method="secant", maxiter=2, quiet=True,
+                                 reuse=True)
+    assert again.info["runs"] == 2 and again.info["runs_reused"] == 2
+    assert [created(0), created(1)] == stamps  # read, not run again
+    assert [e["x"] for e in again.evaluations] == [e["x"] for e in first.evaluations]
+    assert again.value == first.value
+    assert res2.errors == pytest.approx(res1.errors, rel=1e-12)
+    assert np.array_equal(res2.gauges_mean, res1.gauges_mean)
+    # the first run started at the fitted formula's u_g
+    from sphflume.flume import resolved_ghost_velocity
+
+    assert first.evaluations[0]["x"] == pytest.approx(resolved_ghost_velocity(case))
+    with pytest.raises(ValueError, match="holds another run"):
+        calibrate_runs(case, tmp_path, method="secant", maxiter=2, quiet=True)
+    other = case.replace(flow={"s": 0.003})
+    assert completed_run(other.replace(flume={"ghost_velocity": first.evaluations[0]["x"]}),
+                         tmp_path / "run-00") is None
+    with pytest.raises(ValueError, match="holds another run"):
+        calibrate_runs(other, tmp_path, method="secant", maxiter=2, quiet=True, reuse=True)
