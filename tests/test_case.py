@@ -118,6 +118,17 @@ def test_replace_validates() -> None:
         c.replace(flow={"H": -1.0})
 
 
+def test_ghost_velocity_takes_a_number_or_auto(tmp_path) -> None:
+    c = case_mod.load("H50s2ks10(4)", ["flume.ghost_velocity=auto"])
+    assert c.flume.ghost_velocity == "auto"
+    p = tmp_path / "auto.toml"
+    p.write_text(case_mod.dumps(c))
+    assert case_mod.load(p) == c  # the case keeps the word
+    keys = {k.path: k for keys in case_mod.schema().values() for k in keys}
+    assert keys["flume.ghost_velocity"].auto and keys["flume.ghost_velocity"].default == -0.025
+    assert "auto = sphflume's fitted formula" in case_mod.template()
+
+
 def test_committed_cases_load() -> None:
     from pathlib import Path
 
@@ -145,6 +156,9 @@ def test_committed_cases_load() -> None:
         (["flume.wall_layers=2"], "at least 3 layers"),
         (["flume.wall_layers=3.5"], "must be an integer"),
         (["flume.mode=open"], "choose one of 'periodic', 'buffers'"),
+        (["flume.ghost_velocity=fast"], r"flume.ghost_velocity = 'fast' is not allowed: must be "
+                                        r"a number or 'auto'"),
+        (["flume.ghost_velocity=2.0"], r"\|u_g\| must be at most 5 times"),
         (["turbulence.model=k_epsilon"], "choose one of"),
         (["flume.mode=buffers", "flume.buffer_width_dp=2"], "at least the kernel support"),
         (["turbulence.offset=1"], "must be true or false"),

@@ -68,10 +68,10 @@ class Key:
 
 
 def _key(default: Any, doc: str, *, unit: str = "", choices: tuple[str, ...] | None = None,
-         engine: str | None = None, kind: type | None = None) -> Any:
+         engine: str | None = None, kind: type | None = None, auto: bool = False) -> Any:
     kind = kind or type(default)
     meta = {"doc": doc, "unit": unit, "choices": choices, "engine": engine, "kind": kind,
-            "auto": default == AUTO}
+            "auto": auto or default == AUTO}
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -98,8 +98,11 @@ class Flume:
     length_H: float = _key(4.0, "flume length in units of H (paper: 50 with buffers); built a "
                                 "whole number of dp columns long")
     wall_layers: int = _key(3, "bed particle layers")
-    ghost_velocity: float = _key(-0.025, "u_g of the bed in the shear terms; `sphflume "
-                                         "calibrate` finds it", unit="m/s")
+    ghost_velocity: float | str = _key(
+        -0.025, "u_g of the bed in the shear terms, a number or auto; `sphflume calibrate` "
+                "finds it; auto = sphflume's fitted formula (sphflume.ghost_formula), "
+                "resolved when the flume is built; `sphflume check` prints its estimate",
+        unit="m/s", kind=float, auto=True)
     buffer_velocity: float | str = _key(AUTO, "U_buf; auto = log-law depth mean; calibrated "
                                               "from the gauges", unit="m/s", kind=float)
     buffer_width_dp: float = _key(3.0, "buffer width in dp (at least the kernel support 2h)")
@@ -484,7 +487,7 @@ def validate(case: Case) -> None:
             raise _bad(f"turbulence.{key}", getattr(t, key), "must be at most 1 (Smagorinsky "
                        "constants are about 0.1-0.2, Yoshizawa's 0.0066)")
     U_log = theory.depth_mean_velocity(H, f.s, f.ks, g=f.g, nu=f.nu)
-    if abs(fl.ghost_velocity) > 5 * U_log:
+    if isinstance(fl.ghost_velocity, float) and abs(fl.ghost_velocity) > 5 * U_log:
         raise _bad("flume.ghost_velocity", fl.ghost_velocity, f"|u_g| must be at most 5 times the "
                    f"log-law depth mean U = {U_log:.4g} m/s (calibrated values lie within "
                    "+-0.3 U)")

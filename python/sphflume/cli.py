@@ -1,7 +1,7 @@
 """The ``sphflume`` command line.
 
 Exit codes: 0 success, 1 the run failed a diagnostic check (a last frame is written), its
-results are undefined, or a calibration did not converge, 2 bad input (case, option, file or
+results are undefined, a calibration did not converge, or a case of a sweep failed, 2 bad input (case, option, file or
 a folder in use), 3 stopped by SIGINT/SIGTERM after writing a checkpoint (continue with
 ``--resume``), 4 writing the output failed (disk full, file-size limit), 130 interrupted
 before a run started.
@@ -134,6 +134,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from sphflume import case as case_mod
     from sphflume.flume import gauge_positions, scene_from_case, x_window
+    from sphflume.ghost_formula import check_lines
     from sphflume.runner import DEFAULT_CASE_OVERRIDES, describe
     from sphflume.simulation import Simulation
 
@@ -146,6 +147,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     xw = x_window(case)
     print(f"  profile x-window: {xw[0] / H:.1f}-{xw[1] / H:.1f} H; gauges at "
           + ", ".join(f"{x / H:.1f} H" for x in gauge_positions(case)))
+    f = case.flow
+    print("\n".join(check_lines(f.H, f.s, f.ks, case.numerics.dp, f.g, f.nu)))
     r = case.run
     stable = sim.stable_dt()
     print(f"  run: {r.end_time} s, averaging after {r.spinup} s, initial dt = "
@@ -176,6 +179,118 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     for p in plot_run(args.run, args.out):
         print(f"wrote {p}")
     return EXIT_OK
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sphflume import sweep
+
+    if args.paper_grid:
+        if args.grid:
+            raise ValueError("--paper-grid writes the paper's grid; a grid file cannot be "
+                             "given with it")
+        if not all(math.isfinite(d) and d > 0 for d in args.dp):
+            raise ValueError(f"--dp {' '.join(map(str, args.dp))}: particle spacings [mm] "
+                             "must be positive")
+        p = Path(args.paper_grid)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(sweep.paper_grid_text(tuple(args.dp)))
+        print(f"wrote {p} ({len(sweep.load_grid(p).cases())} cases)")
+        return EXIT_OK
+    if not args.grid:
+        raise ValueError("give a grid file, or --paper-grid PATH to write the paper's grid")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers {args.workers}: must be an integer >= 1")
+    if args.workers is not None and args.scheduler:
+        raise ValueError("--workers sets the size of the local cluster; with --scheduler the "
+                         "cluster is the one at that address")
+    grid = sweep.load_grid(args.grid)
+    if args.estimate:
+        specs = grid.cases()
+        total = 0.0
+        for spec in specs:
+            c = sweep.estimate_cost(spec)
+            total += c
+            print(f"{spec.name}: {c / 60:.1f} min of one core")
+        print(f"total: {total / 3600:.1f} core-hours ({len(specs)} cases)")
+        return EXIT_OK
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{Path(args.grid).stem}"
+    rows = sweep.run_sweep(grid, out, scheduler=args.scheduler, workers=args.workers,
+                           retry_failed=args.retry_failed, quiet=args.quiet,
+                           memory_limit=args.memory_limit)
+    failed = [r for r in rows if r["status"] == "failed"]
+    print(f"sweep: {len(rows) - len(failed)} of {len(rows)} cases finished, {len(failed)} "
+          f"failed; table {out / 'results.csv'}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def _cmd_fit_ghost_velocity(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sphflume import ghost_formula, sweep
+
+    for flag, value in (("--generations", args.generations), ("--population", args.population)):
+        if value < 1:
+            raise ValueError(f"{flag} {value}: must be an integer >= 1")
+    if not Path(args.table).is_file():
+        raise ValueError(f"results table {args.table!r} does not exist")
+    rows = sweep.read_table(args.table)
+    data = ghost_formula.fit_table(rows, solver=args.solver, generations=args.generations,
+                                   pop_size=args.population, seed=args.seed,
+                                   source=Path(args.table).name)
+    print("\n".join(ghost_formula.report_lines(data)))
+    print(f"wrote {ghost_formula.write_data(data, args.out)}")
+    return EXIT_OK
+
+
+def _add_sweep_parsers(sub: Any) -> None:
+    sw = sub.add_parser(
+        "sweep", help="run every case of a grid file as Dask tasks (resumable); results table",
+        description="Runs every case of GRID.toml as one Dask task each (a calibration over "
+                    "runs, or one run at a fixed or formula u_g), by default on a "
+                    "LocalCluster of single-threaded worker processes, one per core. Resumes: "
+                    "finished cases and finished runs are never recomputed. Writes "
+                    "OUT/results.csv, OUT/mre_by_zone.png and OUT/ug_vs_inputs.png. Exit 1 "
+                    "when a case failed (its row holds the message).")
+    sw.add_argument("grid", nargs="?", help="grid file (TOML, see README: Sweeps)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="submit to an existing Dask scheduler (e.g. tcp://host:8786); OUT must "
+                         "then be on a filesystem the workers share")
+    sw.add_argument("--workers", type=int, metavar="N",
+                    help="workers of the local cluster (default: one per core)")
+    sw.add_argument("--memory-limit", default="auto", metavar="BYTES",
+                    help="memory limit per local worker, e.g. 2GiB (default: auto, RAM/workers)")
+    sw.add_argument("--out", help="output folder (default: runs/sweep-<grid file stem>)")
+    sw.add_argument("--retry-failed", action="store_true",
+                    help="run again the cases recorded as failed (default: keep their record)")
+    sw.add_argument("--estimate", action="store_true",
+                    help="print the cases and their expected single-core cost; run nothing")
+    sw.add_argument("--paper-grid", metavar="PATH",
+                    help="write the paper's case grid (4 ks x 3 H x 3 s x dp, filter "
+                         "0.25 ks < dp) to PATH and exit")
+    sw.add_argument("--dp", type=float, nargs="+", metavar="MM", default=[2.0, 3.0, 4.0],
+                    help="dp values [mm] of --paper-grid (default: 2 3 4)")
+    sw.add_argument("--quiet", action="store_true", help="no progress output")
+    fit = sub.add_parser(
+        "fit-ghost-velocity",
+        help="fit sphflume's ghost-velocity formula to a sweep's results table (EPR, NSGA-II)",
+        description="Evolutionary polynomial regression of u_g/u* per regime (smooth, "
+                    "transitional, rough) over the candidate inputs H/dp, ks/dp, s, H/ks, h*, "
+                    "d*p, k*s: pymoo's NSGA-II over term structures (at most 4 terms, ln as "
+                    "inner function), coefficients by least squares; objectives fit error and "
+                    "number of terms. Prints the Pareto fronts and the chosen formulas with "
+                    "R^2 and leave-one-condition-out error, and writes the formula file.")
+    fit.add_argument("table", help="results table of a sweep (CSV)")
+    fit.add_argument("--out", metavar="PATH",
+                     help="formula file to write (default: the one shipped in the package, "
+                          "sphflume/data/ghost_velocity_formula.json)")
+    fit.add_argument("--solver", choices=["lstsq", "nnls"], default="lstsq",
+                     help="coefficients by least squares (default) or non-negative least "
+                          "squares with a free constant (the paper's)")
+    fit.add_argument("--generations", type=int, default=150, help="NSGA-II generations (150)")
+    fit.add_argument("--population", type=int, default=100, help="NSGA-II population (100)")
+    fit.add_argument("--seed", type=int, default=1, help="random seed (1)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -236,11 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="PNG figures of a run (profiles, stresses, gauges)")
     pl.add_argument("run", help="run folder or its run.h5")
     pl.add_argument("--out", help="folder for the PNG files (default: beside the run)")
+    _add_sweep_parsers(sub)
     return p
 
 
 _COMMANDS = {"info": _cmd_info, "run": _cmd_run, "calibrate": _cmd_calibrate,
-             "check": _cmd_check, "init": _cmd_init, "plot": _cmd_plot}
+             "check": _cmd_check, "init": _cmd_init, "plot": _cmd_plot, "sweep": _cmd_sweep,
+             "fit-ghost-velocity": _cmd_fit_ghost_velocity}
 
 
 def exit_code(err: BaseException) -> int:

@@ -30,7 +30,7 @@ import numpy as np
 from sphflume import __version__, diagnostics, probes, theory
 from sphflume import case as case_mod
 from sphflume.case import Case
-from sphflume.flume import gauge_positions, scene_from_case, x_window
+from sphflume.flume import gauge_positions, ghost_velocity_estimate, scene_from_case, x_window
 from sphflume.output import (
     CheckpointError,
     RunWriter,
@@ -237,8 +237,14 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
                      f"number of dp columns, {round(built / case.numerics.dp)})")
     lines += ["  " + s for s in d.lines()]
     lines.append(f"  particles: {scene.n_fluid} fluid + {scene.n_wall} bed = {scene.n_fluid + scene.n_wall}")
-    lines.append(f"  ghost velocity u_g = {case.flume.ghost_velocity} m/s "
-                 f"(u_g/u* = {case.flume.ghost_velocity / d.u_star:.3f})")
+    u_g = float(scene.meta["ghost_velocity"])  # the value used ("auto": resolved)
+    if case.flume.ghost_velocity == case_mod.AUTO:
+        _, err = ghost_velocity_estimate(case)
+        lines.append(f"  ghost velocity u_g = auto: {u_g:+.4f} m/s +- {err:.4f} from the fitted "
+                     f"formula (u_g/u* = {u_g / d.u_star:.3f})")
+    else:
+        lines.append(f"  ghost velocity u_g = {case.flume.ghost_velocity} m/s "
+                     f"(u_g/u* = {u_g / d.u_star:.3f})")
     if case.flume.mode == "buffers":
         ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
         shape = ("uniform" if case.flume.buffer_profile == "uniform"
