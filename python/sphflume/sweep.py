@@ -618,8 +618,9 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
 # ----------------------------------------------------------------------------
 
 #: Seconds of one core per particle-step of the flume set at 750-2800 particles, measured:
-#: H50s2ks10(4), 750 particles, 48195 steps in 78 s on one core (README, accuracy ladder).
-SECONDS_PER_PARTICLE_STEP = 78.0 / (750 * 48195)
+#: the default case H50s2ks10(4)-quick, 750 particles, 17982 steps in 13.5 s on one core
+#: (README, quick start; the engine before the pair-loop rewrite took 78 s for 48195 steps).
+SECONDS_PER_PARTICLE_STEP = 13.5 / (750 * 17982)
 #: Runs per calibration of the secant in the reproduction (2-4, README).
 RUNS_PER_CALIBRATION = 4
 
