@@ -353,12 +353,13 @@ def lattice_length(length: float, dp: float) -> float:
     return length if abs(columns * dp - length) <= 1e-9 * length else columns * dp
 
 
-#: Order of magnitude of the cost and size of one particle, for the estimates made before
-#: anything is built: about 2 us per particle-step on one thread with the flume's effects
-#: (benchmarks/results/bench_step.md: 1.0-1.3 us with 1-2 threads at 1e5 particles), and
-#: about 1 kB of memory per particle (the engine's fields, its neighbour grid and the
-#: arrays the flume is built from, with a margin).
-SECONDS_PER_PARTICLE_STEP = 2e-6
+#: The cost and size of one particle, for the estimates made before anything is built: the
+#: flume's effects on one thread, measured on the default case H50s2ks10(4)-quick (750
+#: particles, 17982 steps in 13.5 s; README, quick start; 1e5 particles run at 0.9-1.4 M
+#: particle-steps/s on 1-2 threads, benchmarks/results/bench_step.md), and about 1 kB of
+#: memory per particle (the engine's fields, its neighbour list and grid and the arrays the
+#: flume is built from, with a margin).
+SECONDS_PER_PARTICLE_STEP = 13.5 / (750 * 17982)
 BYTES_PER_PARTICLE = 1024
 #: A run of more steps than this is refused as a mistyped value (years of CPU).
 MAX_STEPS = 1e9

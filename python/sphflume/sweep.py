@@ -617,10 +617,8 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
 # cost estimate
 # ----------------------------------------------------------------------------
 
-#: Seconds of one core per particle-step of the flume set at 750-2800 particles, measured:
-#: the default case H50s2ks10(4)-quick, 750 particles, 17982 steps in 13.5 s on one core
-#: (README, quick start; the engine before the pair-loop rewrite took 78 s for 48195 steps).
-SECONDS_PER_PARTICLE_STEP = 13.5 / (750 * 17982)
+#: Seconds of one core per particle-step of the flume set (measured, sphflume.case).
+SECONDS_PER_PARTICLE_STEP = case_mod.SECONDS_PER_PARTICLE_STEP
 #: Runs per calibration of the secant in the reproduction (2-4, README).
 RUNS_PER_CALIBRATION = 4
 
