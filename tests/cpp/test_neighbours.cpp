@@ -5,6 +5,7 @@
 #include <sphflume/kernels/cubic_spline.hpp>
 #include <sphflume/kernels/wendland_c2.hpp>
 #include <sphflume/neighbours/cell_grid.hpp>
+#include <sphflume/neighbours/neighbour_list.hpp>
 
 #include <Eigen/Dense>
 
@@ -173,6 +174,94 @@ TEST_CASE("neighbours: CellGrid equals brute force, periodic in x (minimum image
     CAPTURE(L);
     compare_with_brute_force(spec, pos, cell);
     compare_with_brute_force(spec, pos, 0.8 * cell);
+  }
+}
+
+namespace {
+
+// The neighbour list (neighbour_list.hpp) against brute force, in original indices: every
+// pair within the radius and no other, each entry's image offset giving the minimum-image
+// r_a - r_b, and wall targets listing fluid neighbours only. `indirect` builds it from a grid
+// whose permutation is not applied (the refresh within a step).
+void compare_list_with_brute_force(const GridSpec& spec, const std::vector<Real>& pos0,
+                                   Real radius, bool indirect) {
+  const std::size_t n = pos0.size() / 2;
+  std::vector<std::int64_t> kind0(n);
+  for (std::size_t i = 0; i < n; ++i) kind0[i] = (i % 5 == 0) ? 1 : 0;  // a fifth are walls
+  CellGrid grid(spec);
+  std::vector<Index> order;
+  grid.build(pos0.data(), static_cast<Index>(n), order);
+  std::vector<Real> pos = pos0;
+  std::vector<std::int64_t> kind = kind0;
+  std::vector<Index> original(n);  // original index of slot i
+  for (std::size_t i = 0; i < n; ++i) original[i] = static_cast<Index>(i);
+  if (!indirect) {
+    pos = permuted(pos0, order);
+    for (std::size_t i = 0; i < n; ++i) {
+      kind[i] = kind0[static_cast<std::size_t>(order[i])];
+      original[i] = order[i];
+    }
+  }
+  sphflume::NeighbourList nl;
+  nl.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false,
+           indirect ? order.data() : nullptr);
+  const Real L = spec.x_max - spec.x_min;
+  std::size_t mismatches = 0, bad_vectors = 0, total = 0, across = 0;
+  for (std::size_t a = 0; a < n; ++a) {
+    std::vector<Index> got;
+    for (Index j = 0; j < nl.count(static_cast<Index>(a)); ++j) {
+      const auto e = nl.row(static_cast<Index>(a))[j];
+      const auto b = static_cast<std::size_t>(sphflume::NeighbourList::index(e));
+      got.push_back(original[b]);
+      const Real rx = (pos[2 * a] - pos[2 * b]) + nl.image_offsets()[sphflume::NeighbourList::image(e)];
+      Real dx = pos[2 * a] - pos[2 * b];
+      if (spec.periodic_x) dx -= L * std::round(dx / L);
+      if (std::abs(rx - dx) > 1e-12 * L) ++bad_vectors;
+      if (sphflume::NeighbourList::image(e) != 0) ++across;
+    }
+    std::sort(got.begin(), got.end());
+    const auto a0 = static_cast<std::size_t>(original[a]);
+    std::vector<Index> want;
+    for (std::size_t b = 0; b < n; ++b) {
+      if (b == a0 || (kind0[a0] != 0 && kind0[b] != 0)) continue;
+      Real dx = pos0[2 * a0] - pos0[2 * b];
+      const Real dy = pos0[2 * a0 + 1] - pos0[2 * b + 1];
+      if (spec.periodic_x) dx -= L * std::round(dx / L);
+      if (dx * dx + dy * dy < radius * radius) want.push_back(static_cast<Index>(b));
+    }
+    total += want.size();
+    if (got != want) ++mismatches;
+  }
+  CHECK(mismatches == 0);
+  CHECK(bad_vectors == 0);
+  CHECK(total > 4 * n);
+  if (spec.periodic_x) CHECK(across > 0);  // the seam is exercised
+}
+
+}  // namespace
+
+TEST_CASE("neighbours: the neighbour list equals brute force (sorted and refresh builds)") {
+  const Real cell = 0.03;
+  GridSpec open;
+  open.cell_min = cell;
+  const std::vector<Real> pos = random_points(4242, -0.1, 0.35, 0.02, 0.25, cell);
+  for (bool indirect : {false, true}) {
+    CAPTURE(indirect);
+    compare_list_with_brute_force(open, pos, cell, indirect);
+    compare_list_with_brute_force(open, pos, 0.7 * cell, indirect);
+  }
+  for (Real L : {0.45, 0.0905}) {
+    GridSpec spec;
+    spec.cell_min = cell;
+    spec.periodic_x = true;
+    spec.x_min = -0.1;
+    spec.x_max = -0.1 + L;
+    const std::vector<Real> pp = random_points(99, spec.x_min, spec.x_max, 0.0, 0.2, cell);
+    for (bool indirect : {false, true}) {
+      CAPTURE(L);
+      CAPTURE(indirect);
+      compare_list_with_brute_force(spec, pp, cell, indirect);
+    }
   }
 }
 
