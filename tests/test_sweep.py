@@ -211,7 +211,8 @@ def test_cli_paper_grid_and_estimate(tmp_path, capsys):
     small.write_text("[sweep]\nH = [0.05]\ns = [0.002]\nks = [0.01]\ndp = [0.004]\n")
     assert main(["sweep", str(small), "--estimate"]) == 0
     out = capsys.readouterr().out
-    # 4 runs x 750 particles x ~48,000 steps x the measured cost: about 5 minutes of a core
+    # 4 runs x 750 particles x ~48,000 steps x the measured cost (the default case: 17982
+    # steps of 750 particles in 13.5 s): about 2.4 minutes of a core
     minutes = float(out.split(": ")[1].split(" min")[0])
-    assert 3 < minutes < 8
+    assert 1.6 < minutes < 3.6
     assert main(["sweep", str(tmp_path / "missing.toml")]) == 2
