@@ -27,6 +27,7 @@ add_library(sphflume_physics STATIC
   cpp/src/config.cpp
   cpp/src/dispatch.cpp
   cpp/src/simulation.cpp
+  cpp/src/wall_function.cpp
 )
 target_include_directories(sphflume_physics PUBLIC cpp/include)
 target_link_libraries(sphflume_physics PUBLIC Eigen3::Eigen)
@@ -73,6 +74,7 @@ if(SPHFLUME_BUILD_TESTS)
     tests/cpp/test_integrators.cpp
     tests/cpp/test_reference.cpp
     tests/cpp/test_determinism.cpp
+    tests/cpp/test_wall_function.cpp
   )
   target_include_directories(sphflume_cpp_tests PRIVATE ${DOCTEST_INCLUDE_DIR} tests/cpp)
   target_link_libraries(sphflume_cpp_tests PRIVATE sphflume_physics)

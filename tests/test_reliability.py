@@ -31,12 +31,15 @@ def _final_state(res) -> dict[str, np.ndarray]:
     return {k: sim.field(k)[order].copy() for k in ("position", "velocity", "density", "wall_velocity")}
 
 
-def test_restart_is_bitwise_exact(tmp_path) -> None:
-    straight = run_case(_case(), tmp_path / "a", quiet=True)
+@pytest.mark.parametrize("bed", ["ghost_velocity", "wall_function"])
+def test_restart_is_bitwise_exact(tmp_path, bed: str) -> None:
+    # The wall function's filtered reference velocities are part of the checkpoint.
+    case = _case(f"flume.bed='{bed}'")
+    straight = run_case(case, tmp_path / "a", quiet=True)
     with pytest.raises(RunInterrupted, match="checkpoint was written"):
-        run_case(_case(), tmp_path / "b", quiet=True, max_steps=700)
+        run_case(case, tmp_path / "b", quiet=True, max_steps=700)
     assert list_checkpoints(tmp_path / "b")
-    resumed = run_case(_case(), tmp_path / "b", quiet=True, resume=True)
+    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True)
     assert resumed.steps == straight.steps
     a, b = _final_state(straight), _final_state(resumed)
     for k in a:
@@ -48,6 +51,12 @@ def test_restart_is_bitwise_exact(tmp_path) -> None:
         assert np.array_equal(fa["probes/time"][()], fb["probes/time"][()])
         assert np.array_equal(fa["probes/gauges"][()], fb["probes/gauges"][()], equal_nan=True)
         assert sorted(fa["frames"]) == sorted(fb["frames"])
+        if bed == "wall_function":
+            ua, ub = fa["probes/bed_friction_velocity"][()], fb["probes/bed_friction_velocity"][()]
+            assert ua.shape == (len(fa["probes/time"]), 2) and (ua > 0).all()
+            assert np.array_equal(ua, ub)
+        else:
+            assert "bed_friction_velocity" not in fa["probes"]
     # Only the last two checkpoints are kept.
     assert len(list_checkpoints(tmp_path / "b")) <= 2
 
@@ -445,3 +454,23 @@ def test_a_signal_before_the_first_step_gives_exit_130_or_a_checkpoint(tmp_path,
     assert "by signal 15" in capsys.readouterr().err
     with h5py.File(list_checkpoints(tmp_path / "b")[-1]) as f:
         assert int(f.attrs["step"]) == 0
+
+
+@pytest.mark.parametrize("delay", [0.15, 0.3, 0.5])
+def test_a_signal_while_the_command_loads_gives_exit_130_and_no_traceback(delay: float) -> None:
+    # The console script's launcher (_sphflume_launch) catches a Ctrl-C while numpy, h5py and
+    # the engine load. A signal before the interpreter itself is up kills the process
+    # (returncode -2), one after the import reaches the command's own handler (also 130);
+    # a fast machine may have finished `info` (0). None of them prints a traceback.
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("sphflume")
+    proc = subprocess.Popen([str(exe), "info"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (130, -signal.SIGINT, 0), (proc.returncode, err)
+    assert "Traceback" not in err, err
+    if proc.returncode == 130:
+        assert err.strip().endswith("sphflume: interrupted"), err

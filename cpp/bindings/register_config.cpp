@@ -125,6 +125,15 @@ void register_config(py::module_& m) {
   bool_property(c, keys, "clamp_wall_density", &Config::clamp_wall_density);
   real_property(c, keys, "wall_average_time", &Config::wall_average_time);
   bool_property(c, keys, "wall_force", &Config::wall_force);
+  enum_property(c, keys, "bed", &Config::bed);
+  real_property(c, keys, "roughness", &Config::roughness);
+  real_property(c, keys, "wall_function_height", &Config::wall_function_height);
+  real_property(c, keys, "wall_function_band", &Config::wall_function_band);
+  real_property(c, keys, "wall_function_spacing", &Config::wall_function_spacing);
+  real_property(c, keys, "wall_function_filter", &Config::wall_function_filter);
+  real_property(c, keys, "wall_function_offset", &Config::wall_function_offset);
+  enum_property(c, keys, "wall_function_form", &Config::wall_function_form);
+  real_property(c, keys, "wall_function_response", &Config::wall_function_response);
   enum_property(c, keys, "integrator", &Config::integrator);
   real_property(c, keys, "cfl", &Config::cfl);
   real_property(c, keys, "fixed_dt", &Config::fixed_dt);

@@ -135,6 +135,27 @@ void register_simulation(py::module_& m) {
              if (!s.has_buffers()) return py::none();
              return py::float_(s.buffer_velocity());
            }, "U_buf of the inflow/outflow buffers [m/s]; None without buffers.")
+      .def_property_readonly("has_wall_function", &Simulation::has_wall_function)
+      .def("wall_function_state", &Simulation::wall_function_state,
+           "The wall function's filtered reference velocities (one per node) and its start flag.")
+      .def("set_wall_function_state", &Simulation::set_wall_function_state, py::arg("state"),
+           "Restore wall_function_state() (checkpoints).")
+      .def("wall_function_nodes", [](const Simulation& s) -> py::object {
+             if (!s.has_wall_function()) return py::none();
+             const auto& w = s.wall_function();
+             py::dict d;
+             d["x"] = w.node_x();
+             d["velocity"] = w.node_velocity();
+             d["friction_velocity"] = w.node_friction_velocity();
+             d["stress"] = w.node_stress();
+             if (w.ghost_form()) {
+               d["ghost_velocity"] = w.node_ghost_velocity();
+               d["transmitted_stress"] = w.node_transmitted_stress();
+             }
+             return std::move(d);
+           }, "Per node of the wall function: x [m], filtered reference velocity [m/s], "
+              "u_tau [m/s], law-of-the-wall bed stress [Pa], and in the ghost form u_g [m/s] "
+              "and the filtered stress the bed transmits [Pa]; None without a wall function.")
       .def_property_readonly("list_refreshes", &Simulation::list_refreshes,
            "Neighbour-list rebuilds before a half step (the skin bound failed).")
       .def("shear_flux", &Simulation::shear_flux, py::arg("edges"), py::arg("x_lo"),

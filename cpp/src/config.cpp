@@ -54,6 +54,10 @@ const std::pair<NoSlipKind, const char*> kNoSlip[] = {{NoSlipKind::prescribed, "
 const std::pair<IntegratorKind, const char*> kIntegrator[] = {
     {IntegratorKind::predictor_corrector, "predictor_corrector"},
     {IntegratorKind::symplectic, "symplectic"}};
+const std::pair<BedModel, const char*> kBed[] = {{BedModel::ghost_velocity, "ghost_velocity"},
+                                                 {BedModel::wall_function, "wall_function"}};
+const std::pair<WallFunctionForm, const char*> kWallFunctionForm[] = {
+    {WallFunctionForm::ghost_velocity, "ghost_velocity"}, {WallFunctionForm::force, "force"}};
 
 void require(bool ok, const std::string& key, Real value, const std::string& allowed) {
   if (ok) return;
@@ -72,6 +76,8 @@ const char* to_string(PressureForm e) { return name_of(e, kPressure); }
 const char* to_string(WallPressureKind e) { return name_of(e, kWall); }
 const char* to_string(NoSlipKind e) { return name_of(e, kNoSlip); }
 const char* to_string(IntegratorKind e) { return name_of(e, kIntegrator); }
+const char* to_string(BedModel e) { return name_of(e, kBed); }
+const char* to_string(WallFunctionForm e) { return name_of(e, kWallFunctionForm); }
 void from_string(const std::string& k, const std::string& w, KernelKind& e) { parse(k, w, e, kKernel); }
 void from_string(const std::string& k, const std::string& w, DiffusionKind& e) { parse(k, w, e, kDiffusion); }
 void from_string(const std::string& k, const std::string& w, ViscosityKind& e) { parse(k, w, e, kViscosity); }
@@ -80,6 +86,8 @@ void from_string(const std::string& k, const std::string& w, PressureForm& e) { 
 void from_string(const std::string& k, const std::string& w, WallPressureKind& e) { parse(k, w, e, kWall); }
 void from_string(const std::string& k, const std::string& w, NoSlipKind& e) { parse(k, w, e, kNoSlip); }
 void from_string(const std::string& k, const std::string& w, IntegratorKind& e) { parse(k, w, e, kIntegrator); }
+void from_string(const std::string& k, const std::string& w, BedModel& e) { parse(k, w, e, kBed); }
+void from_string(const std::string& k, const std::string& w, WallFunctionForm& e) { parse(k, w, e, kWallFunctionForm); }
 
 void Config::validate() const {
   auto finite = [](Real x) { return std::isfinite(x); };
@@ -116,6 +124,38 @@ void Config::validate() const {
   if (periodic_x || buffers) {
     require(finite(x_min) && finite(x_max) && x_max > x_min, "x_max", x_max,
             "x_max must exceed x_min = " + std::to_string(x_min));
+  }
+  if (bed == BedModel::wall_function) {
+    require(periodic_x || buffers, "bed", 0,
+            "'wall_function' needs the flume's streamwise extent: periodic_x or buffers");
+    require(wall_pressure == WallPressureKind::dbc && no_slip == NoSlipKind::prescribed, "bed", 0,
+            "'wall_function' replaces the bed's shear terms; it needs wall_pressure = 'dbc' and "
+            "no_slip = 'prescribed'");
+    require(finite(roughness) && roughness > 0, "roughness", roughness,
+            "the wall function needs the roughness height ks > 0 [m]");
+    require(finite(depth) && depth > 0, "depth", depth, "the wall function needs the depth H > 0 [m]");
+    require(finite(wall_function_height) && wall_function_height > 0 &&
+                wall_function_height < depth,
+            "wall_function_height", wall_function_height,
+            "the reference height must lie inside the flow, 0 < y_r < H = " + std::to_string(depth));
+    require(finite(wall_function_band) && wall_function_band >= 0 &&
+                wall_function_band < wall_function_height,
+            "wall_function_band", wall_function_band,
+            "the reference band's half-width must be >= 0 (0: dp) and below the reference height");
+    const Real band = wall_function_band > 0 ? wall_function_band : dp;
+    require(band < wall_function_height, "wall_function_height", wall_function_height,
+            "the reference band must lie above the bed: y_r must exceed the band's half-width " +
+                std::to_string(band) + " m");
+    require(wall_function_height + band <= depth, "wall_function_band", band,
+            "the reference band must lie inside the flow: y_r + b <= H = " + std::to_string(depth));
+    require(finite(wall_function_spacing) && wall_function_spacing > 0, "wall_function_spacing",
+            wall_function_spacing, "the node spacing must be positive [m]");
+    require(finite(wall_function_filter) && wall_function_filter >= 0, "wall_function_filter",
+            wall_function_filter, "must be >= 0 [s] (0: no filter)");
+    require(finite(wall_function_offset) && wall_function_offset >= 0, "wall_function_offset",
+            wall_function_offset, "must be >= 0 [m]");
+    require(finite(wall_function_response) && wall_function_response > 0,
+            "wall_function_response", wall_function_response, "must be positive [s]");
   }
   if (periodic_x && buffers) {
     throw std::invalid_argument(

@@ -35,7 +35,8 @@ template <class K, class V, class P>
 void flux(const Config& c, const ParticleView& v, const physics::Prepared& pr,
           const NeighbourList& nl, const std::vector<Real>& edges, Real x_lo, Real x_hi,
           std::vector<Real>& out) {
-  shear_flux(K(c), V(c), P(c), c.eta2(), v, pr, nl, edges, x_lo, x_hi, out);
+  const Real wall_shear = c.bed == BedModel::wall_function && c.wall_function_form == WallFunctionForm::force ? 0 : 1;
+  shear_flux(K(c), V(c), P(c), c.eta2(), wall_shear, v, pr, nl, edges, x_lo, x_hi, out);
 }
 
 template <class K>

@@ -92,7 +92,11 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   f.add_int("kind", "", true);
   f.add_int("id", "", true);
   if (cfg_.wall_average_time > 0) f.add_real("wall_density_mean", 1, "kg/m^3", true);
-  if (cfg_.wall_force) f.add_real("wall_acceleration", 2, "m/s^2", false, false);
+  const bool wf_ghost = cfg_.bed == BedModel::wall_function &&
+                        cfg_.wall_function_form == WallFunctionForm::ghost_velocity;
+  // The wall function's ghost form measures the stress the bed transmits from this field.
+  if (cfg_.wall_force || wf_ghost)
+    f.add_real("wall_acceleration", 2, "m/s^2", false, false);
   if (cfg_.no_slip == NoSlipKind::adami) f.add_real("shear_velocity", 2, "m/s", false, false);
   if (cfg_.turbulence != TurbulenceKind::none) {
     f.add_real("sps_stress", 3, "m^2/s^2/(kg/m^3)", false, false);
@@ -120,6 +124,10 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
     if (view_.kind[i] != 0) view_.vel[2 * i] = view_.vel[2 * i + 1] = 0;
   }
   if (cfg_.buffers) buffers_.emplace(cfg_);
+  if (cfg_.bed == BedModel::wall_function) {
+    wall_function_.emplace(cfg_);
+    wall_function_->start(view_);  // the filter at the initial velocities, u_g at the bed's
+  }
   build_plan();
 }
 
@@ -191,7 +199,7 @@ void Simulation::build_plan() {
   const bool laminar = cfg_.viscosity == ViscosityKind::laminar;
   const bool artificial = cfg_.viscosity == ViscosityKind::artificial;
   const bool sps = cfg_.turbulence != TurbulenceKind::none;
-  rates.push_back(Stage{"pair_forces", [this, diffusion, laminar, artificial, sps] {
+  const Stage pair_stage{"pair_forces", [this, diffusion, laminar, artificial, sps] {
                           const pipeline::RatesResult r =
                               passes_.rates(cfg_, view_, prepared_, nlist_, parallel());
                           // Per-pair effects are inside the pair loop; count their evaluations
@@ -208,7 +216,14 @@ void Simulation::build_plan() {
                           if (artificial) add("artificial_viscosity");
                           if (sps) add("sps_stress");
                           return r.fluid_pairs + r.wall_pairs;
-                        }});
+                        }};
+  rates.push_back(pair_stage);
+  if (wall_function_ && !wall_function_->ghost_form()) {
+    rates.push_back(Stage{"bed_shear", [this] {
+                            wall_function_->apply(view_, parallel());
+                            return Index(0);
+                          }});
+  }
   rates_plan_ = rates;
 
   std::vector<Stage> buffers;
@@ -263,6 +278,12 @@ void Simulation::build_plan() {
                             return Index(0);
                           }});
   }
+  if (wall_function_) {
+    plan_.push_back(Stage{"wall_function", [this] {
+                            wall_function_->update(view_, dt_);
+                            return Index(0);
+                          }});
+  }
   // The search that opens rates_plan_ callers (evaluate_rates_now, shear_flux).
   rates_plan_.insert(rates_plan_.begin(), search_stage);
 }
@@ -295,10 +316,34 @@ std::vector<Real> Simulation::shear_flux(const std::vector<Real>& edges, Real x_
     if (!(edges[k] > edges[k - 1])) throw std::invalid_argument("edges must be increasing");
   // Same state the next step starts from: sorted, pressure and wall/SPS fields current.
   for (const auto& s : rates_plan_)
-    if (s.name != "pair_forces") pipeline::run_stage(s, counters_);
+    if (s.name != "pair_forces" && s.name != "bed_shear") pipeline::run_stage(s, counters_);
   std::vector<Real> out;
   passes_.flux(cfg_, view_, prepared_, nlist_, edges, x_lo, x_hi, out);
+  if (wall_function_ && !wall_function_->ghost_form()) {
+    // The bed's force on a fluid particle crosses every plane between the bed and it.
+    wall_function_->accelerations(view_, bed_ax_);
+    for (Index a = 0; a < view_.n; ++a) {
+      const Real xa = view_.pos[2 * a], ya = view_.pos[2 * a + 1];
+      if (bed_ax_[a] == 0 || xa < x_lo || xa >= x_hi) continue;
+      for (std::size_t k = 0; k < edges.size(); ++k)
+        if (edges[k] > cfg_.bed_y && edges[k] <= ya) out[k] -= view_.mass[a] * bed_ax_[a];
+    }
+  }
   return out;
+}
+
+const boundaries::WallFunction& Simulation::wall_function() const {
+  if (!wall_function_)
+    throw std::invalid_argument("this simulation has no wall function (bed = 'ghost_velocity')");
+  return *wall_function_;
+}
+
+std::vector<Real> Simulation::wall_function_state() const { return wall_function().state(); }
+
+void Simulation::set_wall_function_state(const std::vector<Real>& s) {
+  if (!wall_function_)
+    throw std::invalid_argument("this simulation has no wall function (bed = 'ghost_velocity')");
+  wall_function_->set_state(s);
 }
 
 void Simulation::evaluate_rates_now() {

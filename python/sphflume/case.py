@@ -103,6 +103,28 @@ class Flume:
                 "finds it; auto = sphflume's fitted formula (sphflume.ghost_formula), "
                 "resolved when the flume is built; `sphflume check` prints its estimate",
         unit="m/s", kind=float, auto=True)
+    bed: str = _key("ghost_velocity", "how the bed transmits its shear: ghost_velocity (paper: "
+                                      "u_g in the pair terms) or wall_function (the law of the "
+                                      "wall from the local flow, no calibration)", engine="bed")
+    wall_function_form: str = _key("ghost_velocity", "wall function: how the bed transmits its "
+                                                     "stress: ghost_velocity (the bed particles' "
+                                                     "u_g set per node) or force (a force on the "
+                                                     "near-bed fluid, the bed's shear terms off)",
+                                   engine="wall_function_form")
+    wall_function_response: float = _key(0.2, "wall function, ghost form: response time of "
+                                              "the nodes' u_g", unit="s",
+                                         engine="wall_function_response")
+    wall_function_height: float = _key(0.5, "wall function: centre y_r of the reference band "
+                                            "above the numerical bed, in H")
+    wall_function_band: float = _key(0.3, "wall function: half-width b of the reference band, in "
+                                          "H (default: the main zone 0.2-0.8 H)")
+    wall_function_spacing: float = _key(1.0, "wall function: streamwise spacing of its nodes, "
+                                             "in H")
+    wall_function_filter: float = _key(0.1, "wall function: time constant of the reference "
+                                            "velocity's filter; 0 = none", unit="s")
+    wall_function_offset: bool = _key(False, "wall function: the law of the wall with the paper's "
+                                             "offset 0.25 ks (default: none, the law the "
+                                             "profiles are compared with)")
     buffer_velocity: float | str = _key(AUTO, "U_buf; auto = log-law depth mean; calibrated "
                                               "from the gauges", unit="m/s", kind=float)
     buffer_width_dp: float = _key(3.0, "buffer width in dp (at least the kernel support 2h)")
@@ -423,7 +445,7 @@ def _validate_engine(case: Case) -> None:
     cfg.c0 = 1.0  # stands for c0 = "auto", which the flume derives (always positive)
     for k in engine_to_case.values():
         value = getattr(getattr(case, k.section), k.name)
-        if value == AUTO:
+        if value == AUTO or k.engine == "bed":  # bed: its rules need the flume (validate())
             continue
         if k.engine == "h":  # the engine checks h against dp
             value = n.h_over_dp * n.dp
@@ -501,6 +523,34 @@ def validate(case: Case) -> None:
             f"turbulence.model = {t.model!r}; the SPS stress is added to the laminar term, so "
             "a turbulence model needs viscosity = 'laminar' (supported: laminar with any model; "
             "laminar, artificial or none with model = 'none')")
+    if fl.bed == "wall_function":
+        if not 0 < fl.wall_function_height < 1:
+            raise _bad("flume.wall_function_height", fl.wall_function_height,
+                       "the reference height must lie inside the flow, 0 < y_r/H < 1")
+        if not 0 < fl.wall_function_band < fl.wall_function_height:
+            raise _bad("flume.wall_function_band", fl.wall_function_band,
+                       "the band's half-width must be positive and below y_r "
+                       f"(flume.wall_function_height = {fl.wall_function_height:g}): the band "
+                       "would reach into the bed")
+        if fl.wall_function_height + fl.wall_function_band > 1:
+            raise _bad("flume.wall_function_band", fl.wall_function_band,
+                       "the band must lie inside the flow: y_r + b <= 1 (in H)")
+        if 2 * fl.wall_function_band * H < dp:
+            raise _bad("flume.wall_function_band", fl.wall_function_band,
+                       f"the band must hold a particle row: 2 b >= dp = {dp / H:.4g} H")
+        if not 0 < fl.wall_function_spacing <= fl.length_H:
+            raise _bad("flume.wall_function_spacing", fl.wall_function_spacing,
+                       f"the node spacing must lie in (0, length_H = {fl.length_H:g}] H")
+        if not (math.isfinite(fl.wall_function_response) and fl.wall_function_response > 0):
+            raise _bad("flume.wall_function_response", fl.wall_function_response,
+                       "must be positive [s]")
+        if not (math.isfinite(fl.wall_function_filter) and fl.wall_function_filter >= 0):
+            raise _bad("flume.wall_function_filter", fl.wall_function_filter,
+                       "must be >= 0 [s] (0: no filter)")
+        if n.wall_pressure != "dbc" or n.no_slip != "prescribed":
+            raise CaseError("flume.bed = 'wall_function' replaces the bed's shear terms; it "
+                            "needs numerics.wall_pressure = 'dbc' and numerics.no_slip = "
+                            "'prescribed'")
     if fl.wall_layers < 3:
         raise _bad("flume.wall_layers", fl.wall_layers, "at least 3 layers are needed to fill the kernel support 2h = 3 dp")
     if not fl.length_H > 0:

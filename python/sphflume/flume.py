@@ -224,9 +224,25 @@ def scene_from_case(case: Case) -> Scene:
         "turbulence": t.model, "cs": t.cs, "ci": t.ci, "coles_pi": t.coles_pi,
         "wall_force": True,
     }
+    ghost = resolved_ghost_velocity(case)
+    if fl.bed == "wall_function":
+        # The law of the wall sets the bed stress (boundaries/wall_function.hpp). Ghost form:
+        # the nodes' u_g start at the case's; force form: the bed particles keep their true
+        # velocity 0 in the SPS strain rate.
+        if fl.wall_function_form == "force":
+            ghost = 0.0
+        engine.update(bed="wall_function", roughness=f.ks,
+                      wall_function_form=fl.wall_function_form,
+                      wall_function_response=fl.wall_function_response,
+                      wall_function_height=fl.wall_function_height * f.H,
+                      wall_function_band=fl.wall_function_band * f.H,
+                      wall_function_spacing=fl.wall_function_spacing * f.H,
+                      wall_function_filter=fl.wall_function_filter,
+                      wall_function_offset=theory.OFFSET_FRACTION * f.ks
+                      if fl.wall_function_offset else 0.0)
     return build_flume(
         f.H, f.s, f.ks, n.dp, mode=fl.mode, length_H=fl.length_H,
-        wall_layers=fl.wall_layers, ghost_velocity=resolved_ghost_velocity(case),
+        wall_layers=fl.wall_layers, ghost_velocity=ghost,
         initial=fl.initial,
         buffer_velocity=None if fl.buffer_velocity == AUTO else float(fl.buffer_velocity),
         buffer_width_dp=fl.buffer_width_dp, buffer_profile=fl.buffer_profile,

@@ -112,6 +112,9 @@ class Sample:
     gauge_x: list[float]  # gauge positions [m]
     gauges: np.ndarray  # water depth at each gauge [m] (NaN: no water)
     depth_mean_u: float  # mean u of the particles in the x-window [m/s]
+    # The wall function's u_tau at each of its nodes [m/s] (flume.bed = wall_function), else None.
+    bed_friction_velocity: np.ndarray | None = None
+    bed_ghost_velocity: np.ndarray | None = None  # ghost form: u_g of each node [m/s]
 
 
 class SampleHook(Protocol):
@@ -156,20 +159,25 @@ class _Loop:
     gauge_rows: list[np.ndarray] = field(default_factory=list)
     umean_series: list[float] = field(default_factory=list)
     sample_times: list[float] = field(default_factory=list)
+    bed_rows: list[np.ndarray] = field(default_factory=list)  # wall function: u_tau per node
 
     def state(self) -> dict[str, Any]:
         rows = np.asarray(self.gauge_rows, dtype=float).reshape(len(self.gauge_rows), -1)
-        return {"next_sample": self.next_sample, "next_frame": self.next_frame,
-                "next_checkpoint": self.next_checkpoint, "gauge_rows": rows,
-                "umean_series": np.asarray(self.umean_series, dtype=float),
-                "sample_times": np.asarray(self.sample_times, dtype=float)}
+        st = {"next_sample": self.next_sample, "next_frame": self.next_frame,
+              "next_checkpoint": self.next_checkpoint, "gauge_rows": rows,
+              "umean_series": np.asarray(self.umean_series, dtype=float),
+              "sample_times": np.asarray(self.sample_times, dtype=float)}
+        if self.bed_rows:
+            st["bed_rows"] = np.asarray(self.bed_rows, dtype=float)
+        return st
 
     @classmethod
     def from_state(cls, st: dict[str, Any]) -> _Loop:
         return cls(float(st["next_sample"]), float(st["next_frame"]),
                    float(st["next_checkpoint"]), list(np.asarray(st["gauge_rows"])),
                    [float(x) for x in st["umean_series"]],
-                   [float(x) for x in st["sample_times"]])
+                   [float(x) for x in st["sample_times"]],
+                   list(np.asarray(st["bed_rows"])) if "bed_rows" in st else [])
 
 
 class _Progress:
@@ -237,14 +245,29 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
                      f"number of dp columns, {round(built / case.numerics.dp)})")
     lines += ["  " + s for s in d.lines()]
     lines.append(f"  particles: {scene.n_fluid} fluid + {scene.n_wall} bed = {scene.n_fluid + scene.n_wall}")
-    u_g = float(scene.meta["ghost_velocity"])  # the value used ("auto": resolved)
-    if case.flume.ghost_velocity == case_mod.AUTO:
-        _, err = ghost_velocity_estimate(case)
-        lines.append(f"  ghost velocity u_g = auto: {u_g:+.4f} m/s +- {err:.4f} from the fitted "
-                     f"formula (u_g/u* = {u_g / d.u_star:.3f})")
+    fl = case.flume
+    if fl.bed == "wall_function":
+        H = case.flow.H
+        offset = theory.OFFSET_FRACTION * case.flow.ks if fl.wall_function_offset else 0.0
+        lo = fl.wall_function_height - fl.wall_function_band
+        hi = fl.wall_function_height + fl.wall_function_band
+        form = (f"the nodes' ghost velocity (from {float(scene.meta['ghost_velocity']):+.4f} m/s, "
+                f"response {fl.wall_function_response:g} s)"
+                if fl.wall_function_form == "ghost_velocity"
+                else "a force on the near-bed fluid (bed shear terms off)")
+        lines.append(f"  bed: wall function, law of the wall over the band {lo:g}-{hi:g} H "
+                     f"({lo * H * 1e3:.1f}-{hi * H * 1e3:.1f} mm; offset {offset * 1e3:.2f} mm), "
+                     f"nodes every {fl.wall_function_spacing:g} H, filter "
+                     f"{fl.wall_function_filter:g} s; stress through {form}")
     else:
-        lines.append(f"  ghost velocity u_g = {case.flume.ghost_velocity} m/s "
-                     f"(u_g/u* = {u_g / d.u_star:.3f})")
+        u_g = float(scene.meta["ghost_velocity"])  # the value used ("auto": resolved)
+        if fl.ghost_velocity == case_mod.AUTO:
+            _, err = ghost_velocity_estimate(case)
+            lines.append(f"  bed: ghost velocity u_g = auto: {u_g:+.4f} m/s +- {err:.4f} from "
+                         f"the fitted formula (u_g/u* = {u_g / d.u_star:.3f})")
+        else:
+            lines.append(f"  bed: ghost velocity u_g = {fl.ghost_velocity} m/s "
+                         f"(u_g/u* = {u_g / d.u_star:.3f})")
     if case.flume.mode == "buffers":
         ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
         shape = ("uniform" if case.flume.buffer_profile == "uniform"
@@ -288,7 +311,10 @@ class _Probes:
                                              width=self.dp * round(4 * self.h / self.dp))
         sel = (pos[:, 0] >= self.x_window[0]) & (pos[:, 0] < self.x_window[1])
         umean = float(np.mean(snap["velocity"][sel, 0])) if sel.any() else math.nan
-        return Sample(sim.time, snap, sel, self.gauge_x, elev, umean)
+        nodes = sim.wall_function_nodes()
+        bed = None if nodes is None else nodes["friction_velocity"].copy()
+        ghost = None if nodes is None or "ghost_velocity" not in nodes else nodes["ghost_velocity"].copy()
+        return Sample(sim.time, snap, sel, self.gauge_x, elev, umean, bed, ghost)
 
     def accumulate(self, sim: Simulation, sample: Sample) -> None:
         snap = sample.snapshot
@@ -542,13 +568,21 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
                 loop.gauge_rows.append(sample.gauges)
                 loop.umean_series.append(sample.depth_mean_u)
                 loop.sample_times.append(sample.time)
+                if sample.bed_friction_velocity is not None:
+                    loop.bed_rows.append(sample.bed_friction_velocity)
                 for hook in hooks:
                     hook.on_sample(sim, sample)
                 if sim.time >= r.spinup:
                     prb.accumulate(sim, sample)
                 if writer is not None:
-                    writer.append_probes(sim.time, {"gauges": sample.gauges,
-                                                    "depth_mean_u": sample.depth_mean_u})
+                    row = {"gauges": sample.gauges, "depth_mean_u": sample.depth_mean_u}
+                    if sample.bed_friction_velocity is not None:
+                        u_tau = sample.bed_friction_velocity
+                        row["bed_friction_velocity"] = u_tau
+                        row["bed_stress"] = case.flow.rho0 * u_tau * np.abs(u_tau)
+                    if sample.bed_ghost_velocity is not None:
+                        row["bed_ghost_velocity"] = sample.bed_ghost_velocity
+                    writer.append_probes(sim.time, row)
                 loop.next_sample += r.sample_interval
             if checkpoints and (sim.time >= loop.next_checkpoint - 1e-12
                                 or time.perf_counter() - last_ckpt_wall >= r.checkpoint_wall_seconds):
@@ -613,9 +647,16 @@ def _results(case: Case, sim: Simulation, prb: _Probes, loop: _Loop,
     if spin.sum() >= 3:
         w = max(2, min(int(spin.sum()), int(round(1.75 / r.sample_interval))))
         rsd = float(probes.running_mean_rsd(useries[spin], w)[-1])
+    extra: dict[str, Any] = {"running_mean_rsd": rsd, "sim": sim}
+    if loop.bed_rows:
+        # The wall function's u_tau, mean over its nodes and the averaging window.
+        bed = np.asarray(loop.bed_rows, dtype=float).reshape(len(loop.bed_rows), -1)
+        keep = spin[-len(bed):] if spin.any() else np.ones(len(bed), dtype=bool)
+        u_tau = float(np.mean(bed[keep]))
+        extra["bed_friction_velocity"] = u_tau
+        extra["bed_stress"] = float(f.rho0 * np.mean(bed[keep] * np.abs(bed[keep])))
     return RunResult(case, prof, errors, gmean, prb.gauge_x, u_avg, wall, sim.step_count,
-                     sim.size, int(sim.is_fluid.sum()), path,
-                     extra={"running_mean_rsd": rsd, "sim": sim})
+                     sim.size, int(sim.is_fluid.sum()), path, extra=extra)
 
 
 def _write_results(writer: RunWriter, case: Case, sim: Simulation,
@@ -632,7 +673,9 @@ def _write_results(writer: RunWriter, case: Case, sim: Simulation,
         "end_time": sim.time,
         "ghost_velocity": float(sim.field("wall_velocity")[~sim.is_fluid, 0].mean()),
         "running_mean_rsd": res.extra["running_mean_rsd"],
+        "bed": case.flume.bed,
         **({"buffer_velocity": sim.buffer_velocity} if sim.buffer_velocity is not None else {}),
+        **{k: res.extra[k] for k in ("bed_friction_velocity", "bed_stress") if k in res.extra},
     })
 
 
@@ -650,6 +693,14 @@ def summary_lines(res: RunResult) -> list[str]:
             f"x = {x / H:.1f} H: {d * 1e3:.2f} mm ({(d / H - 1) * 100:+.2f} %)"
             for x, d in zip(res.gauge_x, res.gauges_mean)),
     ]
+    if "bed_friction_velocity" in res.extra:
+        u_star = theory.friction_velocity(H, f.s, g=f.g)
+        u_tau = res.extra["bed_friction_velocity"]
+        tau_b = res.extra["bed_stress"]
+        lines.append(f"wall function: mean u_tau = {u_tau:.5f} m/s (u* = {u_star:.5f}, "
+                     f"{(u_tau / u_star - 1) * 100:+.2f} %), bed stress {tau_b:.4f} Pa "
+                     f"(rho g H s = {f.rho0 * u_star ** 2:.4f}, "
+                     f"{(tau_b / (f.rho0 * u_star ** 2) - 1) * 100:+.2f} %)")
     if res.path is not None:
         lines.append(f"output: {res.path}")
     return lines

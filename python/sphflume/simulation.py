@@ -213,6 +213,8 @@ class Simulation:
         state["initial_dt"] = self.initial_dt
         if self.buffer_velocity is not None:
             state["buffer_velocity"] = self.buffer_velocity
+        if self._sim.has_wall_function:
+            state["wall_function"] = np.asarray(self._sim.wall_function_state())
         return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
@@ -228,7 +230,18 @@ class Simulation:
         self._sim.set_clock(float(state["time"]), int(state["step_count"]), float(state["initial_dt"]))
         if "buffer_velocity" in state and self.buffer_velocity is not None:
             self.set_buffer_velocity(float(state["buffer_velocity"]))
+        if self._sim.has_wall_function:
+            if "wall_function" not in state:
+                raise ValueError("state lacks 'wall_function' (the wall function's filtered "
+                                 "reference velocities)")
+            self._sim.set_wall_function_state([float(u) for u in np.asarray(state["wall_function"])])
         self._sim.evaluate_rates_now()
+
+    def wall_function_nodes(self) -> dict[str, np.ndarray] | None:
+        """Per wall-function node: ``x`` [m], filtered reference ``velocity`` [m/s],
+        ``friction_velocity`` u_tau [m/s] and bed ``stress`` [Pa]; None without one."""
+        d = self._sim.wall_function_nodes()
+        return None if d is None else {k: np.asarray(v) for k, v in d.items()}
 
     @property
     def buffer_velocity(self) -> float | None:

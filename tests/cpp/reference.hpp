@@ -8,6 +8,7 @@
 // grad_a W_ab = (dW/dr) r_ab / r, u_ab = u_a - u_b. Particles are in their original (id) order.
 #pragma once
 
+#include <sphflume/boundaries/wall_function.hpp>
 #include <sphflume/core/config.hpp>
 
 #include <algorithm>
@@ -111,6 +112,67 @@ inline Real eddy_viscosity(const Config& c, Real s_abs, Real y) {
     case sphflume::TurbulenceKind::none: return 0;
   }
   return 0;
+}
+
+// Wall function (boundaries/wall_function.hpp): the fraction of the kernel support below a flat
+// bed at distance d, as an area integral in polar form, gamma(d) = int_d^2h W(r) 2 r acos(d/r) dr,
+// by Simpson's rule in s with r = d + (2h - d) s^2 (which removes acos' square-root start).
+inline Real bed_fraction(const Config& c, Real d) {
+  const Real R = 2 * c.h;
+  if (d >= R) return 0;
+  d = std::max(Real(0), d);
+  const int n = 4000;
+  auto f = [&](Real s) {
+    const Real r = d + (R - d) * s * s;
+    if (r <= 0) return Real(0);
+    return kernel_w(c, r) * 2 * r * std::acos(std::min(Real(1), d / r)) * 2 * (R - d) * s;
+  };
+  Real sum = f(0) + f(1);
+  for (int i = 1; i < n; ++i) sum += (i % 2 ? 4 : 2) * f(Real(i) / n);
+  return sum / (3 * n);
+}
+
+// The wall function's streamwise acceleration of every particle, at the reference velocity of
+// the input (a filter that starts there), brute force over its definition.
+inline std::vector<Real> wall_function_acceleration(const Config& c, const Input& in) {
+  const std::size_t n = in.size();
+  const Real L = c.x_max - c.x_min;
+  const auto nodes = static_cast<long>(std::max<Real>(1, std::round(L / c.wall_function_spacing)));
+  const Real D = L / static_cast<Real>(nodes);
+  const Real band = c.wall_function_band > 0 ? c.wall_function_band : c.dp;
+  // Hat weight of particle i on node k (periodic).
+  auto weight = [&](std::size_t i, long k) {
+    Real dx = in.pos[2 * i] - (c.x_min + (static_cast<Real>(k) + Real(0.5)) * D);
+    if (c.periodic_x) dx -= L * std::round(dx / L);
+    return std::max(Real(0), 1 - std::abs(dx) / D);
+  };
+  std::vector<Real> tau(nodes), norm(nodes, 0);
+  for (long k = 0; k < nodes; ++k) {
+    Real num = 0, den = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (in.kind[i] != 0) continue;
+      const Real psi =
+          std::abs(in.pos[2 * i + 1] - c.bed_y - c.wall_function_height) < band ? 1 : 0;
+      num += weight(i, k) * psi * in.vel[2 * i];
+      den += weight(i, k) * psi;
+    }
+    const Real u_tau = sphflume::boundaries::friction_velocity(
+        den > 0 ? num / den : 0, c.wall_function_height - band, c.wall_function_height + band,
+        c.wall_function_offset, c.roughness, c.nu0, c.kappa);
+    tau[k] = c.rho0 * u_tau * std::abs(u_tau);
+    for (std::size_t i = 0; i < n; ++i)
+      if (in.kind[i] == 0)
+        norm[k] += weight(i, k) * in.mass[i] / in.rho[i] * bed_fraction(c, in.pos[2 * i + 1] - c.bed_y);
+  }
+  std::vector<Real> ax(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (in.kind[i] != 0) continue;
+    Real f = 0;
+    for (long k = 0; k < nodes; ++k)
+      if (norm[k] > 0) f += weight(i, k) * tau[k] / norm[k];
+    ax[i] = -f * D * bed_fraction(c, in.pos[2 * i + 1] - c.bed_y) / in.rho[i];
+  }
+  return ax;
 }
 
 inline Output rates(const Config& c, const Input& in) {
@@ -286,8 +348,10 @@ inline Output rates(const Config& c, const Input& in) {
                           ? p_a / (rho_a * rho_a) + p_b / (rho_b * rho_b)
                           : (p_a + p_b) / (rho_a * rho_b);
       for (int k = 0; k < 2; ++k) acc_p[k] += -m_b * pf * grad[k];
-      // Shear terms (wall b with its shear velocity).
-      if (c.viscosity == ViscosityKind::laminar) {
+      // Shear terms (wall b with its shear velocity; none with the wall function's bed).
+      const bool shear = fluid(b) || c.bed != sphflume::BedModel::wall_function;
+      if (!shear) {
+      } else if (c.viscosity == ViscosityKind::laminar) {
         // No eta^2 guard in the laminar term (viscosity.hpp): r . grad W / r^2 is regular.
         const Real t = m_b * 4 * c.nu0 / kappa * rdotgrad / ((rho_a + rho_b) * r2);
         for (int k = 0; k < 2; ++k) acc_l[k] += t * ush[k];
@@ -323,6 +387,13 @@ inline Output rates(const Config& c, const Input& in) {
     o.max_continuity = std::max(o.max_continuity, std::abs(cont));
     o.max_diffusion = std::max(o.max_diffusion, std::abs(diff));
     o.max_hydrostatic_correction = std::max(o.max_hydrostatic_correction, std::abs(hyd));
+  }
+  if (c.bed == sphflume::BedModel::wall_function) {
+    const std::vector<Real> ax = wall_function_acceleration(c, in);
+    for (std::size_t i = 0; i < n; ++i) {
+      o.acc[2 * i] += ax[i];
+      o.wall_acc[2 * i] += ax[i];
+    }
   }
   return o;
 }

@@ -339,3 +339,33 @@ TEST_CASE("reference: every combination matches the reference, periodic in x") {
   for (const auto& mode : kWallModes) run_all(mode, true, s);
   CHECK(s.runs == 4 * (names.size() + 2 * sps_entries(names)));
 }
+
+TEST_CASE("reference: the wall function's force form (no wall shear terms, the law-of-the-wall force)") {
+  // The flume's combination and its pair-loop neighbours, periodic (the wall function needs the
+  // flume's extent). Two nodes over the 0.1 m period; the reference band 3 +- 1.5 dp above the
+  // bed holds the third to sixth rows.
+  ref::Input in = make_particles(777u);
+  for (std::size_t i = 0; i < in.size(); ++i)
+    if (in.kind[i] == 0) in.vel[2 * i] += 0.3;  // a mean flow, so that the bed stress matters
+  Stats s;
+  for (const char* name : {"wendland_c2/fourtakas/laminar_sps/over_rho_product",
+                           "cubic_spline/molteni/laminar/over_rho_squared",
+                           "wendland_c2/none/artificial/over_rho_product"}) {
+    Parsed p = parse_combination(name, base_config());
+    Config c = p.cfg;
+    if (p.sps) c.turbulence = sphflume::TurbulenceKind::mixing_length;
+    c.periodic_x = true;
+    c.bed = sphflume::BedModel::wall_function;
+    c.wall_function_form = sphflume::WallFunctionForm::force;
+    c.roughness = 0.002;
+    c.wall_function_height = 3 * kDp;
+    c.wall_function_band = 1.5 * kDp;
+    c.wall_function_spacing = 0.05;
+    c.wall_function_offset = 0.0005;
+    compare(c, in, std::string(name) + " bed=wall_function", s);
+    // Sensitivity: the bed force is far above the comparison's tolerance (1e-10 of acc).
+    const std::vector<Real> ax = ref::wall_function_acceleration(c, in);
+    CHECK(max_abs(ax) >= 1e-3 * max_abs(ref::rates(c, in).acc));
+  }
+  CHECK(s.runs == 3);
+}

@@ -38,6 +38,13 @@ CASES = {
     "buffered_fine_log_law": ("H50s2ks10(2)", [
         "flume.mode=buffers", "flume.length_H=10", "flume.buffer_profile=log_law"]),
 }
+# The same hard cases with the wall function's bed instead of the ghost velocity (the u_g of
+# a case does not enter them; the strongly negative u_g case has no counterpart).
+CASES.update({
+    f"{name}+wall_function": (source, [o for o in overrides if "ghost_velocity" not in o]
+                              + ["flume.bed=wall_function"])
+    for name, (source, overrides) in list(CASES.items()) if name != "strongly_negative_ug"
+})
 
 
 def _run(tmp_path, source: str, overrides: list[str], end_time: float, spinup: float):

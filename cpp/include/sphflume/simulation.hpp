@@ -5,11 +5,14 @@
 //   neighbour search (sort, list)  ->  rates at t^n  ->  time step  ->  predictor
 //   ->  buffers  ->  [list refresh]  ->  rates at t^{n+1/2}  ->  corrector  ->  buffers
 //   ->  bed time average  ->  equation of state  ->  periodic wrap / recycling
-// where "rates" is: equation of state, wall pressure (Adami), SPS strain pass, pair forces.
+//   ->  [wall function: reference velocity and bed stress for the next step]
+// where "rates" is: equation of state, wall pressure (Adami), SPS strain pass, pair forces,
+// [the wall function's bed shear].
 // Only the stages the case needs are in the plan; step() and stage_names() both read it.
 #pragma once
 
 #include <sphflume/boundaries/buffers.hpp>
+#include <sphflume/boundaries/wall_function.hpp>
 #include <sphflume/core/config.hpp>
 #include <sphflume/core/particles.hpp>
 #include <sphflume/integrators/integrators.hpp>
@@ -63,6 +66,11 @@ class Simulation {
   void set_buffer_velocity(Real u);
   Real buffer_velocity() const;  // throws without buffers
   bool has_buffers() const { return buffers_.has_value(); }
+  // The wall function (flume.bed = "wall_function"); throws without one.
+  const boundaries::WallFunction& wall_function() const;
+  std::vector<Real> wall_function_state() const;
+  void set_wall_function_state(const std::vector<Real>& s);
+  bool has_wall_function() const { return wall_function_.has_value(); }
   // Neighbour-list rebuilds before a half step (the skin bound failed); 0 in normal runs.
   Index list_refreshes() const { return refreshes_; }
 
@@ -84,6 +92,8 @@ class Simulation {
   physics::Tait eos_;
   const pipeline::PairPasses& passes_;
   std::optional<boundaries::Buffers> buffers_;
+  std::optional<boundaries::WallFunction> wall_function_;
+  std::vector<Real> bed_ax_;  // scratch: the wall function's acceleration, for shear_flux
   pipeline::Counters counters_;
   std::vector<Index> order_;
   std::vector<pipeline::Stage> plan_;        // one step, in order

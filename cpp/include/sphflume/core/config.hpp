@@ -21,6 +21,12 @@ enum class PressureForm { over_rho_squared, over_rho_product };
 enum class WallPressureKind { dbc, adami };
 enum class NoSlipKind { prescribed, adami };
 enum class IntegratorKind { predictor_corrector, symplectic };
+// How the bed transmits its shear (boundaries/wall_function.hpp): the paper's ghost velocity in
+// the pair terms, or the law of the wall applied as a force with those pair terms off.
+enum class BedModel { ghost_velocity, wall_function };
+// How the wall function makes the bed transmit its stress: through the bed particles' ghost
+// velocity, set per node by the wall function, or as a force with the bed's shear terms off.
+enum class WallFunctionForm { ghost_velocity, force };
 
 struct Config {
   // Kernel
@@ -57,6 +63,16 @@ struct Config {
   // this time scale [s]; 0 = off.
   Real wall_average_time = 0;
   bool wall_force = false;  // record each fluid particle's acceleration due to walls
+  // Bed model (boundaries/wall_function.hpp). The wall function's lengths are in metres.
+  BedModel bed = BedModel::ghost_velocity;
+  Real roughness = 0;               // ks [m]
+  Real wall_function_height = 0;    // reference height y_r above bed_y [m]
+  Real wall_function_band = 0;      // half-width of the reference band [m]; 0 means dp
+  Real wall_function_spacing = 0;   // streamwise node spacing [m]
+  Real wall_function_filter = 0.1;  // time constant of the reference velocity's filter [s]
+  Real wall_function_offset = 0;    // Delta y of the wall function's law of the wall [m]
+  WallFunctionForm wall_function_form = WallFunctionForm::ghost_velocity;
+  Real wall_function_response = 0.2;  // ghost form: response time T_c of the nodes' u_g [s]  // record each fluid particle's acceleration due to walls
   // Time integration (physics.md §9)
   IntegratorKind integrator = IntegratorKind::symplectic;
   Real cfl = 0.2;
@@ -97,6 +113,8 @@ const char* to_string(PressureForm);
 const char* to_string(WallPressureKind);
 const char* to_string(NoSlipKind);
 const char* to_string(IntegratorKind);
+const char* to_string(BedModel);
+const char* to_string(WallFunctionForm);
 // Parsers; they throw std::invalid_argument listing the allowed words.
 void from_string(const std::string& key, const std::string& word, KernelKind&);
 void from_string(const std::string& key, const std::string& word, DiffusionKind&);
@@ -106,5 +124,7 @@ void from_string(const std::string& key, const std::string& word, PressureForm&)
 void from_string(const std::string& key, const std::string& word, WallPressureKind&);
 void from_string(const std::string& key, const std::string& word, NoSlipKind&);
 void from_string(const std::string& key, const std::string& word, IntegratorKind&);
+void from_string(const std::string& key, const std::string& word, BedModel&);
+void from_string(const std::string& key, const std::string& word, WallFunctionForm&);
 
 }  // namespace sphflume

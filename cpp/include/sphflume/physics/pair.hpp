@@ -23,6 +23,8 @@ struct Pair {
   Real inv_r2eta;         // 1 / (r^2 + eta^2)
   Real inv_rho_sum;       // 1 / (rho_a + rho_b)
   Real m_b, vol_b;        // mass and volume m_b / rho_b
+  Real ms_b;              // m_b in the shear terms: 0 for a wall when the wall function
+                          // carries the bed shear (boundaries/wall_function.hpp), else m_b
   Real rho_a, rho_b, inv_rho_a, p_a, p_b;
   Real p_rho2_a, p_rho2_b;  // p / rho^2
   Real uabx, uaby;          // true relative velocity u_a - u_b (continuity)

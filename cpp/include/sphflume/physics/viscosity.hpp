@@ -23,7 +23,8 @@
 // SPS stress (Dalrymple & Rogers 2006), tau stored as tau/rho^2, b part only for fluid b
 // (walls carry tau = 0):
 //   sum_b m_b (tau_a/rho_a^2 + tau_b/rho_b^2) . grad_a W_ab
-// A wall neighbour enters with its shear velocity (the rough bed's ghost velocity u_g).
+// A wall neighbour enters with its shear velocity (the rough bed's ghost velocity u_g), and with
+// mass 0 (q.ms_b) when the wall function carries the bed shear instead.
 // Each term adds its acceleration to (ax, ay); none branches, so the pair loop vectorises.
 #pragma once
 
@@ -84,7 +85,7 @@ struct Laminar {
   explicit Laminar(const Config& c) : coef(4 * c.nu0 / lattice_second_moment(c)) {}
   void add(const physics::Pair& q, Real& ax, Real& ay) const {
     const Real fac = q.r2 > 0 ? q.fac : Real(0);  // W'(r)/r; 0 for coincident pairs
-    const Real s = q.m_b * coef * fac * q.inv_rho_sum;
+    const Real s = q.ms_b * coef * fac * q.inv_rho_sum;
     ax += s * q.usx;
     ay += s * q.usy;
   }
@@ -101,7 +102,7 @@ struct Artificial {
   void add(const physics::Pair& q, Real& ax, Real& ay) const {
     // -m_b Pi_ab grad, Pi_ab = -alpha c0 h vr / ((r^2 + eta^2) (rho_a + rho_b)/2), vr < 0 only
     const Real vr = std::min(Real(0), q.usx * q.rx + q.usy * q.ry);
-    const Real s = 2 * q.m_b * alpha_c0_h * vr * q.inv_r2eta * q.inv_rho_sum;
+    const Real s = 2 * q.ms_b * alpha_c0_h * vr * q.inv_r2eta * q.inv_rho_sum;
     ax += s * q.gx;
     ay += s * q.gy;
   }
@@ -118,8 +119,8 @@ struct LaminarSps {
   void add(const physics::Pair& q, Real& ax, Real& ay) const {
     lam.add(q, ax, ay);
     const Real txx = q.txx_a + q.txx_b, txy = q.txy_a + q.txy_b, tyy = q.tyy_a + q.tyy_b;
-    ax += q.m_b * (txx * q.gx + txy * q.gy);
-    ay += q.m_b * (txy * q.gx + tyy * q.gy);
+    ax += q.ms_b * (txx * q.gx + txy * q.gy);
+    ay += q.ms_b * (txy * q.gx + tyy * q.gy);
   }
 };
 

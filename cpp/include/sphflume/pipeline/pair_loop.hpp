@@ -54,13 +54,15 @@ struct PairTerms {
   P pressure;
   Real gx = 0, gy = 0;          // body force
   Real eta2 = 0;                // singularity guard
+  Real wall_shear = 1;          // 0: no shear pair terms with walls (the wall function's bed)
   bool wall_continuity = true;  // DBC: walls carry the continuity equation
   bool parallel = true;         // run the loop on all OpenMP threads
 
   PairTerms() = default;
   explicit PairTerms(const Config& c)
       : kernel(c), diffusion(c), viscosity(c), pressure(c), gx(c.gravity[0]), gy(c.gravity[1]),
-        eta2(c.eta2()), wall_continuity(c.wall_pressure == WallPressureKind::dbc) {}
+        eta2(c.eta2()), wall_shear(c.bed == BedModel::wall_function && c.wall_function_form == WallFunctionForm::force ? 0 : 1),
+        wall_continuity(c.wall_pressure == WallPressureKind::dbc) {}
 };
 
 // The target's part of a pair (a's own quantities), read once per a.
@@ -94,8 +96,8 @@ inline Target target_of(const physics::Prepared& pr, Index a) {
 // loop and the stress-flux probe, so both see exactly the same pair. Built field by field
 // inside the loop (no copy of a whole struct), which keeps the loop vectorisable.
 template <class V, class K>
-inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const Target& a,
-                      const Real* base, Index ib, Real rx, Real ry) {
+inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, Real wall_shear,
+                      const Target& a, const Real* base, Index ib, Real rx, Real ry) {
   // rb[c] written as base[ib + c], an offset from one base pointer, which the vectoriser turns
   // into gathers (through a row pointer it does not).
   const auto rb = [base, ib](std::size_t c) { return base[ib + static_cast<Index>(c)]; };
@@ -117,6 +119,8 @@ inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, const Target
   q.p_b = rb(Col::p);
   q.p_rho2_b = rb(Col::p_rho2);
   q.fluid_b = rb(Col::fluid);
+  // Exactly m_b for a fluid neighbour, and for a wall unless wall_shear = 0.
+  q.ms_b = q.m_b * (q.fluid_b + (1 - q.fluid_b) * wall_shear);
   // One division for both reciprocals: d = 1 / ((rho_a + rho_b)(r^2 + eta^2)).
   const Real rho_sum = q.rho_a + q.rho_b, r2eta = q.r2 + eta2;
   const Real d = 1 / (rho_sum * r2eta);
@@ -159,6 +163,7 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
   const V viscosity = t.viscosity;
   const P pressure = t.pressure;
   const Real eta2 = t.eta2;
+  const Real wall_shear = t.wall_shear;
   const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
   Real ax = 0, ay = 0, wax = 0, way = 0, drho = 0, diff = 0, visc = 0;
   Index np = 0;
@@ -171,7 +176,7 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
     const Real rx = (tl.x - base[ib + Col::x]) + off;
     const Real ry = tl.y - base[ib + Col::y];
     physics::Pair q;
-    fill_pair<V>(q, kernel, eta2, tl, base, ib, rx, ry);
+    fill_pair<V>(q, kernel, eta2, wall_shear, tl, base, ib, rx, ry);
     const Real inside = q.r2 < r2max ? Real(1) : Real(0);
     drho += q.m_b * (q.uabx * q.gx + q.uaby * q.gy);
     if constexpr (D::active) diff += diffusion.template term<kExact>(q);
@@ -265,7 +270,7 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
 // is instantiated over the kernel, shear and pressure policies only. Units: N/m per unit width.
 template <class K, class V, class P>
 void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta2,
-                const ParticleView& v, const physics::Prepared& pr, const NeighbourList& nl,
+                Real wall_shear, const ParticleView& v, const physics::Prepared& pr, const NeighbourList& nl,
                 const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& flux) {
   flux.assign(edges.size(), Real(0));
   const Real r2max = kernel.support * kernel.support;
@@ -285,7 +290,8 @@ void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta
       const Real yb = ya - ry;
       if (!(yb < ya)) continue;
       physics::Pair q;
-      fill_pair<V>(q, kernel, eta2, ta, pr.data(), b * Index(physics::Prepared::width), rx, ry);
+      fill_pair<V>(q, kernel, eta2, wall_shear, ta, pr.data(), b * Index(physics::Prepared::width),
+                   rx, ry);
       const Real s = pressure.coef(q);
       Real dax = s * q.gx, day = s * q.gy;
       if constexpr (V::active) viscosity.add(q, dax, day);
