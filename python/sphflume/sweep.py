@@ -87,6 +87,9 @@ COLUMNS = [
     "mre_inner", "mre_main", "mre_surface", "depth_mean_u", "depth_mean_error",
     "gauges_mm", "max_gauge_error", "runs", "runs_reused", "runs_u_g", "particles", "steps",
     "wall_seconds", "task_seconds", "run_file",
+    # the bed model; with the wall function, u_g is the bed's mean at the end and u_tau the
+    # law of the wall's mean over the averaging window
+    "bed", "u_tau_over_u_star",
 ]
 
 
@@ -469,7 +472,16 @@ def _calibrate_case(case: Case, folder: Path, spec: CaseSpec) -> dict[str, Any]:
         evals = [(u_start, fc.outer_error(res))]
         wall = res.wall_seconds
         u_g, converged, message = u_start, True, ""
+    u_tau = math.nan
+    if case.flume.bed == "wall_function" and res.path is not None:
+        import h5py
+
+        with h5py.File(res.path, "r") as f:
+            r = f["results"].attrs
+            u_g = float(r["ghost_velocity"])  # the bed's mean u_g at the end of the run
+            u_tau = float(r.get("bed_friction_velocity", math.nan))
     return {
+        "bed": case.flume.bed, "u_tau": u_tau,
         "u_g": u_g, "u_g_start": u_start, "converged": converged, "message": message,
         "signed_outer_error": fc.outer_error(res), "mre_inner": res.errors["inner"],
         "mre_main": res.errors["main"], "mre_surface": res.errors["surface"],
@@ -545,6 +557,7 @@ def run_task(spec_dict: dict[str, Any], out: str) -> dict[str, Any]:
                 "runs_u_g": " ".join(f"{x:+.5f}:{f * 100:+.2f}%" for x, f in m["evaluations"]),
                 "particles": m["particles"], "steps": m["steps"],
                 "wall_seconds": m["wall_seconds"], "run_file": m["run_file"],
+                "bed": m["bed"], "u_tau_over_u_star": m["u_tau"] / u_star,
             })
         except Exception as err:  # a failed case is a row, not the end of the sweep
             row.update({"status": "failed", "error": f"{type(err).__name__}: {err}"})

@@ -101,10 +101,24 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
 #if !defined(SPHFLUME_HAVE_OPENMP)
   MESSAGE("built without OpenMP: the two runs are both serial");
 #endif
+  // Beds of the periodic case: 0 the ghost velocity, 1 the wall function's ghost form, 2 its
+  // force form (serial sums over nodes, a parallel per-particle force).
+  for (int bed : {0, 1, 2}) {
   for (bool periodic : {true, false}) {
+    if (!periodic && bed > 0) continue;
     for (auto integ : {sphflume::IntegratorKind::symplectic,
                        sphflume::IntegratorKind::predictor_corrector}) {
-      const Config cfg = make_config(periodic, integ);
+      Config cfg = make_config(periodic, integ);
+      CAPTURE(bed);
+      if (bed > 0) {
+        cfg.bed = sphflume::BedModel::wall_function;
+        cfg.wall_function_form = bed == 1 ? sphflume::WallFunctionForm::ghost_velocity
+                                          : sphflume::WallFunctionForm::force;
+        cfg.roughness = 0.002;
+        cfg.wall_function_height = 0.5 * cfg.depth;
+        cfg.wall_function_band = 0.3 * cfg.depth;
+        cfg.wall_function_spacing = 10 * kDp;
+      }
       const sphflume::ParticleInit init = make_block(periodic, 4242);
       CAPTURE(periodic);
       const std::string integrator = sphflume::to_string(integ);
@@ -135,7 +149,7 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
       const auto& f1 = one.particles().fields;
       const auto& f2 = two.particles().fields;
       for (const char* name : {"position", "velocity", "density", "pressure", "acceleration",
-                               "density_rate"}) {
+                               "density_rate", "wall_velocity"}) {
         CAPTURE(name);
         CHECK(bitwise_equal(f1.real(name).data, f2.real(name).data));
       }
@@ -160,6 +174,11 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
       }
       CHECK(finite);
       CHECK(moved > 1e-6);
+      if (bed == 1) {  // the nodes' ghost velocities moved, identically
+        CHECK(one.wall_function_state() == two.wall_function_state());
+        CHECK(one.wall_function().node_ghost_velocity()[0] != -0.025);
+      }
     }
+  }
   }
 }

@@ -3,9 +3,14 @@
 //
 // The paper's bed transmits its shear through the laminar and SPS pair terms between the fluid
 // and the bed particles, tuned by one ghost velocity u_g per case and resolution. Here the bed
-// shear is set by the law of the wall from the flow itself and applied as a force, and the
-// shear pair terms between fluid and bed are switched off (the bed still acts on the fluid
-// through its pressure, and the SPS strain-rate pass still sees it at its true velocity 0).
+// stress is set by the law of the wall from the flow itself, node by node along the bed (1, 2),
+// and the bed is made to transmit it in one of two forms (flume.wall_function_form):
+// - "ghost_velocity" (default, 3a): the bed particles' ghost velocity is set per node, every
+//   step, so that the bed's own pair terms transmit the law's stress: the paper's near-bed
+//   numerics, with u_g found in the run instead of by trial runs;
+// - "force" (3b): the stress as a force on the near-bed fluid, with the shear pair terms between
+//   fluid and bed switched off (the bed still acts through its pressure, and the SPS
+//   strain-rate pass still sees it at its true velocity 0).
 //
 // 1. Reference velocity. The bed is cut streamwise into N nodes x_k = x_min + (k + 1/2) D,
 //    D = L/N (L = x_max - x_min, N = round(L / spacing)). Each fluid particle i at height
@@ -24,7 +29,17 @@
 //    side is not monotone in u_tau (B jumps by -0.33 at Re* = 5), so the root is bracketed and
 //    bisected to 1e-12 relative. The bed stress is tau_k = rho0 u_tau,k |u_tau,k|, against
 //    the flow.
-// 3. The force. tau_k D is spread over the near-bed fluid of node k with the weight
+// 3a. Ghost form. The stress the bed transmitted in the step's last rates evaluation, per node,
+//    T_k = -sum_i c_ik m_i a^bed_i,x / D (a^bed: the acceleration of fluid i due to the bed
+//    particles, pressure and shear), filtered as Ubar_k; then integral control:
+//        u_g,k <- u_g,k + dt/T_c (Tbar_k - tau_k) / (rho0 G_k),   G_k = kappa |u_tau,k| / 2,
+//    G_k the conductance of the log layer at the first particle row, -dT/du_g / rho0 (measured
+//    with frozen particles on H50s2ks10: 0.0074 and 0.0090 m/s at dp = 4 and 3 mm, against
+//    kappa u* / 2 = 0.0064), so that T follows tau within about T_c = 0.2 s
+//    (flume.wall_function_response). The bed particles get u_g interpolated linearly between
+//    the nodes. In steady uniform flow the bed force balances gravity, T = rho0 g H s, so the
+//    band's mean velocity is the law's at u_tau = u*: the profile is anchored to the law.
+// 3b. Force form. tau_k D is spread over the near-bed fluid of node k with the weight
 //    phi_i = V_i gamma(d_i), gamma(d) = the fraction of a particle's kernel support that lies
 //    inside a flat bed at distance d below it, i.e. the way the bed's own pair terms reach into
 //    the fluid (zero from d = 2h on):
@@ -34,14 +49,20 @@
 //    positions then, with the step's tau_k.
 //
 // Choices, and why (measured on H50s2ks10, periodic 4 H, 8 s; README "Wall function"):
+// - The ghost form. Both forms anchor the band to the law, but the force form lets the
+//   near-bed rows slip (the first row ran at 2.1-3.7 times the log law's velocity, against
+//   2.2-3.0 with the ghost form) and had larger main-zone errors at dp = 4 and 3 mm (4.4 and
+//   3.5 % against 2.8 and 2.6 %); the ghost form gives at each dp what the calibrated u_g
+//   gives, and its nodes end at the calibrated u_g itself at dp = 2 mm (+0.0316 against
+//   +0.032 m/s), without the trial runs.
 // - The band: the main zone, y_r = 0.5 H, b = 0.3 H (flume.wall_function_height and
 //   flume.wall_function_band, in H). A band near the bed (y_r = 0.2 H, b = dp) anchors the
-//   profile there, and above it the profile follows the SPS model's shape, whose shear is
-//   resolution dependent: at dp = 3 mm a third of the stress is carried by the pressure
-//   term's particle disorder, du/dy is 0.65-0.8 of the log law's, and the surface ran 4.6 %
-//   slow (MRE main / near-surface 3.0 / 4.2 %). Anchoring the main zone's mean removes that
-//   level error at every dp; the near-bed particles are also the ones the bed treatment
-//   itself disturbs (inner-zone errors of 40-70 % with either bed).
+//   profile there, and above it the profile follows the SPS model's shape, which is
+//   resolution dependent: at dp = 3 and 2 mm about a third of the stress is carried by the
+//   pressure term across the disordered particles rather than by the SPS stress, du/dy is
+//   0.65-0.8 of the log law's and the surface runs 4-5 % slow whatever the bed. Anchoring the
+//   main zone's mean halves that error at the surface; the near-bed particles are also the
+//   ones the bed treatment itself disturbs (inner-zone errors of 40-70 % with either bed).
 // - Dy = 0 by default (flume.wall_function_offset = false): the law the profiles are judged
 //   against (physics.md §10 as the probes evaluate it); with the paper's 0.25 ks the main
 //   zone's mean sits above that law by u*/kappa <ln((y + Dy)/y)>, 2.6 % at ks = 10 mm, H = 50 mm.
