@@ -236,7 +236,44 @@ def test_diagnostics_catch_a_blow_up(tmp_path) -> None:
     pos[fluid[3], 1] = 0.02
     sim.field("velocity")[fluid[5], 0] = np.nan
     fail = diagnostics.check(sim, limits)
-    assert fail is not None and "non-finite" in fail.what and fail.ids == [int(ids[fluid[5]])]
+    assert fail is not None and "non-finite values (velocity of 1)" in fail.what
+    assert fail.ids == [int(ids[fluid[5]])]
+
+
+class _NaNVelocity:
+    """A hook that gives one fluid particle an absurd density (1e-300 kg/m^3, finite and
+    positive, so the API accepts it) at ``at`` s: its pressure term overflows in the engine."""
+
+    name = "nan_velocity"
+
+    def __init__(self, at: float) -> None:
+        self.at, self.done, self.id = at, False, -1
+
+    def on_sample(self, sim, sample) -> None:
+        if not self.done and sample.time >= self.at:
+            i = int(np.nonzero(sim.is_fluid)[0][7])
+            self.id = int(sim.field("id")[i])
+            sim.field("density")[i] = 1e-300
+            self.done = True
+
+    def state(self) -> dict:
+        return {}
+
+    def load_state(self, st) -> None:
+        pass
+
+
+def test_a_nan_born_mid_run_is_named_by_field_and_particle(tmp_path) -> None:
+    # The overflow makes accelerations, then velocities, then positions non-finite; the run
+    # stops (in the neighbour search or at the next check) with a message that names the
+    # fields in that order, the origin in the pair forces, and the worst particles.
+    hook = _NaNVelocity(0.1)
+    with pytest.raises(RunFailed) as err:
+        run_case(_case(), tmp_path, quiet=True, hooks=[hook])
+    msg = str(err.value)
+    assert "fluid particles have non-finite values (velocity of" in msg, msg
+    assert "the pair forces diverged" in msg and "worst particles: id " in msg, msg
+    assert "last frame written" in msg, msg
 
 
 # -- output folders, checkpoints and write failures ---------------------------------------

@@ -55,10 +55,21 @@ def check(sim: Any, limits: Limits) -> Failure | None:
         return Failure(sim.step_count, sim.time, what, [int(ids[i]) for i in order],
                        [(float(pos[i, 0]), float(pos[i, 1])) for i in order])
 
-    finite = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1) & np.isfinite(rho)
-    if not finite.all():
-        return fail(f"{int((~finite).sum())} fluid particles have non-finite position, velocity "
-                    "or density", (~finite).astype(float))
+    # Which fields went non-finite, velocity first: a NaN born in the rates reaches the
+    # velocity, then the position one step later (where the neighbour search refuses it).
+    nonfinite = {"velocity": ~np.isfinite(vel).all(axis=1), "position": ~np.isfinite(pos).all(axis=1),
+                 "density": ~np.isfinite(rho)}
+    bad = nonfinite["velocity"] | nonfinite["position"] | nonfinite["density"]
+    if bad.any():
+        fields = ", ".join(f"{name} of {int(m.sum())}" for name, m in nonfinite.items() if m.any())
+        acc = sim.field("acceleration")[f]
+        origin = ("; their accelerations are non-finite too (the pair forces diverged)"
+                  if not np.isfinite(acc[bad]).all() else "")
+        wall_rho = sim.field("density")[~f]
+        if not np.isfinite(wall_rho).all():
+            origin += f"; {int((~np.isfinite(wall_rho)).sum())} bed particles have a non-finite density"
+        return fail(f"{int(bad.sum())} fluid particles have non-finite values ({fields}){origin}",
+                    bad.astype(float))
     if limits.u_max is not None:
         speed = np.hypot(vel[:, 0], vel[:, 1])
         if speed.max() > limits.u_max:

@@ -611,7 +611,14 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
             try:
                 sim.advance(target, max_steps=chunk)
             except RuntimeError as err:  # the engine refuses a diverged state
-                raise RunFailed(f"run stopped at step {sim.step_count}, t = {sim.time:.6g} s: {err}") from None
+                # Name what diverged and where from the state the engine stopped in.
+                state = diagnostics.check(sim, limits)
+                detail = f"; {state.message().split(': ', 1)[1]}" if state is not None else ""
+                if writer is not None:
+                    writer.write_frame(sim.time, sim.step_count, _frame(sim))
+                raise RunFailed(f"run stopped at step {sim.step_count}, t = {sim.time:.6g} s: "
+                                f"{err}{detail}"
+                                + (f"; last frame written to {writer.path}" if writer is not None else "")) from None
             failure = diagnostics.check(sim, limits)
             if failure is not None:
                 if writer is not None:
