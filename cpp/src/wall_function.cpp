@@ -140,21 +140,41 @@ Real WallFunction::bed_fraction(Real d) const {
          (-2 * t3 + 3 * t2) * gamma_table_[j + 1] + (t3 - t2) * step * slope_table_[j + 1];
 }
 
-void WallFunction::sample(const ParticleView& v, Real dt) {
-  const Index n = nodes();
-  std::vector<Real> num(n, 0), den(n, 0);
+namespace {
+bool is_fluid(const ParticleView& v, Index i) {
+  return v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
+}
+}  // namespace
+
+template <class Value>
+void WallFunction::deposit(const ParticleView& v, Value value, std::vector<Real>& sum,
+                           std::vector<Real>* weight) const {
+  std::fill(sum.begin(), sum.end(), Real(0));
+  if (weight != nullptr) std::fill(weight->begin(), weight->end(), Real(0));
   for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
-    // The band [y_r - b, y_r + b], every particle in it with the same weight.
-    if (!(std::abs(v.pos[2 * i + 1] - bed_y_ - y_r_) < band_)) continue;
+    Real x = 0;
+    if (!value(i, x)) continue;
     Index k0, k1;
     Real c0, c1;
     cic(v.pos[2 * i], k0, k1, c0, c1);
-    num[k0] += c0 * v.vel[2 * i];
-    den[k0] += c0;
-    num[k1] += c1 * v.vel[2 * i];
-    den[k1] += c1;
+    sum[k0] += c0 * x;
+    sum[k1] += c1 * x;
+    if (weight != nullptr) {
+      (*weight)[k0] += c0;
+      (*weight)[k1] += c1;
+    }
   }
+}
+
+void WallFunction::sample(const ParticleView& v, Real dt) {
+  const Index n = nodes();
+  std::vector<Real> num(n), den(n);
+  // The band [y_r - b, y_r + b], every fluid particle in it with the same weight.
+  deposit(v, [&](Index i, Real& u) {
+    if (!is_fluid(v, i) || !(std::abs(v.pos[2 * i + 1] - bed_y_ - y_r_) < band_)) return false;
+    u = v.vel[2 * i];
+    return true;
+  }, num, &den);
   const Real alpha = (!started_ || filter_ <= 0) ? Real(1) : 1 - std::exp(-dt / filter_);
   for (Index k = 0; k < n; ++k) {
     if (den[k] > 0) ubar_[k] += alpha * (num[k] / den[k] - ubar_[k]);
@@ -169,17 +189,11 @@ void WallFunction::start(const ParticleView& v) {
   if (!ghost_) return;
   // The nodes' ghost velocities start at the bed particles' own (the case's u_g).
   const Index n = nodes();
-  std::vector<Real> num(n, 0), den(n, 0);
-  for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] == static_cast<std::int64_t>(Kind::fluid)) continue;
-    Index k0, k1;
-    Real c0, c1;
-    cic(v.pos[2 * i], k0, k1, c0, c1);
-    num[k0] += c0 * v.wall_vel[2 * i];
-    den[k0] += c0;
-    num[k1] += c1 * v.wall_vel[2 * i];
-    den[k1] += c1;
-  }
+  std::vector<Real> num(n), den(n);
+  deposit(v, [&](Index i, Real& u) {
+    u = v.wall_vel[2 * i];
+    return !is_fluid(v, i);
+  }, num, &den);
   for (Index k = 0; k < n; ++k) ug_[k] = den[k] > 0 ? num[k] / den[k] : 0;
   set_bed_velocity(v);
 }
@@ -193,16 +207,11 @@ void WallFunction::control(const ParticleView& v, Real dt) {
   // The stress the bed's pair terms transmitted in the step's last rates evaluation: the
   // streamwise force of the bed particles on the fluid of each node, per unit bed length.
   const Index n = nodes();
-  std::vector<Real> force(n, 0);
-  for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
-    Index k0, k1;
-    Real c0, c1;
-    cic(v.pos[2 * i], k0, k1, c0, c1);
-    const Real f = -v.mass[i] * v.wall_acc[2 * i];
-    force[k0] += c0 * f;
-    force[k1] += c1 * f;
-  }
+  std::vector<Real> force(n);
+  deposit(v, [&](Index i, Real& f) {
+    f = -v.mass[i] * v.wall_acc[2 * i];
+    return is_fluid(v, i);
+  }, force, nullptr);
   const Real alpha = (!controlled_ || filter_ <= 0) ? Real(1) : 1 - std::exp(-dt / filter_);
   for (Index k = 0; k < n; ++k) {
     tbar_[k] += alpha * (force[k] / spacing_ - tbar_[k]);
@@ -219,7 +228,7 @@ void WallFunction::control(const ParticleView& v, Real dt) {
 
 void WallFunction::set_bed_velocity(const ParticleView& v) const {
   for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] == static_cast<std::int64_t>(Kind::fluid)) continue;
+    if (is_fluid(v, i)) continue;
     Index k0, k1;
     Real c0, c1;
     cic(v.pos[2 * i], k0, k1, c0, c1);
@@ -228,22 +237,15 @@ void WallFunction::set_bed_velocity(const ParticleView& v) const {
 }
 
 void WallFunction::weights(const ParticleView& v) {
-  std::fill(norm_.begin(), norm_.end(), Real(0));
-  for (Index i = 0; i < v.n; ++i) {
-    if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
-    const Real gm = bed_fraction(v.pos[2 * i + 1] - bed_y_);
-    if (!(gm > 0)) continue;
-    Index k0, k1;
-    Real c0, c1;
-    cic(v.pos[2 * i], k0, k1, c0, c1);
-    const Real vol = v.mass[i] / v.rho[i];
-    norm_[k0] += c0 * vol * gm;
-    norm_[k1] += c1 * vol * gm;
-  }
+  deposit(v, [&](Index i, Real& w) {
+    if (!is_fluid(v, i)) return false;
+    w = v.mass[i] / v.rho[i] * bed_fraction(v.pos[2 * i + 1] - bed_y_);
+    return w > 0;
+  }, norm_, nullptr);
 }
 
 Real WallFunction::acceleration(const ParticleView& v, Index i) const {
-  if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) return 0;
+  if (!is_fluid(v, i)) return 0;
   const Real gm = bed_fraction(v.pos[2 * i + 1] - bed_y_);
   if (!(gm > 0)) return 0;
   Index k0, k1;

@@ -4,8 +4,19 @@ against theory, and the gauge time series."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+
+def save_figure(fig: Any, path: Path, written: list[Path], dpi: int = 110) -> None:
+    """Lay out, write and close a figure; append its path to ``written``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    written.append(path)
 
 
 def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
@@ -32,7 +43,7 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
     out = Path(out_dir) if out_dir else run_path.parent
     out.mkdir(parents=True, exist_ok=True)
     prof = data["profiles"]
-    written = []
+    written: list[Path] = []
     name = case.name
     if prof:
         xi = prof["y"] / H
@@ -62,11 +73,7 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
                      f"{res.get('mre_surface', np.nan) * 100:.1f} %")
         for a in axes:
             a.grid(alpha=0.3)
-        fig.tight_layout()
-        p = out / "profiles.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        written.append(p)
+        save_figure(fig, out / "profiles.png", written)
     pr = data["probes"]
     if "gauges" in pr:
         fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -81,9 +88,5 @@ def plot_run(run_path: str | Path, out_dir: str | Path | None = None) -> list[Pa
         ax.set_ylabel("depth / H")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        p = out / "gauges.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        written.append(p)
+        save_figure(fig, out / "gauges.png", written)
     return written

@@ -850,11 +850,13 @@ def plot_table(rows: list[dict[str, Any]], out: str | Path) -> list[Path]:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from sphflume.plots import save_figure
+
     out = Path(out)
     ok = [r for r in rows if r["status"] in ("done", "not_converged")]
     ok.sort(key=lambda r: (["smooth", "transitional", "rough"].index(r["regime"]),
                            float(r["Re_star"]), float(r["dp"])))
-    written = []
+    written: list[Path] = []
     x = np.arange(len(ok))
     fig, ax = plt.subplots(figsize=(max(6.0, 0.32 * len(ok) + 2), 4.5))
     for k, (zone, lab) in enumerate((("mre_inner", "inner y < 0.2 H"),
@@ -867,11 +869,7 @@ def plot_table(rows: list[dict[str, Any]], out: str | Path) -> list[Path]:
     ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title("MRE by zone per case (cf. paper Fig. 13)")
-    fig.tight_layout()
-    p = out / "mre_by_zone.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    written.append(p)
+    save_figure(fig, out / "mre_by_zone.png", written, dpi=120)
 
     fig, axes = plt.subplots(2, 4, figsize=(14, 6.5))
     for ax, (key, lab) in zip(axes.flat, DIMENSIONLESS_INPUTS.items()):
@@ -891,9 +889,5 @@ def plot_table(rows: list[dict[str, Any]], out: str | Path) -> list[Path]:
     axes.flat[-1].axis("off")
     axes.flat[0].legend(fontsize=8)
     fig.suptitle("calibrated u_g/u* against the dimensionless inputs (cf. paper Fig. 12)")
-    fig.tight_layout()
-    p = out / "ug_vs_inputs.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    written.append(p)
+    save_figure(fig, out / "ug_vs_inputs.png", written, dpi=120)
     return written

@@ -135,6 +135,10 @@ class WallFunction {
   void control(const ParticleView& v, Real dt);  // ghost form: u_g of the nodes
   void set_bed_velocity(const ParticleView& v) const;  // u_g of the nodes onto the bed particles
   void weights(const ParticleView& v);  // S_k at the particles' current positions
+  // sum_k += c_ik x_i (and weight_k += c_ik) over the particles i for which value(i, x_i) holds.
+  template <class Value>
+  void deposit(const ParticleView& v, Value value, std::vector<Real>& sum,
+               std::vector<Real>* weight) const;
   Real acceleration(const ParticleView& v, Index i) const;  // after weights()
 
   Real x_min_ = 0, spacing_ = 0, bed_y_ = 0, y_r_ = 0, band_ = 0, filter_ = 0;
