@@ -116,7 +116,7 @@ def test_tiny_sweep_on_a_local_cluster(tmp_path):
     # An existing cluster, reached by its address as with --scheduler (the sweep's own
     # LocalCluster is the SIGKILL test's).
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit="1GiB",
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster:
         rows = sweep.run_sweep(grid, out, scheduler=cluster.scheduler_address, quiet=True)
         assert len(cluster.workers) == 2  # the sweep leaves a cluster it did not start
     by_name = {r["name"]: r for r in rows}

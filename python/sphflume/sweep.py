@@ -732,8 +732,10 @@ def start_client(scheduler: str | None = None, workers: int | None = None,
         return Client(scheduler)
     os.environ["OMP_NUM_THREADS"] = "1"  # inherited by the worker processes
     n = workers or os.cpu_count() or 1
+    # The dashboard on a free port: with the default (":8787", also what None means here) a
+    # second sweep or a test cluster on the same machine collides with the first one's.
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           memory_limit=memory_limit, dashboard_address=None,
+                           memory_limit=memory_limit, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     return Client(cluster)
 
