@@ -94,6 +94,8 @@ def main() -> None:
         "zone; depth mean against the log law's; u_tau/u*: the wall function's mean over its",
         "nodes and the averaging window (1 in steady uniform flow); u_g: the bed's mean at the",
         "end; first row: u/u_log of the lowest bin (y = dy/2); top: the bin below the surface.",
+        "Wall times were taken while other runs shared the two cores: they are not comparable",
+        "between rows (the step cost is in bench_step.md).",
         "",
         "| case | bed | MRE inner | MRE main | MRE near-surface | depth mean | u_tau/u* "
         "| u_g end [m/s] | first row | top | max gauge error | wall [s] |",

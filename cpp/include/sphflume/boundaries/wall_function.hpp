@@ -56,13 +56,14 @@
 //   gives, and its nodes end at the calibrated u_g itself at dp = 2 mm (+0.0316 against
 //   +0.032 m/s), without the trial runs.
 // - The band: the main zone, y_r = 0.5 H, b = 0.3 H (flume.wall_function_height and
-//   flume.wall_function_band, in H). A band near the bed (y_r = 0.2 H, b = dp) anchors the
-//   profile there, and above it the profile follows the SPS model's shape, which is
-//   resolution dependent: at dp = 3 and 2 mm about a third of the stress is carried by the
-//   pressure term across the disordered particles rather than by the SPS stress, du/dy is
-//   0.65-0.8 of the log law's and the surface runs 4-5 % slow whatever the bed. Anchoring the
-//   main zone's mean halves that error at the surface; the near-bed particles are also the
-//   ones the bed treatment itself disturbs (inner-zone errors of 40-70 % with either bed).
+//   flume.wall_function_band, in H). A band one dp wide at 0.2 H anchors the profile near
+//   the bed, and above it the profile follows the SPS model's shape, which is resolution
+//   dependent: at dp = 3 and 2 mm about a third of the stress is carried by the pressure term
+//   across the disordered particles rather than by the SPS stress, du/dy is 0.65-0.8 of the
+//   log law's and the surface runs slow whatever the bed. With the near-bed band the
+//   near-surface MRE was 3.7 / 4.4 / 2.2 % at dp = 4 / 3 / 2 mm, with the main-zone band
+//   1.8 / 4.1 / 1.8 % (the near-bed band's depth mean was closer, +0.7 % at dp = 3 and 2 mm);
+//   the near-bed particles are also the ones the bed treatment itself disturbs.
 // - Dy = 0 by default (flume.wall_function_offset = false): the law the profiles are judged
 //   against (physics.md §10 as the probes evaluate it); with the paper's 0.25 ks the main
 //   zone's mean sits above that law by u*/kappa <ln((y + Dy)/y)>, 2.6 % at ks = 10 mm, H = 50 mm.
