@@ -221,12 +221,6 @@ void WallFunction::control(const ParticleView& v, Real dt) {
     const Real g = kappa_ / 2 * std::max({std::abs(u_tau_[k]), Real(0.01) * std::abs(ubar_[k]),
                                           Real(1e-4)});
     if (controlled_) ug_[k] += dt / response_ * (tbar_[k] - tau_[k]) / (rho0_ * g);
-    // Held within the band's own speed: where the bed cannot bring its stress down to the
-    // law's (measured on H50s4ks005(4), supercritical over a smooth bed), an unbounded
-    // integral ran u_g up to +4.1 m/s, 5 times the flow; the calibrated u_g of the paper's
-    // grid lie within 0.3 U.
-    const Real cap = std::abs(ubar_[k]);
-    ug_[k] = std::clamp(ug_[k], -cap, cap);
   }
   controlled_ = true;
   set_bed_velocity(v);

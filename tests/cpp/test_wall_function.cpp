@@ -273,16 +273,6 @@ TEST_CASE("wall function: the ghost form drives the nodes' u_g toward the law-of
     CHECK(v.wall_vel[2 * i] == doctest::Approx((1 - f) * w.node_ghost_velocity()[i0] +
                                                f * w.node_ghost_velocity()[i1]).epsilon(1e-12));
   }
-  // A bed that transmits far more than the law's stress whatever u_g does drives u_g up, but
-  // never past the band's own speed (anti-windup).
-  wf::WallFunction w3(c);
-  w3.start(v);
-  transmit(100 * tau_mean);
-  for (int k = 0; k < 2000; ++k) w3.update(v, 0.01);
-  for (Index k = 0; k < w3.nodes(); ++k) {
-    CHECK(w3.node_ghost_velocity()[k] == doctest::Approx(std::abs(w3.node_velocity()[k])).epsilon(1e-14));
-    CHECK(w3.node_ghost_velocity()[k] > 0.25);
-  }
   // Its state (u_g, the filters, the flags) restarts it exactly.
   wf::WallFunction w2(c);
   w2.start(v);

@@ -36,8 +36,8 @@
 //    G_k the conductance of the log layer at the first particle row, -dT/du_g / rho0 (measured
 //    with frozen particles on H50s2ks10: 0.0074 and 0.0090 m/s at dp = 4 and 3 mm, against
 //    kappa u* / 2 = 0.0064), so that T follows tau within about T_c = 0.2 s
-//    (flume.wall_function_response), held within |u_g,k| <= |Ubar_k|. The bed particles get
-//    u_g interpolated linearly between the nodes. In steady uniform flow the bed force balances gravity, T = rho0 g H s, so the
+//    (flume.wall_function_response). The bed particles get u_g interpolated linearly between
+//    the nodes. In steady uniform flow the bed force balances gravity, T = rho0 g H s, so the
 //    band's mean velocity is the law's at u_tau = u*: the profile is anchored to the law.
 // 3b. Force form. tau_k D is spread over the near-bed fluid of node k with the weight
 //    phi_i = V_i gamma(d_i), gamma(d) = the fraction of a particle's kernel support that lies
