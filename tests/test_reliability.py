@@ -31,10 +31,12 @@ def _final_state(res) -> dict[str, np.ndarray]:
     return {k: sim.field(k)[order].copy() for k in ("position", "velocity", "density", "wall_velocity")}
 
 
-@pytest.mark.parametrize("bed", ["ghost_velocity", "wall_function"])
+@pytest.mark.parametrize("bed", ["ghost_velocity", "wall_function", "wall_average_time"])
 def test_restart_is_bitwise_exact(tmp_path, bed: str) -> None:
-    # The wall function's filtered reference velocities are part of the checkpoint.
-    case = _case(f"flume.bed='{bed}'")
+    # The wall function's filtered reference velocities, and the bed's running mean density
+    # of numerics.wall_average_time, are part of the checkpoint.
+    case = (_case("numerics.wall_average_time=0.05") if bed == "wall_average_time"
+            else _case(f"flume.bed='{bed}'"))
     straight = run_case(case, tmp_path / "a", quiet=True)
     with pytest.raises(RunInterrupted, match="checkpoint was written"):
         run_case(case, tmp_path / "b", quiet=True, max_steps=700)

@@ -215,6 +215,9 @@ class Simulation:
             state["buffer_velocity"] = self.buffer_velocity
         if self._sim.has_wall_function:
             state["wall_function"] = np.asarray(self._sim.wall_function_state())
+        if "wall_density_mean" in self.field_names:
+            # The bed's running mean density (numerics.wall_average_time > 0) carries over too.
+            state["wall_density_mean"] = self.field("wall_density_mean").copy()
         return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
@@ -230,6 +233,10 @@ class Simulation:
         self._sim.set_clock(float(state["time"]), int(state["step_count"]), float(state["initial_dt"]))
         if "buffer_velocity" in state and self.buffer_velocity is not None:
             self.set_buffer_velocity(float(state["buffer_velocity"]))
+        if "wall_density_mean" in self.field_names:
+            if "wall_density_mean" not in state:
+                raise ValueError("state lacks 'wall_density_mean' (the bed's running mean density)")
+            self._sim.field("wall_density_mean", True)[...] = np.asarray(state["wall_density_mean"])
         if self._sim.has_wall_function:
             if "wall_function" not in state:
                 raise ValueError("state lacks 'wall_function' (the wall function's filtered "
