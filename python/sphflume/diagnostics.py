@@ -36,10 +36,13 @@ class Failure:
     ids: list[int]
     positions: list[tuple[float, float]]
 
-    def message(self) -> str:
+    def detail(self) -> str:
+        """What failed and the worst particles."""
         parts = ", ".join(f"id {i} at ({x:.5g}, {y:.5g})" for i, (x, y) in zip(self.ids, self.positions))
-        return f"run stopped at step {self.step}, t = {self.time:.6g} s: {self.what}" + (
-            f"; worst particles: {parts}" if parts else "")
+        return self.what + (f"; worst particles: {parts}" if parts else "")
+
+    def message(self) -> str:
+        return f"run stopped at step {self.step}, t = {self.time:.6g} s: {self.detail()}"
 
 
 def check(sim: Any, limits: Limits) -> Failure | None:

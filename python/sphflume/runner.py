@@ -114,6 +114,7 @@ class Sample:
     depth_mean_u: float  # mean u of the particles in the x-window [m/s]
     # The wall function's u_tau at each of its nodes [m/s] (flume.bed = wall_function), else None.
     bed_friction_velocity: np.ndarray | None = None
+    bed_stress: np.ndarray | None = None  # and its law-of-the-wall bed stress [Pa]
     bed_ghost_velocity: np.ndarray | None = None  # ghost form: u_g of each node [m/s]
 
 
@@ -312,9 +313,11 @@ class _Probes:
         sel = (pos[:, 0] >= self.x_window[0]) & (pos[:, 0] < self.x_window[1])
         umean = float(np.mean(snap["velocity"][sel, 0])) if sel.any() else math.nan
         nodes = sim.wall_function_nodes()
-        bed = None if nodes is None else nodes["friction_velocity"].copy()
-        ghost = None if nodes is None or "ghost_velocity" not in nodes else nodes["ghost_velocity"].copy()
-        return Sample(sim.time, snap, sel, self.gauge_x, elev, umean, bed, ghost)
+        def node(key: str) -> np.ndarray | None:
+            return None if nodes is None or key not in nodes else nodes[key].copy()
+
+        return Sample(sim.time, snap, sel, self.gauge_x, elev, umean, node("friction_velocity"),
+                      node("stress"), node("ghost_velocity"))
 
     def accumulate(self, sim: Simulation, sample: Sample) -> None:
         snap = sample.snapshot
@@ -576,12 +579,10 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
                     prb.accumulate(sim, sample)
                 if writer is not None:
                     row = {"gauges": sample.gauges, "depth_mean_u": sample.depth_mean_u}
-                    if sample.bed_friction_velocity is not None:
-                        u_tau = sample.bed_friction_velocity
-                        row["bed_friction_velocity"] = u_tau
-                        row["bed_stress"] = case.flow.rho0 * u_tau * np.abs(u_tau)
-                    if sample.bed_ghost_velocity is not None:
-                        row["bed_ghost_velocity"] = sample.bed_ghost_velocity
+                    for key in ("bed_friction_velocity", "bed_stress", "bed_ghost_velocity"):
+                        value = getattr(sample, key)
+                        if value is not None:
+                            row[key] = value
                     writer.append_probes(sim.time, row)
                 loop.next_sample += r.sample_interval
             if checkpoints and (sim.time >= loop.next_checkpoint - 1e-12
@@ -613,7 +614,7 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
             except RuntimeError as err:  # the engine refuses a diverged state
                 # Name what diverged and where from the state the engine stopped in.
                 state = diagnostics.check(sim, limits)
-                detail = f"; {state.message().split(': ', 1)[1]}" if state is not None else ""
+                detail = f"; {state.detail()}" if state is not None else ""
                 if writer is not None:
                     writer.write_frame(sim.time, sim.step_count, _frame(sim))
                 raise RunFailed(f"run stopped at step {sim.step_count}, t = {sim.time:.6g} s: "
