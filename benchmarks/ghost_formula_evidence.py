@@ -11,8 +11,11 @@ printed formulas (eqs. 17-19) are evaluated on the same cases. Writes
 benchmarks/results/ghost_formula_evidence.{md,csv}; runs are kept under
 runs/ghost_formula_evidence/ and reused.
 
-    python benchmarks/ghost_formula_evidence.py [--table benchmarks/results/case_grid_seed.csv]
-        [--cases "H50s2ks10(4)" "H50s1ks005(4)" ...]
+    python benchmarks/ghost_formula_evidence.py [--table TABLE.csv [TABLE.csv ...]]
+        [--cases "H50s2ks10(4)" "H50s1ks005(4)" ...] [--jobs 2]
+
+Several tables are merged (a case named in two keeps the row of the first). The runs take
+one thread each; ``--jobs`` runs that many at once (one per core).
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ import argparse
 import csv
 import math
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 from sphflume import case as case_mod
 from sphflume import ghost_formula, sweep, theory
@@ -31,42 +36,68 @@ HERE = Path(__file__).parent
 RESULTS = HERE / "results"
 
 
+def merged_rows(tables: list[str]) -> list[dict[str, Any]]:
+    """The finished rows of the tables, each case once (the first table's row wins)."""
+    rows: dict[str, dict[str, Any]] = {}
+    for t in tables:
+        for r in sweep.read_table(t):
+            if r["status"] == "done":
+                rows.setdefault(r["name"].split("-")[0], r)
+    return list(rows.values())
+
+
+def _run(name: str, u_g: float, folder: str) -> dict[str, Any]:
+    case = case_mod.load(name, [f"flume.ghost_velocity={u_g!r}", "run.threads=1",
+                                "output.frames=false"])
+    res = run_or_reuse(case, Path(folder), quiet=True)
+    return {"main": res.errors["main"], "surface": res.errors["surface"],
+            "inner": res.errors["inner"], "wall_seconds": res.wall_seconds}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--table", default=str(RESULTS / "case_grid_seed.csv"))
+    ap.add_argument("--table", nargs="+", default=[str(RESULTS / "case_grid_seed.csv")])
     ap.add_argument("--cases", nargs="+", default=["H50s2ks10(4)", "H50s1ks005(4)",
                                                    "H80s1ks10(4)"])
     ap.add_argument("--runs", default="runs/ghost_formula_evidence")
+    ap.add_argument("--jobs", type=int, default=1, help="runs at once (one thread each)")
     args = ap.parse_args()
-    rows = [r for r in sweep.read_table(args.table) if r["status"] == "done"]
-    out = []
+    rows = merged_rows(args.table)
+    table_names = " + ".join(Path(t).name for t in args.table)
+    prepared = []
     for name in args.cases:
         p = case_mod.parse_name(name)
-        cal = next(r for r in rows if r["name"].split("-")[0] == name)
+        cal = next((r for r in rows if r["name"].split("-")[0] == name), None)
+        if cal is None:
+            raise SystemExit(f"{name}: no finished calibration in {table_names}")
         cond = (p["H"], p["s"], p["ks"])
         train = [r for r in rows if (r["H"], r["s"], r["ks"]) != cond]
-        data = ghost_formula.fit_table(train, source=f"{Path(args.table).name} without {name}")
+        data = ghost_formula.fit_table(train, source=f"{table_names} without {name}")
         path = Path(args.runs) / f"formula-without-{name}.json"
         ghost_formula.write_data(data, path)
         e = ghost_formula.explain(p["H"], p["s"], p["ks"], p["dp"], path=path)
-        case = case_mod.load(name, [f"flume.ghost_velocity={e['u_g']!r}", "run.threads=1",
-                                    "output.frames=false"])
-        res = run_or_reuse(case, Path(args.runs) / name, quiet=False)
+        prepared.append((name, p, cal, train, e))
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        futures = [pool.submit(_run, name, e["u_g"], str(Path(args.runs) / name))
+                   for name, _p, _c, _t, e in prepared]
+        results = [f.result() for f in futures]
+    out = []
+    for (name, p, cal, train, e), res in zip(prepared, results):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", theory.UnverifiedFormulaWarning)
             paper = theory.epr_ghost_velocity(p["H"], p["s"], p["ks"], p["dp"])
-        d_main = res.errors["main"] - cal["mre_main"]
-        d_surf = res.errors["surface"] - cal["mre_surface"]
+        d_main = res["main"] - cal["mre_main"]
+        d_surf = res["surface"] - cal["mre_surface"]
         out.append({
             "case": name, "regime": cal["regime"], "fit": e["fit"], "train_cases": len(train),
             "formula": e["formula"], "u_g_formula": e["u_g"],
             "expected_error": e["expected_error"], "u_g_calibrated": cal["u_g"],
-            "u_g_paper_eqs": paper, "mre_main_formula": res.errors["main"],
-            "mre_surface_formula": res.errors["surface"], "mre_main_calibrated": cal["mre_main"],
+            "u_g_paper_eqs": paper, "mre_main_formula": res["main"],
+            "mre_surface_formula": res["surface"], "mre_main_calibrated": cal["mre_main"],
             "mre_surface_calibrated": cal["mre_surface"],
             "within_1_point": abs(d_main) <= 0.01 and abs(d_surf) <= 0.01,
             "outside_fitted_inputs": " ".join(e["outside"]),
-            "wall_seconds": res.wall_seconds,
+            "wall_seconds": res["wall_seconds"],
         })
     RESULTS.mkdir(exist_ok=True)
     with open(RESULTS / "ghost_formula_evidence.csv", "w", newline="") as f:
@@ -87,10 +118,12 @@ def main() -> None:
             f"{r['mre_main_calibrated'] * 100:.2f} % | {r['mre_surface_formula'] * 100:.2f} / "
             f"{r['mre_surface_calibrated'] * 100:.2f} % | {'yes' if r['within_1_point'] else 'no'} | "
             f"{r['outside_fitted_inputs'] or '-'} |")
+    n_ok = sum(r["within_1_point"] for r in out)
+    lines += ["", f"{n_ok} of {len(out)} held-out cases within 1 point in both zones."]
     text = "\n".join(lines) + "\n"
     (RESULTS / "ghost_formula_evidence.md").write_text(
         "# Held-out conditions: one run at the formula's u_g against the calibrated run\n\n"
-        f"Table: {args.table}; periodic 4 H, 8 s, averaged over 6-8 s, one thread.\n\n" + text)
+        f"Tables: {table_names}; periodic 4 H, 8 s, averaged over 6-8 s, one thread.\n\n" + text)
     print(text)
     for r in out:
         if not math.isfinite(r["u_g_formula"]):
