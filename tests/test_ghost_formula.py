@@ -132,3 +132,62 @@ def test_check_prints_the_estimate(capsys):
     u_g, err = gf.estimate(0.05, 0.002, 0.01, 0.004)
     assert f"{u_g:+.4f} m/s +- {err:.4f}" in out
     assert "the paper's eqs. 17-19 as printed" in out
+
+
+def _write_rows(path, rows):
+    import csv
+
+    keys = sorted({k for r in rows for k in r})
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["name", *[k for k in keys if k != "name"]])
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_fit_command_merges_tables_each_case_once(tmp_path, capsys):
+    """`sphflume fit-ghost-velocity A.csv B.csv`: the rows of both tables, a case named in
+    both counted once with the first table's row."""
+    from sphflume.cli import main
+
+    rows = [r for r in _synthetic_rows(noise=0.0) if r["Re_star"] > 70]
+    for i, r in enumerate(rows):
+        r["name"] = f"case{i}"
+    half = len(rows) // 2
+    _write_rows(tmp_path / "a.csv", rows[: half + 3])
+    wrong = [{**r, "u_g_over_u_star": 99.0} for r in rows[half:]]  # 3 cases also in a.csv
+    _write_rows(tmp_path / "b.csv", wrong)
+    out = tmp_path / "f.json"
+    assert main(["fit-ghost-velocity", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),
+                 "--out", str(out), "--generations", "5", "--population", "20"]) == 0
+    data = gf.load_data(out)
+    assert data["source"]["table"] == "a.csv + b.csv"
+    assert data["source"]["rows"] == len(rows)  # not len(rows) + 3
+    capsys.readouterr()
+
+
+def test_shipped_formula_is_the_fit_of_its_committed_tables():
+    """The shipped formula file names the committed results tables it was fitted on; on
+    those tables' finished calibrations it reproduces u_g/u* with the RMS it records, and
+    every case within 4 times that RMS (a file that drifted from its tables fails)."""
+    from pathlib import Path
+
+    from sphflume import sweep
+
+    data = gf.load_data()
+    results = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+    tables = [results / t for t in data["source"]["table"].split(" + ")]
+    assert all(t.is_file() for t in tables), tables
+    rows = [r for r in sweep.read_tables(tables) if r["status"] == "done"
+            and math.isfinite(r["u_g_over_u_star"])]
+    assert len(rows) == data["source"]["rows"]
+    for reg, fit in data["regimes"].items():
+        sel = [r for r in rows if theory.regime(r["Re_star"]) == reg]
+        assert len(sel) == fit["n_cases"]
+        f = gf.Formula.from_dict(fit["chosen"])
+        X = np.array([[gf.inputs_of(r["H"], r["s"], r["ks"], r["dp"])[k] for k in gf.INPUTS]
+                      for r in sel])
+        res = f(X) - np.array([r["u_g_over_u_star"] for r in sel])
+        # the table holds 6 significant digits of u_g/u*
+        rms = math.sqrt(np.mean(res**2))
+        assert rms == pytest.approx(fit["chosen"]["rmse"], rel=1e-4, abs=1e-5)
+        assert np.all(np.abs(res) <= 4 * fit["chosen"]["rmse"] + 1e-5), (reg, res)

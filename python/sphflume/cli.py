@@ -233,12 +233,13 @@ def _cmd_fit_ghost_velocity(args: argparse.Namespace) -> int:
     for flag, value in (("--generations", args.generations), ("--population", args.population)):
         if value < 1:
             raise ValueError(f"{flag} {value}: must be an integer >= 1")
-    if not Path(args.table).is_file():
-        raise ValueError(f"results table {args.table!r} does not exist")
-    rows = sweep.read_table(args.table)
+    for table in args.table:
+        if not Path(table).is_file():
+            raise ValueError(f"results table {table!r} does not exist")
+    rows = sweep.read_tables(args.table)
     data = ghost_formula.fit_table(rows, solver=args.solver, generations=args.generations,
                                    pop_size=args.population, seed=args.seed,
-                                   source=Path(args.table).name)
+                                   source=" + ".join(Path(t).name for t in args.table))
     print("\n".join(ghost_formula.report_lines(data)))
     print(f"wrote {ghost_formula.write_data(data, args.out)}")
     return EXIT_OK
@@ -281,7 +282,9 @@ def _add_sweep_parsers(sub: Any) -> None:
                     "inner function), coefficients by least squares; objectives fit error and "
                     "number of terms. Prints the Pareto fronts and the chosen formulas with "
                     "R^2 and leave-one-condition-out error, and writes the formula file.")
-    fit.add_argument("table", help="results table of a sweep (CSV)")
+    fit.add_argument("table", nargs="+",
+                     help="results table(s) of sweeps (CSV); a case in several tables counts "
+                          "once, with the row of the first")
     fit.add_argument("--out", metavar="PATH",
                      help="formula file to write (default: the one shipped in the package, "
                           "sphflume/data/ghost_velocity_formula.json)")

@@ -626,6 +626,19 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
     return out
 
 
+def read_tables(paths: list[str] | list[Path]) -> list[dict[str, Any]]:
+    """The rows of several results tables, each case once: a case (by name) in more than
+    one table keeps the row of the first table that has it."""
+    seen: set[str] = set()
+    out = []
+    for path in paths:
+        for r in read_table(path):
+            if r["name"] not in seen:
+                seen.add(r["name"])
+                out.append(r)
+    return out
+
+
 # ----------------------------------------------------------------------------
 # cost estimate
 # ----------------------------------------------------------------------------
