@@ -159,6 +159,40 @@ def test_lattice_length_keeps_whole_lengths_bit_for_bit() -> None:
     assert lattice_length(0.001, 0.003) == pytest.approx(0.003, rel=1e-12)  # at least one column
 
 
+def test_bed_ramp_under_the_inflow_buffer() -> None:
+    # flume.buffer_bed_ramp_H: the bed under the inflow buffer shows the buffer's near-bed
+    # velocity (U_buf for the plug, U_buf u_log(y1)/U_log for the log-law shape) to the shear
+    # terms, and past the buffer the cosine ramp takes it to u_g over the given length.
+    from sphflume.flume import scene_from_case
+
+    H, dp = 0.05, 0.005
+    for profile in ("uniform", "log_law"):
+        case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
+                                              "flume.ghost_velocity=-0.025",
+                                              f"flume.buffer_profile='{profile}'",
+                                              "flume.buffer_bed_ramp_H=2"])
+        scene = scene_from_case(case)
+        U = scene.meta["buffer_velocity"]
+        expect = U if profile == "uniform" else U * float(np.interp(
+            0.5 * scene.meta["derived"].dy / H, np.linspace(0, 1, len(scene.params["buffer_profile"])),
+            scene.params["buffer_profile"]))
+        walls = scene.kind != 0
+        x, ug = scene.position[walls, 0], scene.wall_velocity[walls, 0]
+        x_in = 3 * dp  # the buffer's width
+        np.testing.assert_allclose(ug[x <= x_in], expect, rtol=1e-12)
+        np.testing.assert_allclose(ug[x >= x_in + 2 * H], -0.025, rtol=1e-12)
+        mid = (x > x_in) & (x < x_in + 2 * H)
+        order = np.argsort(x[mid])
+        assert np.all(np.diff(ug[mid][order]) <= 1e-15)  # falls monotonically
+        half = np.abs(x - (x_in + H)) < 1e-9 * H
+        if half.any():
+            np.testing.assert_allclose(ug[half], 0.5 * (expect - 0.025), rtol=1e-9)
+    plain = scene_from_case(case.replace(flume={"buffer_bed_ramp_H": 0.0}))
+    np.testing.assert_allclose(plain.wall_velocity[plain.kind != 0, 0], -0.025, rtol=1e-12)
+    with pytest.raises(ValueError, match="buffer_bed_ramp_H"):
+        case.replace(flume={"buffer_bed_ramp_H": -1.0})
+
+
 def test_buffered_flume_bed_keeps_its_hydrostatic_pressure_at_the_ends() -> None:
     # The neighbour search does not cross the buffered flume's seam, so the bed particles at
     # the outflow end see fluid arriving from one side only. Left to their continuity density

@@ -131,6 +131,10 @@ class Flume:
     buffer_profile: str = _key("uniform", "velocity in the buffers: uniform (paper) or log_law "
                                           "(log-law shape, depth mean U_buf)",
                                choices=("uniform", "log_law"))
+    buffer_bed_ramp_H: float = _key(
+        0.0, "buffers: the bed's ghost velocity under the inflow buffer is the buffer's "
+             "near-bed velocity, and ramps (cosine) to u_g over this length past it, in H; "
+             "0 = off (the paper's bed, u_g everywhere)", unit="H")
     initial: str = _key("log_law", "initial velocity", choices=("log_law", "uniform", "rest"))
 
 
@@ -571,6 +575,9 @@ def validate(case: Case) -> None:
                    f"plus H long, {2 * fl.buffer_width_dp * dp + H:.4g} m (flume.buffer_width_dp)")
     if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity < 0:
         raise _bad("flume.buffer_velocity", fl.buffer_velocity, "must be >= 0 or 'auto'")
+    if not 0 <= fl.buffer_bed_ramp_H <= fl.length_H:
+        raise _bad("flume.buffer_bed_ramp_H", fl.buffer_bed_ramp_H,
+                   f"must lie in [0, flume.length_H = {fl.length_H:g}] (H)")
     if not r.end_time > 0:
         raise _bad("run.end_time", r.end_time, "must be positive [s]")
     if not 0 <= r.spinup < r.end_time:

@@ -118,6 +118,7 @@ def build_flume(
     buffer_velocity: float | None = None,
     buffer_width_dp: float = 3.0,
     buffer_profile: str = "uniform",
+    buffer_bed_ramp_H: float = 0.0,
     h_over_dp: float = 1.5,
     c0: float | None = None,
     offset: bool = True,
@@ -156,6 +157,18 @@ def build_flume(
         u0 = np.zeros(len(fluid))
     fluid_velocity = np.column_stack([u0, np.zeros_like(u0)])
     wall_velocity = np.column_stack([np.full(len(walls), ghost_velocity), np.zeros(len(walls))])
+    U_buf = d.U_mean if buffer_velocity is None else buffer_velocity
+    shape = log_law_shape(H, s, ks, g=g, nu=nu) if buffer_profile == "log_law" else None
+    if mode == "buffers" and buffer_bed_ramp_H > 0:
+        # The bed under the inflow buffer shows the shear terms the buffer's near-bed velocity
+        # (its lowest row's), and past the buffer it ramps to u_g: the plug's bottom row is
+        # then not stopped at once by a bed at u_g, which threw it up over the near-bed fluid
+        # and compressed the bed column at that corner (boundaries/buffers.hpp).
+        u_low = U_buf * (float(np.interp(ys[0] / H, np.linspace(0, 1, len(shape)), shape))
+                         if shape is not None else 1.0)
+        xi = (walls[:, 0] - buffer_width_dp * dp) / (buffer_bed_ramp_H * H)
+        ramp = np.where(xi <= 0, 1.0, np.where(xi >= 1, 0.0, 0.5 * (1 + np.cos(np.pi * xi))))
+        wall_velocity[:, 0] = ghost_velocity + (u_low - ghost_velocity) * ramp
     rho_f = hydrostatic_density(H - fluid[:, 1], d.c0, gy, rho0)
     rho_w = hydrostatic_density(H - walls[:, 1], d.c0, gy, rho0)
 
@@ -168,10 +181,9 @@ def build_flume(
     if mode == "periodic":
         p["periodic_x"] = True
     else:
-        p.update(buffers=True, buffer_width=buffer_width_dp * dp,
-                 buffer_velocity=d.U_mean if buffer_velocity is None else buffer_velocity)
-        if buffer_profile == "log_law":
-            p["buffer_profile"] = log_law_shape(H, s, ks, g=g, nu=nu)
+        p.update(buffers=True, buffer_width=buffer_width_dp * dp, buffer_velocity=U_buf)
+        if shape is not None:
+            p["buffer_profile"] = shape
     p.update(params)
     meta = {
         "H": H, "s": s, "ks": ks, "dp": dp, "mode": mode, "length": length,
@@ -246,6 +258,7 @@ def scene_from_case(case: Case) -> Scene:
         initial=fl.initial,
         buffer_velocity=None if fl.buffer_velocity == AUTO else float(fl.buffer_velocity),
         buffer_width_dp=fl.buffer_width_dp, buffer_profile=fl.buffer_profile,
+        buffer_bed_ramp_H=fl.buffer_bed_ramp_H if fl.bed == "ghost_velocity" else 0.0,
         h_over_dp=n.h_over_dp, c0=None if n.c0 == AUTO else float(n.c0), offset=t.offset,
         g=f.g, nu=f.nu, rho0=f.rho0, **engine,
     )

@@ -274,6 +274,9 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
         shape = ("uniform" if case.flume.buffer_profile == "uniform"
                  else "log-law shape, depth mean U_buf")
         lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s ({shape})")
+        if case.flume.buffer_bed_ramp_H > 0 and case.flume.bed == "ghost_velocity":
+            lines.append(f"  bed under the inflow buffer at the buffer's near-bed velocity, "
+                         f"ramped to u_g over {case.flume.buffer_bed_ramp_H:g} H past it")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")
