@@ -145,8 +145,8 @@ def _write_rows(path, rows):
 
 
 def test_fit_command_merges_tables_each_case_once(tmp_path, capsys):
-    """`sphflume fit-ghost-velocity A.csv B.csv`: the rows of both tables, a case named in
-    both counted once with the first table's row."""
+    """`sphflume fit-ghost-velocity A.csv B.csv`: the rows of both tables, a case (H, s, ks,
+    dp) in both counted once with the first table's row, whatever its name there."""
     from sphflume.cli import main
 
     rows = [r for r in _synthetic_rows(noise=0.0) if r["Re_star"] > 70]
@@ -154,7 +154,8 @@ def test_fit_command_merges_tables_each_case_once(tmp_path, capsys):
         r["name"] = f"case{i}"
     half = len(rows) // 2
     _write_rows(tmp_path / "a.csv", rows[: half + 3])
-    wrong = [{**r, "u_g_over_u_star": 99.0} for r in rows[half:]]  # 3 cases also in a.csv
+    wrong = [{**r, "name": f"other{i}", "u_g_over_u_star": 99.0}  # 3 cases also in a.csv
+             for i, r in enumerate(rows[half:])]
     _write_rows(tmp_path / "b.csv", wrong)
     out = tmp_path / "f.json"
     assert main(["fit-ghost-velocity", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),

@@ -283,8 +283,8 @@ def _add_sweep_parsers(sub: Any) -> None:
                     "number of terms. Prints the Pareto fronts and the chosen formulas with "
                     "R^2 and leave-one-condition-out error, and writes the formula file.")
     fit.add_argument("table", nargs="+",
-                     help="results table(s) of sweeps (CSV); a case in several tables counts "
-                          "once, with the row of the first")
+                     help="results table(s) of sweeps (CSV); a case (H, s, ks, dp) in several "
+                          "tables counts once, with the row of the first")
     fit.add_argument("--out", metavar="PATH",
                      help="formula file to write (default: the one shipped in the package, "
                           "sphflume/data/ghost_velocity_formula.json)")

@@ -627,14 +627,16 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
 
 
 def read_tables(paths: list[str] | list[Path]) -> list[dict[str, Any]]:
-    """The rows of several results tables, each case once: a case (by name) in more than
-    one table keeps the row of the first table that has it."""
-    seen: set[str] = set()
+    """The rows of several results tables, each case once: a case (H, s, ks, dp: names
+    differ between grids) in more than one table keeps the row of the first table that
+    has it."""
+    seen: set[tuple[float, ...]] = set()
     out = []
     for path in paths:
         for r in read_table(path):
-            if r["name"] not in seen:
-                seen.add(r["name"])
+            key = tuple(float(r[k]) for k in ("H", "s", "ks", "dp"))
+            if key not in seen:
+                seen.add(key)
                 out.append(r)
     return out
 
