@@ -193,6 +193,30 @@ def test_bed_ramp_under_the_inflow_buffer() -> None:
         case.replace(flume={"buffer_bed_ramp_H": -1.0})
 
 
+def test_bed_hold_past_the_inflow_buffer() -> None:
+    # flume.buffer_bed_hold_H: the bed keeps the buffers' hydrostatic state that far past the
+    # inflow buffer as well; beyond it the bed's DBC density is its own again.
+    from sphflume.flume import scene_from_case
+
+    H = 0.05
+    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
+                                          "flume.buffer_bed_hold_H=1"])
+    sim = sphflume.Simulation.from_scene(scene_from_case(case))
+    assert sim.config.buffer_bed_hold == pytest.approx(H)
+    sim.advance(0.1)
+    pos, p = sim.field("position"), sim.field("pressure")
+    bed = ~sim.is_fluid
+    hydro = 1000.0 * 9.81 * np.cos(np.arctan(0.002)) * (H - pos[:, 1])
+    cfg = sim.config
+    held = bed & (pos[:, 0] < cfg.x_min + cfg.buffer_width + H)
+    free = bed & (pos[:, 0] >= cfg.x_min + cfg.buffer_width + H) & (
+        pos[:, 0] < cfg.x_max - cfg.buffer_width)
+    np.testing.assert_allclose(p[held], hydro[held], rtol=1e-9)
+    assert np.max(np.abs(p[free] / hydro[free] - 1)) > 1e-4  # the free bed is not held
+    with pytest.raises(ValueError, match="buffer_bed_hold"):
+        case.replace(flume={"buffer_bed_hold_H": 8.0})
+
+
 def test_buffered_flume_bed_keeps_its_hydrostatic_pressure_at_the_ends() -> None:
     # The neighbour search does not cross the buffered flume's seam, so the bed particles at
     # the outflow end see fluid arriving from one side only. Left to their continuity density

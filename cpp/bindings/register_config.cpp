@@ -145,6 +145,7 @@ void register_config(py::module_& m) {
   bool_property(c, keys, "buffers", &Config::buffers);
   real_property(c, keys, "buffer_width", &Config::buffer_width);
   real_property(c, keys, "buffer_velocity", &Config::buffer_velocity);
+  real_property(c, keys, "buffer_bed_hold", &Config::buffer_bed_hold);
   keys.emplace_back("buffer_profile");
   c.def_property(
       "buffer_profile", [](const Config& s) { return s.buffer_profile; },

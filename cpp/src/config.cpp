@@ -167,6 +167,10 @@ void Config::validate() const {
             buffer_width, "buffers must be at least the kernel support 2h = " +
                               std::to_string(2 * h) + " m wide");
     require(finite(buffer_velocity), "buffer_velocity", buffer_velocity, "must be finite");
+    require(finite(buffer_bed_hold) && buffer_bed_hold >= 0 &&
+                buffer_bed_hold <= x_max - x_min - 2 * buffer_width,
+            "buffer_bed_hold", buffer_bed_hold,
+            "must lie in [0, the length between the buffers] [m]");
     if (buffer_profile.size() == 1) {
       throw std::invalid_argument("buffer_profile: give at least 2 samples over the depth "
                                   "(or none for the uniform plug)");

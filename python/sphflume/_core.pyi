@@ -52,6 +52,7 @@ class Config:
     buffers: bool
     buffer_width: float
     buffer_velocity: float
+    buffer_bed_hold: float
     buffer_profile: list[float]
     bed: str
     roughness: float

@@ -135,6 +135,10 @@ class Flume:
         0.0, "buffers: the bed's ghost velocity under the inflow buffer is the buffer's "
              "near-bed velocity, and ramps (cosine) to u_g over this length past it, in H; "
              "0 = off (the paper's bed, u_g everywhere)", unit="H")
+    buffer_bed_hold_H: float = _key(
+        0.0, "buffers: the bed keeps the buffers' hydrostatic state this far past the inflow "
+             "buffer, in H (0: under the buffers and beyond the ends only)", unit="H",
+        engine="buffer_bed_hold")
     initial: str = _key("log_law", "initial velocity", choices=("log_law", "uniform", "rest"))
 
 
@@ -575,6 +579,9 @@ def validate(case: Case) -> None:
                    f"plus H long, {2 * fl.buffer_width_dp * dp + H:.4g} m (flume.buffer_width_dp)")
     if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity < 0:
         raise _bad("flume.buffer_velocity", fl.buffer_velocity, "must be >= 0 or 'auto'")
+    if not 0 <= fl.buffer_bed_hold_H <= fl.length_H - 2 * fl.buffer_width_dp * dp / H:
+        raise _bad("flume.buffer_bed_hold_H", fl.buffer_bed_hold_H,
+                   "must lie in [0, the length between the buffers] (H)")
     if not 0 <= fl.buffer_bed_ramp_H <= fl.length_H:
         raise _bad("flume.buffer_bed_ramp_H", fl.buffer_bed_ramp_H,
                    f"must lie in [0, flume.length_H = {fl.length_H:g}] (H)")

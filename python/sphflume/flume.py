@@ -119,6 +119,7 @@ def build_flume(
     buffer_width_dp: float = 3.0,
     buffer_profile: str = "uniform",
     buffer_bed_ramp_H: float = 0.0,
+    buffer_bed_hold_H: float = 0.0,
     h_over_dp: float = 1.5,
     c0: float | None = None,
     offset: bool = True,
@@ -181,7 +182,8 @@ def build_flume(
     if mode == "periodic":
         p["periodic_x"] = True
     else:
-        p.update(buffers=True, buffer_width=buffer_width_dp * dp, buffer_velocity=U_buf)
+        p.update(buffers=True, buffer_width=buffer_width_dp * dp, buffer_velocity=U_buf,
+                 buffer_bed_hold=buffer_bed_hold_H * H)
         if shape is not None:
             p["buffer_profile"] = shape
     p.update(params)
@@ -259,6 +261,7 @@ def scene_from_case(case: Case) -> Scene:
         buffer_velocity=None if fl.buffer_velocity == AUTO else float(fl.buffer_velocity),
         buffer_width_dp=fl.buffer_width_dp, buffer_profile=fl.buffer_profile,
         buffer_bed_ramp_H=fl.buffer_bed_ramp_H if fl.bed == "ghost_velocity" else 0.0,
+        buffer_bed_hold_H=fl.buffer_bed_hold_H,
         h_over_dp=n.h_over_dp, c0=None if n.c0 == AUTO else float(n.c0), offset=t.offset,
         g=f.g, nu=f.nu, rho0=f.rho0, **engine,
     )

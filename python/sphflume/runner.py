@@ -277,6 +277,9 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
         if case.flume.buffer_bed_ramp_H > 0 and case.flume.bed == "ghost_velocity":
             lines.append(f"  bed under the inflow buffer at the buffer's near-bed velocity, "
                          f"ramped to u_g over {case.flume.buffer_bed_ramp_H:g} H past it")
+        if case.flume.buffer_bed_hold_H > 0:
+            lines.append(f"  bed held at the hydrostatic state {case.flume.buffer_bed_hold_H:g} H "
+                         "past the inflow buffer")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")

@@ -37,7 +37,7 @@
 namespace sphflume::boundaries {
 
 struct Buffers {
-  Real x_min = 0, x_max = 0, width = 0, velocity = 0;
+  Real x_min = 0, x_max = 0, width = 0, velocity = 0, bed_hold = 0;
   Real bed_y = 0, surface_y = 0, g_y = 9.81;
   physics::Tait eos;
   // u = velocity * shape(y): samples at equally spaced heights over [bed_y, surface_y];
@@ -47,6 +47,7 @@ struct Buffers {
   Buffers() = default;
   explicit Buffers(const Config& c)
       : x_min(c.x_min), x_max(c.x_max), width(c.buffer_width), velocity(c.buffer_velocity),
+        bed_hold(c.buffer_bed_hold),
         bed_y(c.bed_y), surface_y(c.bed_y + c.depth), g_y(std::abs(c.gravity[1])),
         eos(c.rho0, c.c0, c.gamma), profile(c.buffer_profile) {}
 
@@ -58,6 +59,9 @@ struct Buffers {
   }
 
   bool in_buffer(Real x) const { return x < x_min + width || x >= x_max - width; }
+  // Where the bed is held at the hydrostatic state: under the buffers, beyond the ends, and
+  // bed_hold past the inflow buffer.
+  bool bed_held(Real x) const { return x < x_min + width + bed_hold || x >= x_max - width; }
 
   Real shape(Real y) const {
     const std::size_t n = profile.size();
@@ -75,11 +79,12 @@ struct Buffers {
 #pragma omp parallel for schedule(static) if (parallel)
 #endif
     for (Index i = 0; i < v.n; ++i) {
-      if (!in_buffer(v.pos[2 * i])) continue;
+      const bool fluid = v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
+      if (!(fluid ? in_buffer(v.pos[2 * i]) : bed_held(v.pos[2 * i]))) continue;
       const Real p = std::max(Real(0), eos.rho0 * g_y * (surface_y - v.pos[2 * i + 1]));
       v.p[i] = p;
       v.rho[i] = eos.density(p);
-      if (v.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;  // bed: state only
+      if (!fluid) continue;  // bed: state only
       v.vel[2 * i] = velocity * shape(v.pos[2 * i + 1]);
       v.vel[2 * i + 1] = 0;
     }

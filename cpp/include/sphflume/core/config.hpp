@@ -92,6 +92,9 @@ struct Config {
   bool buffers = false;
   Real buffer_width = 0;     // [m]
   Real buffer_velocity = 0;  // U_buf [m/s]
+  // The bed keeps the buffers' hydrostatic state this far past the inflow buffer [m]
+  // (boundaries/buffers.hpp); 0: under the buffers and beyond the ends only.
+  Real buffer_bed_hold = 0;
   // Shape of the buffers' velocity over the depth: u(y) = U_buf f(y - bed_y), f sampled at
   // N equally spaced heights from 0 to depth (linear between samples, held beyond them).
   // Empty: the paper's uniform plug, f = 1.
