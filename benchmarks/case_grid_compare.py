@@ -136,8 +136,8 @@ def main() -> None:
         w.writerows(rows)
     skipped = [r["case"] for r in rows if r["calibration"] != "done"]
     text = ["# Wall-function bed against the calibrated constant u_g, by zone", "",
-            f"Tables: {args.wall_function} (one run per condition, no calibration) and "
-            f"{args.calibrated} (secant over runs). Periodic 4 H, the paper's 8 s protocol. "
+            f"Tables: {Path(args.wall_function).name} (one run per condition, no calibration) "
+            f"and {Path(args.calibrated).name} (secant over runs). Periodic 4 H, the paper's 8 s protocol. "
             "wf: wall function; cal: calibrated.", "",
             "Medians of the conditions whose calibration converged:", "", *summary(rows), ""]
     if skipped:
