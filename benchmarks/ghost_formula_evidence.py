@@ -14,8 +14,15 @@ runs/ghost_formula_evidence/ and reused.
     python benchmarks/ghost_formula_evidence.py [--table TABLE.csv [TABLE.csv ...]]
         [--cases "H50s2ks10(4)" "H50s1ks005(4)" ...] [--jobs 2]
 
-Several tables are merged (a case named in two keeps the row of the first). The runs take
-one thread each; ``--jobs`` runs that many at once (one per core).
+Several tables are merged (a case in two keeps the row of the first). The runs take one
+thread each; ``--jobs`` runs that many at once (one per core).
+
+    python benchmarks/ghost_formula_evidence.py --record python/sphflume/data/ghost_velocity_formula.json \
+        [--table ...]
+
+runs nothing: it writes the held-out RMS of u_g/u* (formula against calibration) of the
+committed ghost_formula_evidence.csv, per regime and over all, into the formula file, whose
+expected error (``ghost_formula.explain``) is then the larger of it and the LOCO RMS.
 """
 
 from __future__ import annotations
@@ -46,6 +53,29 @@ def merged_rows(tables: list[str]) -> list[dict[str, Any]]:
     return list(rows.values())
 
 
+def record(path: str, rows: list[dict[str, Any]]) -> None:
+    """The held-out RMS of u_g/u* of ghost_formula_evidence.csv, per regime and over all,
+    into the formula file at ``path`` (``held_out`` beside each fit's ``chosen``)."""
+    u_star = {r["name"].split("-")[0]: r["u_star"] for r in rows}
+    with open(RESULTS / "ghost_formula_evidence.csv", newline="") as f:
+        ev = list(csv.DictReader(f))
+    dev: dict[str, list[float]] = {}
+    for r in ev:
+        d = (float(r["u_g_formula"]) - float(r["u_g_calibrated"])) / u_star[r["case"]]
+        dev.setdefault(r["regime"], []).append(d)
+        dev.setdefault("all", []).append(d)
+    data = ghost_formula.load_data(path)
+    fits = {**data["regimes"], "all": data["all"]}
+    for reg, ds in dev.items():
+        if reg in fits:
+            fits[reg]["held_out"] = {
+                "rmse": math.sqrt(sum(d * d for d in ds) / len(ds)), "n": len(ds),
+                "source": "benchmarks/results/ghost_formula_evidence.csv"}
+            print(f"{reg}: held-out RMS of u_g/u* {fits[reg]['held_out']['rmse']:.3f} "
+                  f"({len(ds)} conditions); LOCO {fits[reg]['chosen']['loco_rmse']:.3f}")
+    ghost_formula.write_data(data, path)
+
+
 def _run(name: str, u_g: float, folder: str) -> dict[str, Any]:
     case = case_mod.load(name, [f"flume.ghost_velocity={u_g!r}", "run.threads=1",
                                 "output.frames=false"])
@@ -61,8 +91,14 @@ def main() -> None:
                                                    "H80s1ks10(4)"])
     ap.add_argument("--runs", default="runs/ghost_formula_evidence")
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (one thread each)")
+    ap.add_argument("--record", metavar="FORMULA.json",
+                    help="write the held-out errors of the committed evidence into this formula "
+                         "file and exit")
     args = ap.parse_args()
     rows = merged_rows(args.table)
+    if args.record:
+        record(args.record, rows)
+        return
     table_names = " + ".join(Path(t).name for t in args.table)
     prepared = []
     for name in args.cases:

@@ -113,7 +113,7 @@ def test_flow_constants_reach_the_theory() -> None:
 def test_replace_validates() -> None:
     c = case_mod.load("H50s2ks10(4)")
     assert c.replace(flume={"ghost_velocity": -0.03}).flume.ghost_velocity == -0.03
-    assert c.flume.ghost_velocity == -0.025  # frozen: the original is unchanged
+    assert c.flume.ghost_velocity == "auto"  # frozen: the original is unchanged
     with pytest.raises(CaseError, match=r"flow\.H = -1\.0 is not allowed"):
         c.replace(flow={"H": -1.0})
 
@@ -125,8 +125,10 @@ def test_ghost_velocity_takes_a_number_or_auto(tmp_path) -> None:
     p.write_text(case_mod.dumps(c))
     assert case_mod.load(p) == c  # the case keeps the word
     keys = {k.path: k for keys in case_mod.schema().values() for k in keys}
-    assert keys["flume.ghost_velocity"].auto and keys["flume.ghost_velocity"].default == -0.025
-    assert "auto = sphflume's fitted formula" in case_mod.template()
+    # the default where a case gives no u_g: the fitted formula
+    assert keys["flume.ghost_velocity"].auto and keys["flume.ghost_velocity"].default == "auto"
+    assert case_mod.load("H50s2ks10(4)").flume.ghost_velocity == "auto"
+    assert "auto (default) = sphflume's formula fitted" in case_mod.template()
 
 
 def test_committed_cases_load() -> None:

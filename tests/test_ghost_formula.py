@@ -192,3 +192,18 @@ def test_shipped_formula_is_the_fit_of_its_committed_tables():
         rms = math.sqrt(np.mean(res**2))
         assert rms == pytest.approx(fit["chosen"]["rmse"], rel=1e-4, abs=1e-5)
         assert np.all(np.abs(res) <= 4 * fit["chosen"]["rmse"] + 1e-5), (reg, res)
+
+
+def test_auto_refuses_an_estimate_beyond_the_bound(monkeypatch):
+    """An extrapolation gone astray (|u_g| > 5 U_log) is refused with a message saying what
+    to do, as a number would be; a sane estimate is used as it is."""
+    from sphflume import flume
+
+    case = case_mod.load("H50s2ks10(4)")
+    assert case.flume.ghost_velocity == "auto"  # the default
+    U_log = theory.depth_mean_velocity(0.05, 0.002, 0.01)
+    monkeypatch.setattr(gf, "estimate", lambda *a, **k: (6 * U_log, 0.01))
+    with pytest.raises(ValueError, match="flume.ghost_velocity = auto.*give flume.ghost_velocity"):
+        flume.resolved_ghost_velocity(case)
+    monkeypatch.setattr(gf, "estimate", lambda *a, **k: (-0.02, 0.005))
+    assert flume.resolved_ghost_velocity(case) == -0.02

@@ -99,9 +99,10 @@ class Flume:
                                 "whole number of dp columns long")
     wall_layers: int = _key(3, "bed particle layers")
     ghost_velocity: float | str = _key(
-        -0.025, "u_g of the bed in the shear terms, a number or auto; `sphflume calibrate` "
-                "finds it; auto = sphflume's fitted formula (sphflume.ghost_formula), "
-                "resolved when the flume is built; `sphflume check` prints its estimate",
+        AUTO, "u_g of the bed in the shear terms, a number or auto; `sphflume calibrate` "
+              "finds it; auto (default) = sphflume's formula fitted on the calibrated case "
+              "grid (sphflume.ghost_formula), resolved when the flume is built; `sphflume "
+              "check` prints its estimate and expected error",
         unit="m/s", kind=float, auto=True)
     bed: str = _key("ghost_velocity", "how the bed transmits its shear: ghost_velocity (paper: "
                                       "u_g in the pair terms) or wall_function (the law of the "

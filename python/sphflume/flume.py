@@ -214,7 +214,19 @@ def ghost_velocity_estimate(case: Case, formula_path: str | Path | None = None
 def resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) -> float:
     """flume.ghost_velocity as a number [m/s]: "auto" is the fitted formula's estimate."""
     u = case.flume.ghost_velocity
-    return ghost_velocity_estimate(case, formula_path)[0] if u == AUTO else float(u)
+    if u != AUTO:
+        return float(u)
+    u_g, _err = ghost_velocity_estimate(case, formula_path)
+    f = case.flow
+    U_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
+    if not (math.isfinite(u_g) and abs(u_g) <= 5 * U_log):
+        # the same bound as for a number (sphflume.case): an extrapolation gone astray
+        raise ValueError(f"flume.ghost_velocity = auto: the fitted formula gives u_g = {u_g:+.4g} "
+                         f"m/s for this case, beyond 5 times the log-law depth mean "
+                         f"{U_log:.4g} m/s (an extrapolation far outside the calibrated grid, "
+                         "`sphflume check` lists the inputs outside it); give flume.ghost_velocity "
+                         "a number, or calibrate it (`sphflume calibrate`)")
+    return u_g
 
 
 def with_resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) -> Case:

@@ -18,7 +18,11 @@ The formula chosen from the front is the one with the fewest terms whose
 leave-one-condition-out error (LOCO: every hydraulic condition H, s, ks in turn is left
 out with all its dp, the coefficients refitted on the rest and the left-out cases
 predicted) is within :data:`LOCO_MARGIN` of the smallest LOCO error on the front. That error
-is the expected error that :func:`estimate` reports.
+is the expected error that :func:`estimate` reports, unless the file also records a larger
+held-out error (``held_out``: the whole search rerun without a condition and its estimate
+compared with that condition's calibration, ``benchmarks/ghost_formula_evidence.py
+--record``): LOCO keeps the structure chosen on every condition, so it flatters the formula
+(on the dp = 4 mm grid, 0.02-0.18 u* against 0.18-0.99 u* held out).
 
 The fitted formulas are shipped in ``sphflume/data/ghost_velocity_formula.json``
 (``sphflume fit-ghost-velocity TABLE.csv`` rewrites it from a sweep's results table).
@@ -556,10 +560,19 @@ def explain(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
     err = fit["chosen"]["loco_rmse"]
     if not math.isfinite(err):
         err = fit["chosen"]["rmse"] if fit["n_cases"] > 1 else math.nan
+    # LOCO refits the coefficients of a structure chosen on every condition, so it flatters
+    # the formula; the held-out evidence (benchmarks/ghost_formula_evidence.py: the whole
+    # search rerun without the condition, then compared with its calibration) measures what
+    # a new condition sees. Where the file records it, the larger of the two is reported.
+    held = fit.get("held_out")
+    err_from = "leave-one-condition-out RMS"
+    if held and math.isfinite(held.get("rmse", math.nan)) and not held["rmse"] <= err:
+        err, err_from = float(held["rmse"]), f"held-out RMS of {held['n']} conditions"
     outside = [k for k in INPUTS
                if not fit["ranges"][k][0] * (1 - 1e-9) <= x[k] <= fit["ranges"][k][1] * (1 + 1e-9)]
     return {"u_g": ugs * u_star, "u_g_over_u_star": ugs, "expected_error": err * u_star,
-            "expected_error_over_u_star": err, "regime": reg, "fit": used,
+            "expected_error_over_u_star": err, "expected_error_from": err_from,
+            "regime": reg, "fit": used,
             "formula": f.text(), "n_cases": fit["n_cases"], "outside": outside}
 
 
@@ -588,7 +601,8 @@ def check_lines(H: float, s: float, ks: float, dp: float, g: float = theory.GRAV
         e = explain(H, s, ks, dp, g, nu)
         lines.append(f"  ghost velocity by sphflume's fitted formula ({e['fit']}, {e['n_cases']} "
                      f"calibrated cases): u_g = {e['u_g']:+.4f} m/s +- {e['expected_error']:.4f} "
-                     f"(u_g/u* = {e['u_g_over_u_star']:+.3f}); {e['formula']}")
+                     f"({e['expected_error_from']}; u_g/u* = {e['u_g_over_u_star']:+.3f}); "
+                     f"{e['formula']}")
         if e["outside"]:
             lines.append("  warning: the case lies outside the inputs the formula was fitted "
                          "on (" + ", ".join(e["outside"]) + "): an extrapolation")
