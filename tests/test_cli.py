@@ -120,7 +120,8 @@ def test_calibrate_controller_writes_hdf5_and_case(tmp_path, capsys) -> None:
     out_case = tmp_path / "calibrated.toml"
     argv = ["calibrate", "H50s2ks10(4)", "--method", "controller", "--out", str(tmp_path / "c"),
             "--write-case", str(out_case), "--set", "run.end_time=4.2", "--set", "run.spinup=4.0",
-            "--set", "flume.length_H=2", "--set", "output.frames=false"]
+            "--set", "flume.length_H=2", "--set", "output.frames=false",
+            "--set", "flume.ghost_velocity=-0.025"]  # the start asserted below
     rc = main(argv)
     out = capsys.readouterr().out
     assert "calibrated u_g = " in out and "u_g/u* = " in out and "cost:" in out
@@ -147,7 +148,7 @@ def test_calibrate_in_buffers_mode_sets_u_g_then_u_buf(tmp_path, capsys) -> None
     argv = ["calibrate", "H50s2ks10(5)", "--method", "controller", "--out", str(tmp_path / "c"),
             "--write-case", str(out_case), "--set", "flume.mode=buffers",
             "--set", "flume.length_H=8", "--set", "run.end_time=2.7", "--set", "run.spinup=2.5",
-            "--set", "output.frames=false"]
+            "--set", "output.frames=false", "--set", "flume.ghost_velocity=-0.025"]
     rc = main(argv)
     out = capsys.readouterr().out
     assert "calibrated u_g = " in out and "calibrated U_buf = " in out and "gauges: " in out
@@ -178,7 +179,8 @@ def test_calibrate_u_g_in_the_buffered_flume_itself(tmp_path, capsys) -> None:
     argv = ["calibrate", "H50s2ks10(5)", "--method", "secant", "--max-runs", "2",
             "--ug-flume", "buffers", "--x1", "0.0", "--out", str(tmp_path / "c"),
             "--set", "flume.mode=buffers", "--set", "flume.length_H=8",
-            "--set", "run.end_time=0.6", "--set", "run.spinup=0.4", "--set", "output.frames=false"]
+            "--set", "run.end_time=0.6", "--set", "run.spinup=0.4", "--set", "output.frames=false",
+            "--set", "flume.ghost_velocity=-0.025"]  # the secant's first point asserted below
     rc = main(argv)
     out = capsys.readouterr().out
     assert "u_g, in the buffered flume, U_buf fixed:" in out and "calibrated U_buf = " in out

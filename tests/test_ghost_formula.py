@@ -203,7 +203,7 @@ def test_auto_refuses_an_estimate_beyond_the_bound(monkeypatch):
     assert case.flume.ghost_velocity == "auto"  # the default
     U_log = theory.depth_mean_velocity(0.05, 0.002, 0.01)
     monkeypatch.setattr(gf, "estimate", lambda *a, **k: (6 * U_log, 0.01))
-    with pytest.raises(ValueError, match="flume.ghost_velocity = auto.*give flume.ghost_velocity"):
+    with pytest.raises(ValueError, match=r"flume\.ghost_velocity = auto.*give flume\.ghost_velocity"):
         flume.resolved_ghost_velocity(case)
     monkeypatch.setattr(gf, "estimate", lambda *a, **k: (-0.02, 0.005))
     assert flume.resolved_ghost_velocity(case) == -0.02

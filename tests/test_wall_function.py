@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sphflume import case as case_mod
-from sphflume import theory
+from sphflume import ghost_formula, theory
 from sphflume.case import CaseError
 from sphflume.flume import scene_from_case
 from sphflume.runner import describe, run_case
@@ -44,12 +44,16 @@ def test_the_wall_function_needs_dbc_walls() -> None:
 
 
 def test_check_prints_the_bed_model_and_its_defaults() -> None:
-    case = case_mod.load("H50s2ks10(4)", [WF])
+    case = case_mod.load("H50s2ks10(4)", [WF, "flume.ghost_velocity=-0.025"])
     lines = "\n".join(describe(case, scene_from_case(case)))
     assert "bed: wall function, law of the wall over the band 0.2-0.8 H (10.0-40.0 mm" in lines
     assert "filter 0.1 s" in lines and "response 0.2 s" in lines and "from -0.0250 m/s" in lines
-    paper = case_mod.load("H50s2ks10(4)")
+    paper = case_mod.load("H50s2ks10(4)", ["flume.ghost_velocity=-0.025"])
     assert "bed: ghost velocity u_g = -0.025 m/s" in "\n".join(describe(paper, scene_from_case(paper)))
+    default = case_mod.load("H50s2ks10(4)")  # u_g = auto: the fitted formula's
+    u_g, _err = ghost_formula.estimate(0.05, 0.002, 0.01, 0.004)
+    text = "\n".join(describe(default, scene_from_case(default)))
+    assert f"bed: ghost velocity u_g = auto: {u_g:+.4f} m/s" in text, text
 
 
 @pytest.mark.parametrize("form", ["ghost_velocity", "force"])
