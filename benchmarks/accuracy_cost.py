@@ -60,7 +60,8 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     t_run = end_time if cost_only is None else cost_only
     ov = [f"numerics.dp={dp_mm / 1000}", f"flume.mode={mode}", f"run.end_time={t_run}",
           f"run.spinup={spinup if cost_only is None else 0.8 * cost_only}", "output.frames=false",
-          "run.sample_interval=0.02", f"run.threads={threads}"]
+          "run.sample_interval=0.02", f"run.threads={threads}",
+          "flume.ghost_velocity=-0.025"]  # the paper's (the case default is the fitted formula)
     if mode == "buffers":
         ov += ["flume.length_H=50", f"flume.buffer_profile={buffer_profile}"]
     case = case_mod.load("H50s2ks10", ov)

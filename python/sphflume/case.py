@@ -665,12 +665,15 @@ def warnings_for(case: Case) -> list[str]:
     # 12.5 finish, those at H/dp = 16.7 and 25 stop on the density check at t = 6.2 and 3.3 s.
     # The plug meets near-bed fluid almost at rest just past the inflow buffer and is thrown
     # upward there; the bed column under that corner compresses without bound.
-    if fl.mode == "buffers" and fl.buffer_profile == "uniform" and f.H / n.dp > 15:
+    # Holding the bed 1 H past the inflow buffer at the hydrostatic state (buffers.hpp) let
+    # H/dp = 25 run the full 8 s with the plug.
+    if (fl.mode == "buffers" and fl.buffer_profile == "uniform" and f.H / n.dp > 15
+            and fl.buffer_bed_hold_H == 0):
         out.append(
             f"buffers with the uniform plug at H/dp = {f.H / n.dp:.1f} > 15: in "
             "H50s2ks10 the plug stopped on the density check next to the inflow buffer at "
-            "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_profile = \"log_law\" "
-            "runs there")
+            "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_bed_hold_H = 1 ran the "
+            "full 8 s at H/dp = 25 (flume.buffer_profile = \"log_law\" also runs there)")
     return out
 
 

@@ -23,6 +23,20 @@
 // under that corner compresses without bound (1071 kg/m^3 at 3.0 s, the run stopped on the
 // density check at 3.24 s in 10 H and 3.31 s in 50 H). With the log-law shape the same 10 H
 // case held that column at 1004 kg/m^3 at 4 s.
+//
+// Why the column compresses, and the bed hold (Config::buffer_bed_hold). The plug's bottom
+// row leaves the buffer at U_buf and decelerates over the first columns of free bed, so the
+// velocity field above the first unforced bed column converges (du/dx < 0) for as long as
+// the run lasts. A DBC wall particle's continuity sum, sum_f m_f (u_w - u_f) . grad_w W,
+// then grows without end: the wall cannot move to relieve it. Measured on H50s2ks10(2) in
+// 10 H with the bed at the buffer's velocity in the shear terms under and past the buffer
+// (flume.buffer_bed_ramp_H = 2): that column reached 1123 kg/m^3 at 3.64 s (the one next to
+// it 1001-1007), its pressure emptied the first two fluid rows above it, and the fluid
+// particle thrown up over it at (0.53, 0.60) m/s stopped the run at 1.06 rho0; the ramp
+// only delayed the stop from 3.24 s. Held at the hydrostatic state over 1 H past the
+// buffer (flume.buffer_bed_hold_H = 1), the same case ran to 4.5 s without a density
+// excursion: the held bed still repels the fluid (its pressure is the hydrostatic one) but
+// no longer accumulates the convergence, and the fluid's own pressure decelerates the plug.
 #pragma once
 
 #include <sphflume/core/config.hpp>
