@@ -44,13 +44,8 @@ RESULTS = HERE / "results"
 
 
 def merged_rows(tables: list[str]) -> list[dict[str, Any]]:
-    """The finished rows of the tables, each case once (the first table's row wins)."""
-    rows: dict[str, dict[str, Any]] = {}
-    for t in tables:
-        for r in sweep.read_table(t):
-            if r["status"] == "done":
-                rows.setdefault(r["name"].split("-")[0], r)
-    return list(rows.values())
+    """The finished rows of the tables, each case once (sweep.read_tables)."""
+    return [r for r in sweep.read_tables(tables) if r["status"] == "done"]
 
 
 def record(path: str, rows: list[dict[str, Any]]) -> None:

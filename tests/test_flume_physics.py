@@ -184,9 +184,9 @@ def test_bed_ramp_under_the_inflow_buffer() -> None:
         mid = (x > x_in) & (x < x_in + 2 * H)
         order = np.argsort(x[mid])
         assert np.all(np.diff(ug[mid][order]) <= 1e-15)  # falls monotonically
-        half = np.abs(x - (x_in + H)) < 1e-9 * H
-        if half.any():
-            np.testing.assert_allclose(ug[half], 0.5 * (expect - 0.025), rtol=1e-9)
+        xi = (x[mid] - x_in) / (2 * H)  # the cosine ramp itself
+        np.testing.assert_allclose(ug[mid], -0.025 + (expect + 0.025) * 0.5 * (1 + np.cos(np.pi * xi)),
+                                   rtol=1e-12)
     plain = scene_from_case(case.replace(flume={"buffer_bed_ramp_H": 0.0}))
     np.testing.assert_allclose(plain.wall_velocity[plain.kind != 0, 0], -0.025, rtol=1e-12)
     with pytest.raises(ValueError, match="buffer_bed_ramp_H"):

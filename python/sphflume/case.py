@@ -38,6 +38,8 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 AUTO = "auto"
+#: |u_g| and U_buf at most this many times the log-law depth mean (a number, or auto's estimate).
+VELOCITY_BOUND = 5.0
 
 
 @dataclass(frozen=True)
@@ -519,12 +521,12 @@ def validate(case: Case) -> None:
             raise _bad(f"turbulence.{key}", getattr(t, key), "must be at most 1 (Smagorinsky "
                        "constants are about 0.1-0.2, Yoshizawa's 0.0066)")
     U_log = theory.depth_mean_velocity(H, f.s, f.ks, g=f.g, nu=f.nu)
-    if isinstance(fl.ghost_velocity, float) and abs(fl.ghost_velocity) > 5 * U_log:
-        raise _bad("flume.ghost_velocity", fl.ghost_velocity, f"|u_g| must be at most 5 times the "
+    if isinstance(fl.ghost_velocity, float) and abs(fl.ghost_velocity) > VELOCITY_BOUND * U_log:
+        raise _bad("flume.ghost_velocity", fl.ghost_velocity, f"|u_g| must be at most {VELOCITY_BOUND:g} times the "
                    f"log-law depth mean U = {U_log:.4g} m/s (calibrated values lie within "
                    "+-0.3 U)")
-    if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity > 5 * U_log:
-        raise _bad("flume.buffer_velocity", fl.buffer_velocity, f"must be at most 5 times the "
+    if isinstance(fl.buffer_velocity, float) and fl.buffer_velocity > VELOCITY_BOUND * U_log:
+        raise _bad("flume.buffer_velocity", fl.buffer_velocity, f"must be at most {VELOCITY_BOUND:g} times the "
                    f"log-law depth mean U = {U_log:.4g} m/s")
     if t.model != "none" and n.viscosity != "laminar":
         raise CaseError(

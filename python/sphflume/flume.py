@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from sphflume import ghost_formula, theory
-from sphflume.case import AUTO, Case, lattice_length
+from sphflume.case import AUTO, VELOCITY_BOUND, Case, lattice_length
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
@@ -219,10 +219,10 @@ def resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) 
     u_g, _err = ghost_velocity_estimate(case, formula_path)
     f = case.flow
     U_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
-    if not (math.isfinite(u_g) and abs(u_g) <= 5 * U_log):
+    if not (math.isfinite(u_g) and abs(u_g) <= VELOCITY_BOUND * U_log):
         # the same bound as for a number (sphflume.case): an extrapolation gone astray
         raise ValueError(f"flume.ghost_velocity = auto: the fitted formula gives u_g = {u_g:+.4g} "
-                         f"m/s for this case, beyond 5 times the log-law depth mean "
+                         f"m/s for this case, beyond {VELOCITY_BOUND:g} times the log-law depth mean "
                          f"{U_log:.4g} m/s (an extrapolation far outside the calibrated grid, "
                          "`sphflume check` lists the inputs outside it); give flume.ghost_velocity "
                          "a number, or calibrate it (`sphflume calibrate`)")
