@@ -15,7 +15,7 @@
 //              [--dp DP] [--h-over-dp X] [--delta D] [--integrator symplectic|predictor_corrector]
 //              [--diffusion none|molteni|fourtakas] [--viscosity none|laminar|artificial]
 //              [--turbulence none|smagorinsky|mixing_length] [--wall-pressure dbc|adami]
-//              [--no-slip prescribed|adami]
+//              [--no-slip prescribed|adami] [--sps-update current|lagged]
 #include <sphflume/simulation.hpp>
 
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -57,6 +57,7 @@ struct Options {
   std::string turbulence = "none";
   std::string wall_pressure = "dbc";
   std::string no_slip = "prescribed";
+  std::string sps_update = "current";
 };
 
 [[noreturn]] void usage(const std::string& msg) {
@@ -67,7 +68,8 @@ struct Options {
             << "                  [--diffusion none|molteni|fourtakas]\n"
             << "                  [--viscosity none|laminar|artificial]\n"
             << "                  [--turbulence none|smagorinsky|mixing_length]\n"
-            << "                  [--wall-pressure dbc|adami] [--no-slip prescribed|adami]\n";
+            << "                  [--wall-pressure dbc|adami] [--no-slip prescribed|adami]\n"
+            << "                  [--sps-update current|lagged]\n";
   std::exit(2);
 }
 
@@ -117,6 +119,7 @@ Options parse(int argc, char** argv) {
     else if (key == "--turbulence") o.turbulence = val;
     else if (key == "--wall-pressure") o.wall_pressure = val;
     else if (key == "--no-slip") o.no_slip = val;
+    else if (key == "--sps-update") o.sps_update = val;
     else usage("unknown option " + key);
   }
   return o;
@@ -147,6 +150,9 @@ Scene build_scene(const Options& o) {
   sphflume::from_string("turbulence", o.turbulence, c.turbulence);
   sphflume::from_string("wall_pressure", o.wall_pressure, c.wall_pressure);
   sphflume::from_string("no_slip", o.no_slip, c.no_slip);
+  if (o.sps_update != "current" && o.sps_update != "lagged")
+    usage("--sps-update must be current or lagged, got " + o.sps_update);
+  c.sps_lagged = o.sps_update == "lagged";
 
   if (!(o.dp > 0)) usage("--dp must be positive");
   const Real dp = o.dp;
@@ -317,6 +323,7 @@ int run(const Options& o) {
     << ", \"turbulence\": " << json_string(sphflume::to_string(c.turbulence))
     << ", \"wall_pressure\": " << json_string(sphflume::to_string(c.wall_pressure))
     << ", \"no_slip\": " << json_string(sphflume::to_string(c.no_slip))
+    << ", \"sps_update\": " << json_string(c.sps_lagged ? "lagged" : "current")
     << ", \"pressure_form\": " << json_string(sphflume::to_string(c.pressure_form)) << "}"
     << ", \"combination\": " << json_string(sim.combination())
     << ", \"neighbours_per_particle\": " << num(neighbours)

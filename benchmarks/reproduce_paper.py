@@ -6,7 +6,9 @@ Rows:
 * conditions I-IV of the paper's §3.3 at dp = 4 mm, periodic;
 * H50s2ks10 at dp = 4 mm in the paper's buffered 50 H flume, with the u_g of the periodic
   dp = 4 mm row and U_buf adjusted from the gauges (starting from the log-law depth mean,
-  0.3128 m/s against the paper's 0.312).
+  0.3128 m/s against the paper's 0.312);
+* the same at dp = 2 mm, the paper's own resolution, with the bed held 1 H past the inflow
+  buffer and the u_g of the periodic dp = 2 mm row.
 
 Each periodic row is ``sphflume calibrate --method secant``: the root of the signed outer-flow
 error over fixed-u_g runs of the paper's protocol (log-law start, 8 s, averaged over 6-8 s),
@@ -64,6 +66,10 @@ RUNS = [
     ("III: H80s2ks2(4)", "H80s2ks2(4)", ["flume.ghost_velocity=0.0"]),
     ("IV: H100s1ks10(4)", "H100s1ks10(4)", []),
     ("H50s2ks10(4) buffers 50H", "H50s2ks10(4)", ["flume.mode=buffers", "flume.length_H=50"]),
+    # The paper's own flume at its own dp: the plug runs the 8 s with the bed held at the
+    # buffers' hydrostatic state 1 H past the inflow buffer (boundaries/buffers.hpp).
+    ("H50s2ks10(2) buffers 50H, bed held 1 H", "H50s2ks10(2)",
+     ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1"]),
 ]
 
 
@@ -102,11 +108,14 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
     U_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     u_buf = None
     if case.flume.mode == "buffers":
-        ref = rows_done.get("H50s2ks10(4) periodic")
+        twin = f"{source} periodic"
+        ref = rows_done.get(twin)
         if ref is None:
-            raise SystemExit("the buffered row needs the periodic dp = 4 mm row first")
+            raise SystemExit(f"the buffered row needs the row '{twin}' first")
         case = case.replace(flume={"ghost_velocity": ref["u_g"]})
-        cal, res = calibrate_buffer_velocity(case, folder, quiet=True, overwrite=True)
+        # One run of an hour or more: a killed one continues from its checkpoints.
+        cal, res = calibrate_buffer_velocity(case, folder, quiet=True, overwrite=True,
+                                             resume=not args.fresh)
         u_g, u_buf = ref["u_g"], cal.value
         wall = cal.cost_seconds
     elif args.method == "controller":
@@ -250,6 +259,30 @@ def fill_memory_bias(row: dict, source: str, ov: list[str], args: argparse.Names
     return row
 
 
+def _committed_rows() -> dict[str, dict]:
+    """The rows of the committed reproduce_paper.csv, typed as run_row writes them, so that
+    a row run on another machine (its run folder not here) stays in the table."""
+    path = RESULTS / "reproduce_paper.csv"
+    if not path.exists():
+        return {}
+    text_keys = {"run", "gauges_mm", "method", "runs_outer_error"}
+    out: dict[str, dict] = {}
+    with open(path, newline="") as fh:
+        for rec in csv.DictReader(fh):
+            row: dict = {}
+            for k, v in rec.items():
+                if k in text_keys:
+                    row[k] = v
+                elif v == "":
+                    row[k] = None
+                elif k in ("particles", "steps", "runs"):
+                    row[k] = int(float(v))
+                else:
+                    row[k] = float(v)
+            out[row["run"]] = row
+    return out
+
+
 def write_md(rows: list[dict], args: argparse.Namespace) -> str:
     lines = [
         "# Reproducing the paper's validation runs (u_g and U_buf calibrated)", "",
@@ -313,12 +346,15 @@ def main() -> None:
         print(row_from_runs(label, source, [Path(p) for p in paths], args))
         args.only = ["-"]  # rebuild the table from the stored rows only
     rows: dict[str, dict] = {}
+    committed = _committed_rows()
     for label, source, ov in RUNS:
         if args.only and not any(label.startswith(o) for o in args.only):
             stored = args.runs / _safe(label) / "row.json"
             if stored.exists():  # keep finished rows in the table
                 rows[label] = refresh_ratios(
                     fill_memory_bias(json.loads(stored.read_text()), source, ov, args), source, args)
+            elif label in committed:  # run elsewhere: the committed table's row
+                rows[label] = committed[label]
             continue
         rows[label] = fill_memory_bias(run_row(label, source, ov, args, rows), source, ov, args)
         print(rows[label], flush=True)

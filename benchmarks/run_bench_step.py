@@ -58,7 +58,9 @@ DEFAULT_EFFECTS = {
     "wall-pressure": "dbc",
     "no-slip": "prescribed",
 }
-FULL_EFFECTS = dict(DEFAULT_EFFECTS, turbulence="mixing_length")
+# The SPS stress lagged by one evaluation, as the flume runs it (turbulence.stress_update)
+# and as DualSPHysics computes it: one pair pass per force evaluation.
+FULL_EFFECTS = dict(DEFAULT_EFFECTS, turbulence="mixing_length", **{"sps-update": "lagged"})
 
 # (label, overrides of FULL_EFFECTS, kind) - kind "off" removes an effect, "alt" replaces one.
 EFFECT_ROWS = [
@@ -70,6 +72,8 @@ EFFECT_ROWS = [
     ("wall pressure Adami instead of DBC", {"wall-pressure": "adami"}, "alt"),
     ("no-slip Adami instead of prescribed", {"no-slip": "adami"}, "alt"),
     ("Molteni instead of Fourtakas", {"diffusion": "molteni"}, "alt"),
+    ("SPS stress current instead of lagged (a strain-rate pass per evaluation)",
+     {"sps-update": "current"}, "alt"),
 ]
 
 
@@ -386,10 +390,24 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
 
 
 STAGE_COLUMNS = ["neighbour_search", "equation_of_state", "wall_adami", "sps_strain_rate",
-                 "pair_forces", "time_step", "predictor", "neighbour_check", "corrector",
+                 "sps_start", "pair_forces", "sps_hand_on", "time_step", "predictor", "neighbour_check", "corrector",
                  "periodic_wrap", "other"]
 
-DUAL_EFFECTS = dict(DEFAULT_EFFECTS, diffusion="molteni", turbulence="smagorinsky")
+DUAL_EFFECTS = dict(DEFAULT_EFFECTS, diffusion="molteni", turbulence="smagorinsky",
+                    **{"sps-update": "lagged"})
+
+
+def known_flags(exe: Path) -> str:
+    """bench_step's usage text (an engine built from an older checkout knows fewer flags)."""
+    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    return proc.stdout + proc.stderr
+
+
+def for_exe(usage: str, effects: dict[str, str]) -> dict[str, str]:
+    """The effects an engine of that usage text accepts: a flag it does not know is left out,
+    so that it runs its only form (an engine without --sps-update computes the SPS stress
+    from the current strain rate)."""
+    return {k: v for k, v in effects.items() if f"--{k}" in usage}
 
 
 def ab_rounds(base: Path, exe: Path, rounds: int, timing) -> dict:
@@ -398,10 +416,12 @@ def ab_rounds(base: Path, exe: Path, rounds: int, timing) -> dict:
              ("DualSPHysics-comparable (dp = 4 mm)", 14_000, 2, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
              ("flume effect set, 1e5 particles", 100_000, 2, FULL_EFFECTS, 1.5, SIZES[100_000])]
     rows = []
+    base_usage = known_flags(base)
     for label, n, threads, eff, hdp, t in cases:
         a_runs, b_runs, ratios = [], [], []
         for _ in range(rounds):
-            ra = _run_cmd(bench_cmd(base, n, threads, timing(t), eff, hdp), wait=False)
+            ra = _run_cmd(bench_cmd(base, n, threads, timing(t), for_exe(base_usage, eff), hdp),
+                          wait=False)
             rb = _run_cmd(bench_cmd(exe, n, threads, timing(t), eff, hdp), wait=False)
             a_runs.append(ra["particle_steps_per_second"])
             b_runs.append(rb["particle_steps_per_second"])

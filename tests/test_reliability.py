@@ -31,12 +31,16 @@ def _final_state(res) -> dict[str, np.ndarray]:
     return {k: sim.field(k)[order].copy() for k in ("position", "velocity", "density", "wall_velocity")}
 
 
-@pytest.mark.parametrize("bed", ["ghost_velocity", "wall_function", "wall_average_time"])
+@pytest.mark.parametrize("bed", ["ghost_velocity", "wall_function", "wall_average_time",
+                                 "sps_current"])
 def test_restart_is_bitwise_exact(tmp_path, bed: str) -> None:
-    # The wall function's filtered reference velocities, and the bed's running mean density
-    # of numerics.wall_average_time, are part of the checkpoint.
-    case = (_case("numerics.wall_average_time=0.05") if bed == "wall_average_time"
-            else _case(f"flume.bed='{bed}'"))
+    # The wall function's filtered reference velocities, the bed's running mean density of
+    # numerics.wall_average_time, and the SPS stress carried between evaluations (the
+    # default turbulence.stress_update = "lagged") are part of the checkpoint; "current"
+    # carries none.
+    extra = {"wall_average_time": "numerics.wall_average_time=0.05",
+             "sps_current": "turbulence.stress_update='current'"}
+    case = _case(extra.get(bed, f"flume.bed='{bed}'"))
     straight = run_case(case, tmp_path / "a", quiet=True)
     with pytest.raises(RunInterrupted, match="checkpoint was written"):
         run_case(case, tmp_path / "b", quiet=True, max_steps=700)

@@ -60,6 +60,31 @@ def test_state_round_trip_continues_bitwise() -> None:
         assert np.array_equal(a.field(name), b.field(name)), name
 
 
+def test_lagged_sps_stress_is_one_pass_and_state() -> None:
+    # sps_lagged: no strain-rate pass in the step (the force pass sums the velocity gradient
+    # and hands tau on), the carried tau is in the state, and a state without it (written
+    # with the stress from the current strain rate) is refused by name.
+    lagged = {"viscosity": "laminar", "turbulence": "smagorinsky", "sps_lagged": True}
+    a = _tank(**lagged)
+    assert "sps_strain_rate" not in a.stages and "sps_hand_on" in a.stages
+    a.reset_counters()
+    a.step(1)
+    assert "sps_strain_rate" not in a.counters()  # the start pass ran in the constructor
+    a.field("velocity")[:, 0] += 1e-3 * np.sin(40 * a.field("position")[:, 1])
+    a.step(4)
+    assert np.abs(a.field("sps_stress")).max() > 0
+    state = a.get_state()
+    a.step(5)
+    b = _tank(**lagged)
+    b.set_state(state)
+    b.step(5)
+    for name in ("position", "velocity", "density", "sps_stress"):
+        assert np.array_equal(a.field(name), b.field(name)), name
+    del state["sps_stress"]
+    with pytest.raises(ValueError, match="state lacks 'sps_stress'"):
+        _tank(**lagged).set_state(state)
+
+
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [

@@ -139,6 +139,7 @@ ParticleView Particles::view() {
   v.rho_n = opt("density_n");
   v.sps = opt("sps_stress");
   v.nu_t = opt("eddy_viscosity");
+  v.sps_next = opt("sps_stress_next");
   v.kind = fields.integer("kind").data.data();
   v.id = fields.integer("id").data.data();
   return v;

@@ -99,8 +99,11 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
     f.add_real("wall_acceleration", 2, "m/s^2", false, false);
   if (cfg_.no_slip == NoSlipKind::adami) f.add_real("shear_velocity", 2, "m/s", false, false);
   if (cfg_.turbulence != TurbulenceKind::none) {
-    f.add_real("sps_stress", 3, "m^2/s^2/(kg/m^3)", false, false);
+    // Lagged (Config::sps_lagged): tau is carried from one evaluation to the next, so it is
+    // state; the force pass writes the next one beside it.
+    f.add_real("sps_stress", 3, "m^2/s^2/(kg/m^3)", false, cfg_.sps_lagged);
     f.add_real("eddy_viscosity", 1, "m^2/s", true, false);
+    if (cfg_.sps_lagged) f.add_real("sps_stress_next", 3, "m^2/s^2/(kg/m^3)", false, false);
   }
   f.resize(static_cast<Index>(n));
   view_ = parts_.view();
@@ -180,8 +183,10 @@ void Simulation::build_plan() {
                              search();
                              return Index(0);
                            }};
-  const Stage eos_stage{"equation_of_state", [this, dbc] {
-                          physics::update_pressure(eos_, dbc, view_, prepared_, parallel());
+  const bool lagged = cfg_.turbulence != TurbulenceKind::none && cfg_.sps_lagged;
+  const Stage eos_stage{"equation_of_state", [this, dbc, lagged] {
+                          physics::update_pressure(eos_, dbc, view_, prepared_, parallel(),
+                                                   lagged);
                           return Index(0);
                         }};
   std::vector<Stage> rates{eos_stage};
@@ -190,8 +195,18 @@ void Simulation::build_plan() {
                             return passes_.adami(cfg_, eos_, view_, prepared_, nlist_, parallel());
                           }});
   }
-  if (cfg_.turbulence != TurbulenceKind::none) {
+  if (cfg_.turbulence != TurbulenceKind::none && !lagged) {
     rates.push_back(Stage{"sps_strain_rate", [this] {
+                            return passes_.sps(cfg_, view_, prepared_, nlist_, parallel());
+                          }});
+  }
+  if (lagged) {
+    // Lagged SPS stress: the force pass gives each particle the tau of the next evaluation.
+    // The very first evaluation of a run has no previous one: the strain-rate pass makes its
+    // tau from the initial state, once (a restored run carries tau in its state).
+    rates.push_back(Stage{"sps_start", [this] {
+                            if (sps_started_ || steps_ > 0) return Index(0);
+                            sps_started_ = true;
                             return passes_.sps(cfg_, view_, prepared_, nlist_, parallel());
                           }});
   }
@@ -225,6 +240,16 @@ void Simulation::build_plan() {
                           }});
   }
   rates_plan_ = rates;
+  // A step's evaluations hand their tau on to the next one; evaluate_rates_now (rates_plan_)
+  // leaves the carried tau as it is, so that it changes no state.
+  std::vector<Stage> step_rates = rates;
+  if (lagged) {
+    step_rates.push_back(Stage{"sps_hand_on", [this] {
+                                 const Index n3 = 3 * view_.n;
+                                 std::copy(view_.sps_next, view_.sps_next + n3, view_.sps);
+                                 return Index(0);
+                               }});
+  }
 
   std::vector<Stage> buffers;
   if (buffers_) {
@@ -237,7 +262,7 @@ void Simulation::build_plan() {
 
   plan_.clear();
   plan_.push_back(search_stage);
-  plan_.insert(plan_.end(), rates.begin(), rates.end());  // rates at t^n
+  plan_.insert(plan_.end(), step_rates.begin(), step_rates.end());  // rates at t^n
   plan_.push_back(Stage{"time_step", [this, laminar] {
                           const integrators::StepBound b = integrators::stable_step(
                               view_, cfg_.h, cfg_.c0, cfg_.cfl, cfg_.nu0, laminar, parallel());
@@ -255,7 +280,7 @@ void Simulation::build_plan() {
                           refresh_list_if_needed();
                           return Index(0);
                         }});
-  plan_.insert(plan_.end(), rates.begin(), rates.end());  // rates at t^{n+1/2}
+  plan_.insert(plan_.end(), step_rates.begin(), step_rates.end());  // rates at t^{n+1/2}
   plan_.push_back(Stage{"corrector", [this, symplectic] {
                           if (symplectic) integrators::correct_symplectic(state_arrays(), dt_);
                           else integrators::correct_predictor_corrector(state_arrays(), dt_);

@@ -39,6 +39,7 @@ class Config:
     wall_pressure: str
     no_slip: str
     clamp_wall_density: bool
+    sps_lagged: bool
     wall_average_time: float
     wall_force: bool
     integrator: str

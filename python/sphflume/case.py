@@ -175,6 +175,11 @@ class Turbulence:
     ci: float = _key(0.0066, "Yoshizawa isotropic constant", engine="ci")
     coles_pi: float = _key(0.0, "wake strength in the mixing length", engine="coles_pi")
     offset: bool = _key(True, "heights from the reference bed 0.25 ks below the numerical bed")
+    stress_update: str = _key(
+        "lagged", "SPS stress in the force pass: lagged = from the previous evaluation's "
+        "strain rate, summed by the force pass itself (one pair pass per evaluation, as "
+        "DualSPHysics), current = from this evaluation's (a strain-rate pass before each)",
+        choices=("current", "lagged"))
 
 
 @dataclass(frozen=True)

@@ -361,12 +361,14 @@ def calibrate_controller(case: Case, out_dir: Path, *, gain: float = 0.4,
 
 def calibrate_buffer_velocity(case: Case, out_dir: Path, *,
                               gain: float = 0.3, interval: float = 1.0, quiet: bool = False,
-                              overwrite: bool = False
+                              overwrite: bool = False, resume: bool = False
                               ) -> tuple[calibration.CalibrationResult, RunResult]:
     """One buffered run with u_g as given; U_buf adjusted in spin-up by
     :class:`BufferVelocityHook` to flatten the surface across the gauges, starting from the
     case's U_buf ("auto": the log-law depth mean), frozen one second before the averaging
     window. ``gain`` is in units of U_log per unit tilt per interval (README, Calibrating).
+    With ``resume`` a run that ``out_dir`` holds checkpoints of continues from the newest
+    (the controller's state is in the checkpoint); without checkpoints it starts afresh.
     """
     if case.flume.mode != "buffers":
         raise ValueError("calibrate_buffer_velocity needs flume.mode = 'buffers'")
@@ -379,8 +381,9 @@ def calibrate_buffer_velocity(case: Case, out_dir: Path, *,
         0.0, gain * U, u_min=0.5 * ub, u_max=1.5 * ub, interval=interval, freeze_time=freeze,
         initial=ub, freeze_average=min(1.0, freeze / 2))
     t0 = time.perf_counter()
+    again = resume and bool(list_checkpoints(out_dir))
     res = run_case(case, out_dir, quiet=quiet, hooks=[BufferVelocityHook(ctrl, case)],
-                   overwrite=overwrite)
+                   overwrite=overwrite and not again, resume=again)
     tilt = gauge_tilt(res.gauge_x, res.gauges_mean, f.H)
     # The controller was fed -tilt; the evaluations record the tilt itself.
     hist = [{"t": t, "tilt": -m, "U_buf": u} for t, m, u in ctrl.history]

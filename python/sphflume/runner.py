@@ -280,6 +280,12 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
         if case.flume.buffer_bed_hold_H > 0:
             lines.append(f"  bed held at the hydrostatic state {case.flume.buffer_bed_hold_H:g} H "
                          "past the inflow buffer")
+    t = case.turbulence
+    if t.model != "none":
+        when = ("lagged: tau of the previous force evaluation, one pair pass each"
+                if t.stress_update == "lagged"
+                else "current: tau from a strain-rate pass before each force evaluation")
+        lines.append(f"  turbulence: {t.model} SPS stress, {when} (turbulence.stress_update)")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")

@@ -218,6 +218,9 @@ class Simulation:
         if "wall_density_mean" in self.field_names:
             # The bed's running mean density (numerics.wall_average_time > 0) carries over too.
             state["wall_density_mean"] = self.field("wall_density_mean").copy()
+        if self.config.sps_lagged and "sps_stress" in self.field_names:
+            # A lagged SPS stress is carried from one evaluation to the next: it is state.
+            state["sps_stress"] = self.field("sps_stress").copy()
         return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
@@ -237,6 +240,12 @@ class Simulation:
             if "wall_density_mean" not in state:
                 raise ValueError("state lacks 'wall_density_mean' (the bed's running mean density)")
             self._sim.field("wall_density_mean", True)[...] = np.asarray(state["wall_density_mean"])
+        if self.config.sps_lagged and "sps_stress" in self.field_names:
+            if "sps_stress" not in state:
+                raise ValueError("state lacks 'sps_stress' (turbulence.stress_update = 'lagged' "
+                                 "carries the SPS stress between evaluations); it was written "
+                                 "by a run with the current stress update")
+            self._sim.field("sps_stress", True)[...] = np.asarray(state["sps_stress"])
         if self._sim.has_wall_function:
             if "wall_function" not in state:
                 raise ValueError("state lacks 'wall_function' (the wall function's filtered "

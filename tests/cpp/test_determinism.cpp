@@ -102,15 +102,17 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
   MESSAGE("built without OpenMP: the two runs are both serial");
 #endif
   // Beds of the periodic case: 0 the ghost velocity, 1 the wall function's ghost form, 2 its
-  // force form (serial sums over nodes, a parallel per-particle force).
-  for (int bed : {0, 1, 2}) {
+  // force form (serial sums over nodes, a parallel per-particle force); 3 the ghost velocity
+  // with the SPS stress lagged (Config::sps_lagged).
+  for (int bed : {0, 1, 2, 3}) {
   for (bool periodic : {true, false}) {
     if (!periodic && bed > 0) continue;
     for (auto integ : {sphflume::IntegratorKind::symplectic,
                        sphflume::IntegratorKind::predictor_corrector}) {
       Config cfg = make_config(periodic, integ);
       CAPTURE(bed);
-      if (bed > 0) {
+      cfg.sps_lagged = bed == 3;
+      if (bed == 1 || bed == 2) {
         cfg.bed = sphflume::BedModel::wall_function;
         cfg.wall_function_form = bed == 1 ? sphflume::WallFunctionForm::ghost_velocity
                                           : sphflume::WallFunctionForm::force;

@@ -209,6 +209,23 @@ void compare(const Config& c, const ref::Input& in, const std::string& label, St
     CHECK(nut_scale > 0);
     CHECK(e_sps <= tol * sps_scale);
     CHECK(e_nut <= tol * nut_scale);
+    if (c.sps_lagged) {
+      // The first evaluation's tau comes from the strain-rate pass (checked above, and the
+      // accelerations use it); the force pass's own velocity gradient gives the tau the next
+      // evaluation starts from, from the same state here, so it must match the same reference.
+      const auto& next = f.real("sps_stress_next").data;
+      Real e_next = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto o = static_cast<std::size_t>(id[i]);
+        for (int k = 0; k < 3; ++k)
+          e_next = std::max(e_next, std::abs(next[3 * i + k] - r.sps[3 * o + k]));
+      }
+      CHECK(e_next <= tol * sps_scale);
+      const auto names = sim.stage_names();
+      CHECK(std::count(names.begin(), names.end(), "sps_strain_rate") == 0);
+      CHECK(std::count(names.begin(), names.end(), "sps_start") == 2);
+      CHECK(std::count(names.begin(), names.end(), "sps_hand_on") == 2);
+    }
   }
   if (c.no_slip == sphflume::NoSlipKind::adami) {
     const auto& sv = f.real("shear_velocity").data;
@@ -262,13 +279,17 @@ void run_all(const WallMode& mode, bool periodic, Stats& stats) {
       models = {sphflume::TurbulenceKind::smagorinsky, sphflume::TurbulenceKind::mixing_length,
                 sphflume::TurbulenceKind::gotoh};
     for (auto model : models) {
-      Config cm = parsed.cfg;
-      cm.turbulence = model;
-      CHECK(sphflume::pipeline::combination_name(cm) == name);
-      compare(cm, in,
-              name + " turbulence=" + sphflume::to_string(model) + " walls=" + mode.name +
-                  (periodic ? " periodic" : ""),
-              stats);
+      for (bool lagged : {false, true}) {
+        if (lagged && model == sphflume::TurbulenceKind::none) continue;
+        Config cm = parsed.cfg;
+        cm.turbulence = model;
+        cm.sps_lagged = lagged;
+        CHECK(sphflume::pipeline::combination_name(cm) == name);
+        compare(cm, in,
+                name + " turbulence=" + sphflume::to_string(model) + (lagged ? " lagged" : "") +
+                    " walls=" + mode.name + (periodic ? " periodic" : ""),
+                stats);
+      }
     }
   }
 }
@@ -277,7 +298,8 @@ void run_all(const WallMode& mode, bool periodic, Stats& stats) {
 
 namespace {
 
-// Number of names with a laminar_sps pair viscosity (each runs with 3 eddy models).
+// Number of names with a laminar_sps pair viscosity (each runs with 3 eddy models, with the
+// SPS stress current and lagged).
 std::size_t sps_entries(const std::vector<std::string>& names) {
   return static_cast<std::size_t>(std::count_if(names.begin(), names.end(), [](const std::string& n) {
     return n.find("/laminar_sps/") != std::string::npos;
@@ -323,21 +345,21 @@ TEST_CASE("reference: every combination matches the brute-force reference (DBC w
   const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   run_all(kWallModes[0], false, s);
-  CHECK(s.runs == names.size() + 2 * sps_entries(names));
+  CHECK(s.runs == names.size() + 5 * sps_entries(names));
 }
 
 TEST_CASE("reference: every combination matches the reference with Adami walls (physics.md §6.2)") {
   const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   for (int m = 1; m < 4; ++m) run_all(kWallModes[m], false, s);
-  CHECK(s.runs == 3 * (names.size() + 2 * sps_entries(names)));
+  CHECK(s.runs == 3 * (names.size() + 5 * sps_entries(names)));
 }
 
 TEST_CASE("reference: every combination matches the reference, periodic in x") {
   const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   for (const auto& mode : kWallModes) run_all(mode, true, s);
-  CHECK(s.runs == 4 * (names.size() + 2 * sps_entries(names)));
+  CHECK(s.runs == 4 * (names.size() + 5 * sps_entries(names)));
 }
 
 TEST_CASE("reference: the wall function's force form (no wall shear terms, the law-of-the-wall force)") {

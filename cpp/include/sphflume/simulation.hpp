@@ -102,6 +102,7 @@ class Simulation {
   Real max_speed_ = 0;  // of the fluid at t^n, from the time-step stage
   Index steps_ = 0;
   Index refreshes_ = 0;
+  bool sps_started_ = false;  // Config::sps_lagged: the first tau has been computed
 };
 
 }  // namespace sphflume

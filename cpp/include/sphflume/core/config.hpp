@@ -50,6 +50,12 @@ struct Config {
   Real sps_dl = 0;    // SPS filter width [m]; 0 means dp
   Real kappa = 0.41;
   Real coles_pi = 0;  // wake strength in the mixing length
+  // When the SPS stress is computed (pipeline/pair_loop.hpp). false: a strain-rate pass over
+  // the pairs before each force evaluation, tau from the same state. true: the force pass also
+  // sums the velocity gradient and gives each particle the tau of the next evaluation, which
+  // then uses the tau of the previous one (half a time step old); one pair pass fewer per
+  // evaluation, as in DualSPHysics.
+  bool sps_lagged = false;
   Real depth = 0;     // flow depth H [m] (mixing length, buffers)
   Real bed_y = 0;     // y of the numerical bed (top of the bed particles' reach) [m]
   Real log_offset = 0;  // Delta y: reference bed lies this far below bed_y [m]
@@ -72,7 +78,7 @@ struct Config {
   Real wall_function_filter = 0.1;  // time constant of the reference velocity's filter [s]
   Real wall_function_offset = 0;    // Delta y of the wall function's law of the wall [m]
   WallFunctionForm wall_function_form = WallFunctionForm::ghost_velocity;
-  Real wall_function_response = 0.2;  // ghost form: response time T_c of the nodes' u_g [s]  // record each fluid particle's acceleration due to walls
+  Real wall_function_response = 0.2;  // ghost form: response time T_c of the nodes' u_g [s]
   // Time integration (physics.md §9)
   IntegratorKind integrator = IntegratorKind::symplectic;
   Real cfl = 0.2;

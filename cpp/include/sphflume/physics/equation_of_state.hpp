@@ -32,9 +32,12 @@ struct Tait {
 // The equation-of-state stage: pressure from density (fluid, and walls with DBC), then the
 // per-particle quantities the pair passes read (pair.hpp): position, 1/rho, V = m/rho,
 // p/rho^2 and the velocity each particle shows the shear terms (a wall its ghost velocity).
-// Runs before every rates evaluation, and at the end of a step for output.
+// Runs before every rates evaluation, and at the end of a step for output. With
+// `carried_sps` (Config::sps_lagged) it also copies each fluid particle's SPS stress, carried
+// from the previous evaluation; otherwise the strain-rate pass writes it after this stage.
 inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleView& v,
-                            Prepared& pr, [[maybe_unused]] bool parallel) {
+                            Prepared& pr, [[maybe_unused]] bool parallel,
+                            bool carried_sps = false) {
   using C = Prepared::Col;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
@@ -58,7 +61,13 @@ inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleV
     r[C::inv_rho] = inv_rho;
     r[C::ux] = v.vel[2 * i];
     r[C::uy] = v.vel[2 * i + 1];
-    if (v.sps == nullptr || !fluid) r[C::txx] = r[C::txy] = r[C::tyy] = 0;
+    if (v.sps == nullptr || !fluid) {
+      r[C::txx] = r[C::txy] = r[C::tyy] = 0;
+    } else if (carried_sps) {
+      r[C::txx] = v.sps[3 * i];
+      r[C::txy] = v.sps[3 * i + 1];
+      r[C::tyy] = v.sps[3 * i + 2];
+    }
   }
 }
 

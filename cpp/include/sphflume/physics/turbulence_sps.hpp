@@ -29,6 +29,7 @@ struct EddyViscosity {
   Real coles_pi = 0;
   Real y_ref = 0;   // log-law origin
 
+  EddyViscosity() = default;
   explicit EddyViscosity(const Config& c)
       : kind(c.turbulence), cs_dl(c.cs * c.sps_filter()), kappa(c.kappa), depth(c.depth),
         coles_pi(c.coles_pi), y_ref(c.bed_y - c.log_offset) {}

@@ -57,12 +57,17 @@ struct PairTerms {
   Real wall_shear = 1;          // 0: no shear pair terms with walls (the wall function's bed)
   bool wall_continuity = true;  // DBC: walls carry the continuity equation
   bool parallel = true;         // run the loop on all OpenMP threads
+  // Lagged SPS stress (Config::sps_lagged): the eddy viscosity and C_I dl^2 of the tau this
+  // pass writes for the next evaluation (ParticleView::sps_next).
+  turbulence::EddyViscosity eddy;
+  Real ci_dl2 = 0;
 
   PairTerms() = default;
   explicit PairTerms(const Config& c)
       : kernel(c), diffusion(c), viscosity(c), pressure(c), gx(c.gravity[0]), gy(c.gravity[1]),
         eta2(c.eta2()), wall_shear(c.bed == BedModel::wall_function && c.wall_function_form == WallFunctionForm::force ? 0 : 1),
-        wall_continuity(c.wall_pressure == WallPressureKind::dbc) {}
+        wall_continuity(c.wall_pressure == WallPressureKind::dbc), eddy(c),
+        ci_dl2(c.ci * c.sps_filter() * c.sps_filter()) {}
 };
 
 // The target's part of a pair (a's own quantities), read once per a.
@@ -142,11 +147,15 @@ inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, Real wall_sh
 
 struct FluidSums {
   Real ax = 0, ay = 0, wax = 0, way = 0, drho = 0, diff = 0, visc = 0;
+  Real dudx = 0, dudy = 0, dvdx = 0, dvdy = 0;  // velocity gradient (kGradient only)
   Index np = 0;
 };
 
-// The sums of one fluid target over its neighbour list: the vectorised inner loop.
-template <bool kExact, class K, class D, class V, class P>
+// The sums of one fluid target over its neighbour list: the vectorised inner loop. With
+// kGradient it also sums the velocity gradient of the SPS model exactly as
+// compute_sps_stress does (same pair terms, same order): four multiply-adds per pair on
+// quantities the pair already holds, in place of a second pass over the pairs.
+template <bool kExact, bool kGradient, class K, class D, class V, class P>
 FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
                           const physics::Prepared& pr, const NeighbourList& nl, Index a,
                           const Target& ta) {
@@ -166,8 +175,10 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
   const Real wall_shear = t.wall_shear;
   const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
   Real ax = 0, ay = 0, wax = 0, way = 0, drho = 0, diff = 0, visc = 0;
+  Real dudx = 0, dudy = 0, dvdx = 0, dvdy = 0;
   Index np = 0;
-  SPHFLUME_SIMD(reduction(+ : ax, ay, wax, way, drho, diff, np) reduction(max : visc))
+  SPHFLUME_SIMD(reduction(+ : ax, ay, wax, way, drho, diff, np, dudx, dudy, dvdx, dvdy) \
+                reduction(max : visc))
   for (Index j = 0; j < count; ++j) {
     const NeighbourList::Entry e = row[j];
     const Index ib = NeighbourList::index(e) * Index(physics::Prepared::width);
@@ -189,9 +200,19 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
     wax += wall_b * dax;
     way += wall_b * day;
     visc = std::max(visc, inside * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta);
+    if constexpr (kGradient) {
+      // As compute_sps_stress: grad W V_b = (fac V_b) r_ab, u_b(shear) - u_a = -(u_a - u_b).
+      const Real f = q.fac * q.vol_b;
+      const Real gvx = f * rx, gvy = f * ry;
+      const Real du = -q.usx, dv = -q.usy;
+      dudx += du * gvx;
+      dudy += du * gvy;
+      dvdx += dv * gvx;
+      dvdy += dv * gvy;
+    }
     np += q.r2 < r2max ? 1 : 0;
   }
-  return {ax, ay, wax, way, drho, diff, visc, np};
+  return {ax, ay, wax, way, drho, diff, visc, dudx, dudy, dvdx, dvdy, np};
 }
 
 template <class K, class D, class V, class P>
@@ -213,6 +234,12 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
       v.acc[2 * a + 1] = 0;
       if (v.wall_acc != nullptr) v.wall_acc[2 * a] = v.wall_acc[2 * a + 1] = 0;
       v.visc_dt[a] = 0;
+      if constexpr (V::sps) {
+        if (v.sps_next != nullptr) {
+          v.sps_next[3 * a] = v.sps_next[3 * a + 1] = v.sps_next[3 * a + 2] = 0;
+          v.nu_t[a] = 0;
+        }
+      }
       Real drho = 0;
       Index np = 0;
       if (t.wall_continuity) {
@@ -242,8 +269,26 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
     const Target ta = target_of<V>(pr, a);
     // The diffusion's two forms (density_diffusion.hpp) are chosen here, outside the loop, so
     // that the loop itself has no branch.
-    const FluidSums r = t.diffusion.exact() ? sum_fluid_pairs<true>(t, pr, nl, a, ta)
-                                            : sum_fluid_pairs<false>(t, pr, nl, a, ta);
+    FluidSums r;
+    if constexpr (V::sps) {
+      if (v.sps_next != nullptr) {
+        r = t.diffusion.exact() ? sum_fluid_pairs<true, true>(t, pr, nl, a, ta)
+                                : sum_fluid_pairs<false, true>(t, pr, nl, a, ta);
+        // tau of the next evaluation, as compute_sps_stress forms it from the gradient.
+        const Real sxx = r.dudx, syy = r.dvdy, two_sxy = r.dudy + r.dvdx;
+        const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
+        const Real nu_t = t.eddy.nu_t(s_abs, ta.y);
+        v.nu_t[a] = nu_t;
+        turbulence::sps_stress(r.dudx, r.dudy, r.dvdx, r.dvdy, ta.rho, nu_t, t.ci_dl2,
+                               v.sps_next + 3 * a);
+      } else {
+        r = t.diffusion.exact() ? sum_fluid_pairs<true, false>(t, pr, nl, a, ta)
+                                : sum_fluid_pairs<false, false>(t, pr, nl, a, ta);
+      }
+    } else {
+      r = t.diffusion.exact() ? sum_fluid_pairs<true, false>(t, pr, nl, a, ta)
+                              : sum_fluid_pairs<false, false>(t, pr, nl, a, ta);
+    }
     const Index np = r.np;
     const Real ax = r.ax, ay = r.ay, wax = r.wax, way = r.way, drho = r.drho, diff = r.diff,
                visc = r.visc;
