@@ -19,6 +19,8 @@ import statistics
 from pathlib import Path
 
 from sphflume import case as case_mod
+from sphflume import theory
+from sphflume.case import Case
 from sphflume.flume_calibration import run_or_reuse
 
 RESULTS = Path(__file__).parent / "results"
@@ -50,14 +52,8 @@ def main() -> None:
                     f"flume.ghost_velocity={GHOST[dp]}", f"turbulence.stress_update='{mode}'",
                     f"numerics.cfl={cfl}", f"run.threads={args.threads}"])
                 name = f"dp{dp * 1000:g}-{mode}" + (f"-{cfl}" if k else "")
-                res = run_or_reuse(case, args.runs / name)
-                rows.append({
-                    "dp_mm": dp * 1000, "stress_update": mode, "cfl": cfl,
-                    "mre_inner_pct": 100 * res.errors["inner"],
-                    "mre_main_pct": 100 * res.errors["main"],
-                    "mre_surface_pct": 100 * res.errors["surface"],
-                    "depth_mean_error_pct": 100 * (res.depth_mean_u / _theory(case) - 1),
-                    "steps": res.steps, "wall_seconds": res.wall_seconds})
+                rows.append({"dp_mm": dp * 1000, "stress_update": mode, "cfl": cfl,
+                             **run_row(case, args.runs / name)})
                 print(f"{name:24s} MRE main {rows[-1]['mre_main_pct']:.2f} % "
                       f"surface {rows[-1]['mre_surface_pct']:.2f} %", flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -68,11 +64,16 @@ def main() -> None:
     (args.out / "sps_update.md").write_text(_markdown(rows))
 
 
-def _theory(case) -> float:
-    from sphflume import theory
-
+def run_row(case: Case, folder: Path) -> dict:
+    """Run (or read back) one case; its profile errors [%], steps and wall time."""
+    res = run_or_reuse(case, folder)
     f = case.flow
-    return theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
+    u_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
+    return {"mre_inner_pct": 100 * res.errors["inner"], "mre_main_pct": 100 * res.errors["main"],
+            "mre_surface_pct": 100 * res.errors["surface"],
+            "depth_mean_error_pct": 100 * (res.depth_mean_u / u_log - 1),
+            "max_gauge_error_pct": 100 * float(max(abs(d / f.H - 1) for d in res.gauges_mean)),
+            "steps": res.steps, "wall_seconds": res.wall_seconds}
 
 
 def _markdown(rows: list[dict]) -> str:

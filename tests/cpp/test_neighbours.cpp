@@ -205,6 +205,22 @@ void compare_list_with_brute_force(const GridSpec& spec, const std::vector<Real>
   sphflume::NeighbourList nl;
   nl.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false,
            indirect ? order.data() : nullptr);
+  // The four-at-a-time scan (AVX2 builds) writes the same entries in the same order as the
+  // scalar one.
+  sphflume::NeighbourList scalar;
+  scalar.simd = false;
+  scalar.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false,
+               indirect ? order.data() : nullptr);
+  std::size_t differ = 0;
+  for (std::size_t a = 0; a < n; ++a) {
+    const auto ia = static_cast<Index>(a);
+    if (nl.count(ia) != scalar.count(ia)) {
+      ++differ;
+      continue;
+    }
+    for (Index j = 0; j < nl.count(ia); ++j) differ += nl.row(ia)[j] != scalar.row(ia)[j] ? 1 : 0;
+  }
+  CHECK(differ == 0);
   const Real L = spec.x_max - spec.x_min;
   std::size_t mismatches = 0, bad_vectors = 0, total = 0, across = 0;
   for (std::size_t a = 0; a < n; ++a) {

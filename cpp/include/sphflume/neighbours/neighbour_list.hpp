@@ -24,9 +24,14 @@
 #include <sphflume/neighbours/cell_grid.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cstdint>
 #include <stdexcept>
 #include <vector>
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 namespace sphflume {
 
@@ -46,6 +51,12 @@ class NeighbourList {
   const Entry* row(Index a) const { return entries_.data() + a * stride_; }
   Real radius() const { return radius_; }
   Index size() const { return n_; }
+
+  // With AVX2 the candidate test runs four candidates at a time and their entries are
+  // compressed into the row by a shuffle table (same entries, same order as one at a time).
+  // Measured on the DualSPHysics-comparable case with callgrind: the list build was 24 % of
+  // all instructions of a step, at 20 per candidate. false forces the scalar scan (tests).
+  bool simd = true;
 
   // Lists of all n particles within `radius` (<= the grid's cell size), from a grid built on
   // the same positions. kind[i] == 0 marks fluid. With `order` null the fields were permuted
@@ -101,7 +112,15 @@ class NeighbourList {
     auto range = [&](Index s0, Index s1, unsigned code) {
       const Real off = offsets_[code];
       const Entry tag = Entry(code) << kShiftBits;
-      for (Index slot = s0; slot < s1; ++slot) {
+      Index slot = s0;
+#if defined(__AVX2__)
+      if constexpr (!kIndirect) {
+        // Four candidates b = slot..slot+3 (contiguous: positions and kinds load as vectors)
+        // while the row has room for a whole store of four; the rest one at a time below.
+        if (simd) slot = scan4(pos, kind, a, xa, ya, off, tag, r2max, a_wall, s0, s1, out, k);
+      }
+#endif
+      for (; slot < s1; ++slot) {
         const Index b = kIndirect ? order[slot] : slot;
         const Real rx = (xa - pos[2 * b]) + off;
         const Real ry = ya - pos[2 * b + 1];
@@ -133,6 +152,94 @@ class NeighbourList {
     }
     return k;
   }
+
+#if defined(__AVX2__)
+  // Row of a shuffle table: for a 4-bit mask of kept candidates, the byte shuffle that moves
+  // their 32-bit entries to the front, in order.
+  static const std::array<std::array<std::uint8_t, 16>, 16>& compress_table() {
+    static const auto table = [] {
+      std::array<std::array<std::uint8_t, 16>, 16> t{};
+      for (unsigned m = 0; m < 16; ++m) {
+        unsigned w = 0;
+        for (unsigned lane = 0; lane < 4; ++lane) {
+          if (((m >> lane) & 1U) == 0) continue;
+          for (unsigned byte = 0; byte < 4; ++byte)
+            t[m][4 * w + byte] = static_cast<std::uint8_t>(4 * lane + byte);
+          ++w;
+        }
+        for (unsigned i = 4 * w; i < 16; ++i) t[m][i] = 0x80;  // zero the unused lanes
+      }
+      return t;
+    }();
+    return table;
+  }
+
+  // The four-at-a-time part of a candidate range: the same test as the scalar loop,
+  // rx = (x_a - x_b) + off, ry = y_a - y_b, r^2 < r2max, b != a, not wall-wall. Returns the
+  // first slot it did not take; k advances by the number kept.
+  Index scan4(const Real* pos, const std::int64_t* kind, Index a, Real xa, Real ya, Real off,
+              Entry tag, Real r2max, bool a_wall, Index s0, Index s1, Entry* out,
+              Index& k) const {
+    const auto& table = compress_table();
+    const __m256d vxa = _mm256_set1_pd(xa), vya = _mm256_set1_pd(ya);
+    const __m256d voff = _mm256_set1_pd(off), vr2 = _mm256_set1_pd(r2max);
+    const __m256i va = _mm256_set1_epi64x(static_cast<long long>(a));
+    const __m256i vzero = _mm256_setzero_si256();
+    const __m256i vawall = _mm256_set1_epi64x(a_wall ? -1 : 0);
+    const __m128i vtag = _mm_set1_epi32(static_cast<int>(tag));
+    const __m128i step = _mm_setr_epi32(0, 1, 2, 3);
+    const __m256i lanes = _mm256_setr_epi64x(0, 1, 2, 3);
+    const __m256i pair_lanes = _mm256_setr_epi64x(0, 0, 1, 1);
+    Index slot = s0;
+    // Whole groups of four, then the last 1-3 candidates of the range as one group whose
+    // loads are masked (no read past the range, which may be the end of the arrays).
+    for (; slot < s1 && k + 4 <= stride_; slot += 4) {
+      const Index left = s1 - slot;
+      __m256d p01, p23;
+      __m256i kb, valid;
+      if (left >= 4) {
+        p01 = _mm256_loadu_pd(pos + 2 * slot);
+        p23 = _mm256_loadu_pd(pos + 2 * slot + 4);
+        kb = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kind + slot));
+        valid = _mm256_set1_epi64x(-1);
+      } else {
+        const __m256i vleft = _mm256_set1_epi64x(static_cast<long long>(left));
+        valid = _mm256_cmpgt_epi64(vleft, lanes);
+        const __m256i m01 = _mm256_cmpgt_epi64(vleft, pair_lanes);
+        const __m256i m23 = _mm256_cmpgt_epi64(
+            vleft, _mm256_add_epi64(pair_lanes, _mm256_set1_epi64x(2)));
+        p01 = _mm256_maskload_pd(pos + 2 * slot, m01);
+        p23 = _mm256_maskload_pd(pos + 2 * slot + 4, m23);
+        kb = _mm256_maskload_epi64(reinterpret_cast<const long long*>(kind + slot), valid);
+      }
+      // (x0 y0 x1 y1), (x2 y2 x3 y3) -> x = (x0 x1 x2 x3), y = (y0 y1 y2 y3)
+      const __m256d lo = _mm256_unpacklo_pd(p01, p23);  // x0 x2 x1 x3
+      const __m256d hi = _mm256_unpackhi_pd(p01, p23);  // y0 y2 y1 y3
+      const __m256d xb = _mm256_permute4x64_pd(lo, 0xD8);
+      const __m256d yb = _mm256_permute4x64_pd(hi, 0xD8);
+      const __m256d rx = _mm256_add_pd(_mm256_sub_pd(vxa, xb), voff);
+      const __m256d ry = _mm256_sub_pd(vya, yb);
+      const __m256d r2 = _mm256_add_pd(_mm256_mul_pd(rx, rx), _mm256_mul_pd(ry, ry));
+      const __m256i near = _mm256_castpd_si256(_mm256_cmp_pd(r2, vr2, _CMP_LT_OQ));
+      const __m256i b = _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(slot)),
+                                         lanes);
+      const __m256i self = _mm256_cmpeq_epi64(b, va);
+      const __m256i b_wall = _mm256_xor_si256(_mm256_cmpeq_epi64(kb, vzero),
+                                              _mm256_set1_epi64x(-1));
+      const __m256i drop = _mm256_or_si256(self, _mm256_and_si256(vawall, b_wall));
+      const __m256i keep = _mm256_and_si256(_mm256_andnot_si256(drop, near), valid);
+      const unsigned mask =
+          static_cast<unsigned>(_mm256_movemask_pd(_mm256_castsi256_pd(keep)));
+      const __m128i entries = _mm_or_si128(
+          _mm_add_epi32(_mm_set1_epi32(static_cast<int>(slot)), step), vtag);
+      const __m128i shuffle =
+          _mm_loadu_si128(reinterpret_cast<const __m128i*>(table[mask].data()));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(out + k), _mm_shuffle_epi8(entries, shuffle));
+      k += static_cast<Index>(__builtin_popcount(mask));
+    }
+    return std::min(slot, s1);
+  }
+#endif
 
   Index n_ = 0;
   Index stride_ = 48;
