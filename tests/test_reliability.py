@@ -517,3 +517,71 @@ def test_a_signal_while_the_command_loads_gives_exit_130_and_no_traceback(delay:
     assert "Traceback" not in err, err
     if proc.returncode == 130:
         assert err.strip().endswith("sphflume: interrupted"), err
+
+
+def test_stations_tile_the_main_profile_and_resume_exactly(tmp_path) -> None:
+    # Two stations whose windows tile the 2 H periodic flume see every particle of the main
+    # profile's window once: their count-weighted mean is the main profile (to round-off).
+    # Their accumulators are in the checkpoint, so a resumed run ends with the same ones.
+    case = _case("run.stations_H=[0.5, 1.5]", "run.station_width_H=1.0")
+    straight = run_case(case, tmp_path / "a", quiet=True)
+    st = straight.extra["stations"]
+    assert sorted(st) == [0.5, 1.5]
+    c1, c2 = st[0.5]["count"], st[1.5]["count"]
+    assert (c1 > 0).all() and (c2 > 0).all()
+    combined = (c1 * st[0.5]["u"] + c2 * st[1.5]["u"]) / (c1 + c2)
+    np.testing.assert_allclose(combined, straight.profiles["u"], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(c1 + c2, straight.profiles["count"])
+    with h5py.File(straight.path) as f:
+        assert np.array_equal(f["stations/0.5H/u"][()], st[0.5]["u"])
+        assert f["stations/1.5H"].attrs["mre_main"] == pytest.approx(st[1.5]["errors"]["main"])
+    with pytest.raises(RunInterrupted):
+        run_case(case, tmp_path / "b", quiet=True, max_steps=700)
+    resumed = run_case(case, tmp_path / "b", quiet=True, resume=True)
+    for x in (0.5, 1.5):
+        assert np.array_equal(resumed.extra["stations"][x]["u"], st[x]["u"])
+
+
+def test_station_windows_must_fit_the_flume() -> None:
+    with pytest.raises(case_mod.CaseError, match=r"run\.stations_H"):
+        _case("run.stations_H=[0.2]", "run.station_width_H=1.0")
+    # auto: none in a periodic flume, 10-40 H in the 50 H buffered one
+    from sphflume.flume import station_windows
+
+    assert station_windows(_case()) == []
+    buffered = case_mod.load("H50s2ks10(4)", ["flume.mode=buffers", "flume.length_H=50"])
+    assert [x for x, _ in station_windows(buffered)] == [10.0, 20.0, 30.0, 40.0]
+
+
+def test_resume_of_a_checkpoint_written_before_a_key_was_added(tmp_path) -> None:
+    # A run in progress survives an upgrade that adds case keys: its checkpoint and run file
+    # hold the older key set (here: without run.stations_H and run.station_width_H), which
+    # reads as the new defaults, and the resume continues it (it once refused every
+    # checkpoint: "its case does not match its hash").
+    from sphflume.output import read_checkpoint
+    from sphflume.output.hdf5 import checksum
+
+    case = _case()
+    with pytest.raises(RunInterrupted):
+        run_case(case, tmp_path, quiet=True, max_steps=700)
+
+    def older(text: str) -> str:
+        lines = [ln for ln in text.splitlines() if not ln.startswith(("stations_H", "station_width_H"))]
+        assert len(lines) == len(text.splitlines()) - 2
+        return "\n".join(lines) + "\n"
+
+    for p in list_checkpoints(tmp_path):
+        ck = read_checkpoint(p)
+        groups = {k: v for k, v in ck.items() if k not in ("case_toml", "case_hash", "time", "step")}
+        text = older(ck["case_toml"])
+        with h5py.File(p, "a") as f:
+            f.attrs["case_toml"] = text
+            f.attrs["checksum"] = checksum(text, groups)
+    with h5py.File(tmp_path / "run.h5", "a") as f:
+        f.attrs["case_toml"] = older(str(f.attrs["case_toml"]))
+    resumed = run_case(case, tmp_path, quiet=True, resume=True)
+    straight = run_case(case, tmp_path / "a", quiet=True)
+    assert resumed.steps == straight.steps
+    a, b = _final_state(straight), _final_state(resumed)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k

@@ -190,6 +190,11 @@ class Run:
     output_interval: float = _key(0.5, "particle frames in the HDF5 file", unit="s")
     x_window_H: list[float] | str = _key(AUTO, "[x0, x1] in H for the profile; auto = whole "
                                                "(periodic) or 35-45 H", kind=list)
+    stations_H: list[float] | str = _key(
+        AUTO, "centres in H of extra velocity profiles along the flume (how the flow develops), "
+        "averaged like the main one over windows run.station_width_H wide; auto = 10, 20, 30, "
+        "40 H in a buffered flume 50 H or longer, none otherwise; [] = none", kind=list)
+    station_width_H: float = _key(5.0, "width of each station's window", unit="H")
     gauges_H: list[float] | str = _key(AUTO, "gauge x positions in H; auto = 4 evenly spaced",
                                        kind=list)
     threads: int = _key(0, "OpenMP threads; 0 = all cores")
@@ -615,6 +620,16 @@ def validate(case: Case) -> None:
     if isinstance(xw, list) and (xw[1] - xw[0]) * H < 2 * dp:
         raise _bad("run.x_window_H", xw, f"the profile window must be at least 2 dp = "
                    f"{2 * dp / H:.4g} H wide")
+    if not r.station_width_H * H >= 2 * dp:
+        raise _bad("run.station_width_H", r.station_width_H, f"a station's window must be at "
+                   f"least 2 dp = {2 * dp / H:.4g} H wide")
+    st = r.stations_H
+    if isinstance(st, list) and not all(
+            x - r.station_width_H / 2 >= 0 and x + r.station_width_H / 2 <= fl.length_H
+            for x in st):
+        raise _bad("run.stations_H", st, f"every station's window (centre +- station_width_H/2 "
+                   f"= {r.station_width_H / 2:g} H) must lie within [0, length_H = "
+                   f"{fl.length_H}]")
     gauges = r.gauges_H
     if isinstance(gauges, list) and not gauges:
         raise _bad("run.gauges_H", gauges, "give at least one gauge position (or 'auto')")

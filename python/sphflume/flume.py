@@ -293,6 +293,16 @@ def x_window(case: Case) -> tuple[float, float]:
     return (lo * H, hi * H)
 
 
+def station_windows(case: Case) -> list[tuple[float, tuple[float, float]]]:
+    """The profile stations along the flume: (centre in H, window [x0, x1) in m)."""
+    H, fl, r = case.flow.H, case.flume, case.run
+    st = r.stations_H
+    if not isinstance(st, list):
+        st = [10.0, 20.0, 30.0, 40.0] if fl.mode == "buffers" and fl.length_H >= 50 else []
+    half = 0.5 * r.station_width_H
+    return [(float(x), ((x - half) * H, (x + half) * H)) for x in st]
+
+
 def gauge_positions(case: Case) -> list[float]:
     """Streamwise positions of the water-level gauges [m]."""
     H, L, g = case.flow.H, case.flume.length_H, case.run.gauges_H

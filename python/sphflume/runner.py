@@ -30,7 +30,13 @@ import numpy as np
 from sphflume import __version__, diagnostics, probes, theory
 from sphflume import case as case_mod
 from sphflume.case import Case
-from sphflume.flume import gauge_positions, ghost_velocity_estimate, scene_from_case, x_window
+from sphflume.flume import (
+    gauge_positions,
+    ghost_velocity_estimate,
+    scene_from_case,
+    station_windows,
+    x_window,
+)
 from sphflume.output import (
     CheckpointError,
     RunWriter,
@@ -313,7 +319,22 @@ class _Probes:
         # Bins one lattice row high (dy = H/round(H/dp), about dp), aligned with the rows, so
         # that every bin holds one layer of particles and the profile does not alias.
         dy = scene.meta["derived"].dy
-        self.acc = probes.ProfileAccumulator(np.arange(0.0, H + 0.5 * dy, dy), x_window=self.x_window)
+        edges = np.arange(0.0, H + 0.5 * dy, dy)
+        self.acc = probes.ProfileAccumulator(edges, x_window=self.x_window)
+        # Profiles at stations along the flume (run.stations_H), sampled with the main one.
+        self.stations = [(x_H, probes.ProfileAccumulator(edges, x_window=w))
+                         for x_H, w in station_windows(case)]
+
+    def station_states(self) -> dict[str, dict[str, Any]]:
+        return {f"station_{k}": acc.state() for k, (_, acc) in enumerate(self.stations)}
+
+    def load_station_states(self, ckpt: dict[str, Any], time_s: float, spinup: float) -> None:
+        for k, (x_H, acc) in enumerate(self.stations):
+            if f"station_{k}" in ckpt:
+                acc.load_state(ckpt[f"station_{k}"])
+            elif time_s > spinup:
+                raise ValueError(f"the checkpoint holds no profile for the station at {x_H:g} H "
+                                 f"and its averaging started at {spinup:g} s")
 
     def sample(self, sim: Simulation) -> Sample:
         snap = probes.snapshot(sim)
@@ -335,6 +356,8 @@ class _Probes:
         snap = sample.snapshot
         self.acc.add(snap["position"], snap["velocity"], snap.get("tau_sps_xy"), sample.time)
         self.acc.add_flux(sim.shear_stress_flux(self.acc.y_edges, self.x_window))
+        for _, acc in self.stations:
+            acc.add(snap["position"], snap["velocity"], snap.get("tau_sps_xy"), sample.time)
 
 
 def run_case(case: Case | None, out_dir: str | Path | None = None, *,
@@ -420,8 +443,11 @@ def _resume_point(folder: Path, case: Case | None, *, check_run_file: bool,
             missing = {"state", "accumulator", "loop"} - set(ckpt)
             if missing:
                 raise CheckpointError(f"checkpoint {str(p)!r} lacks {', '.join(sorted(missing))}")
-            if ckpt["case_hash"] and ckpt["case_hash"] != case_hash(stored):
-                raise CheckpointError(f"checkpoint {str(p)!r}: its case does not match its hash")
+            # Its case text is covered by the checksum read_checkpoint verified. The hash it
+            # carries is not compared here: written by an earlier version, it hashes that
+            # version's key set, and a key added since (read as its default) would reject
+            # every checkpoint of a run in progress. Cases are compared under this version's
+            # schema below.
             break
         except (CheckpointError, case_mod.CaseError) as err:
             print(f"sphflume: warning: {err}; trying the one before", file=sys.stderr, flush=True)
@@ -447,11 +473,18 @@ def _check_run_file(path: Path, case: Case, samples: int) -> None:
         raise ValueError(f"{str(path)!r} is missing" + fix)
     try:
         with h5py.File(path, "r") as f:
-            stored = str(f.attrs.get("case_hash", ""))
+            text = f.attrs.get("case_toml", "")
             rows = f["probes/time"].shape[0] if "probes/time" in f else 0
     except (OSError, KeyError) as err:
         raise ValueError(f"{str(path)!r} is unreadable ({err})" + fix) from None
-    if stored and stored != case_hash(case):
+    # The file's case read under this version's schema (its stored hash is of the key set of
+    # the version that wrote it).
+    text = text.decode() if isinstance(text, bytes) else str(text)
+    try:
+        stored = case_mod.loads(text) if text else None
+    except case_mod.CaseError:
+        stored = None
+    if text and (stored is None or case_hash(stored) != case_hash(case)):
         raise ValueError(f"{str(path)!r} holds another case than its checkpoints" + fix)
     if rows < samples:
         raise ValueError(f"{str(path)!r} is cut: {rows} probe samples where the checkpoint "
@@ -474,6 +507,7 @@ def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet:
     if ckpt is not None:
         sim.set_state(ckpt["state"])
         prb.acc.load_state(ckpt["accumulator"])
+        prb.load_station_states(ckpt, sim.time, case.run.spinup)
         loop = _Loop.from_state(ckpt["loop"])
         for hook in hooks:
             if hook.name in ckpt:
@@ -549,7 +583,8 @@ def _open_writer(folder: Path | None, case_toml: str, sim: Simulation, loop: _Lo
 def _checkpoint(folder: Path, case_toml: str, sim: Simulation, prb: _Probes, loop: _Loop,
                 hooks: Sequence[SampleHook], digest: str) -> Path:
     groups: dict[str, dict[str, Any] | None] = {
-        "state": sim.get_state(), "accumulator": prb.acc.state(), "loop": loop.state()}
+        "state": sim.get_state(), "accumulator": prb.acc.state(), "loop": loop.state(),
+        **prb.station_states()}
     groups.update({hook.name: hook.state() for hook in hooks})
     return write_checkpoint(folder, step=sim.step_count, time_s=sim.time, case_toml=case_toml,
                             version=__version__, groups=groups, case_hash=digest)
@@ -668,6 +703,16 @@ def _results(case: Case, sim: Simulation, prb: _Probes, loop: _Loop,
         w = max(2, min(int(spin.sum()), int(round(1.75 / r.sample_interval))))
         rsd = float(probes.running_mean_rsd(useries[spin], w)[-1])
     extra: dict[str, Any] = {"running_mean_rsd": rsd, "sim": sim}
+    if prb.stations:
+        # Per station (centre in H): y, u, the log law and the MRE by zone.
+        st: dict[float, dict[str, Any]] = {}
+        for x_H, acc in prb.stations:
+            sp = acc.profiles(nu=f.nu)
+            sp["u_theory"] = prof["u_theory"]
+            st[x_H] = {**{k: sp[k] for k in ("y", "u", "u_theory", "count")},
+                       "errors": probes.profile_errors(sp["y"], sp["u"], H, s, ks, g=f.g,
+                                                       nu=f.nu)}
+        extra["stations"] = st
     if loop.bed_rows:
         # The wall function's u_tau, mean over its nodes and the averaging window.
         bed = np.asarray(loop.bed_rows, dtype=float).reshape(len(loop.bed_rows), -1)
@@ -684,6 +729,12 @@ def _write_results(writer: RunWriter, case: Case, sim: Simulation,
     f = case.flow
     e = res.errors
     writer.write_arrays("profiles", res.profiles)
+    for x_H, sp in res.extra.get("stations", {}).items():
+        e_st = sp["errors"]
+        writer.write_arrays(f"stations/{x_H:g}H", {k: sp[k] for k in ("y", "u", "u_theory", "count")})
+        writer.set_attrs(f"stations/{x_H:g}H", {"x_H": x_H, "mre_inner": e_st["inner"],
+                                                 "mre_main": e_st["main"],
+                                                 "mre_surface": e_st["surface"]})
     writer.set_attrs("results", {
         "mre_inner": e["inner"], "mre_main": e["main"], "mre_surface": e["surface"],
         "depth_mean_u": res.depth_mean_u,
