@@ -149,6 +149,8 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         "estimate": round(u_g, 5) if u_buf is not None else round(cal.value, 5),
         "end_time": args.end_time,
     }
+    if res.extra.get("stations"):
+        row["stations"] = stations_text(res.extra["stations"])
     folder.mkdir(parents=True, exist_ok=True)
     stored.write_text(json.dumps(row, indent=1))
     figs = RESULTS / "reproduce"
@@ -214,6 +216,39 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     return row
 
 
+def stations_text(stations: dict[float, dict]) -> str:
+    """How the flow develops along the flume: per station, MRE main / near-surface and the
+    depth-mean velocity (count-weighted over the station's rows)."""
+    def depth_mean(sp: dict) -> float:
+        ok = np.isfinite(sp["u"]) & (sp["count"] > 0)
+        return float(np.average(sp["u"][ok], weights=sp["count"][ok]))
+
+    return "; ".join(
+        f"{x:g} H: {sp['errors']['main'] * 100:.2f} / {sp['errors']['surface'] * 100:.2f} %, "
+        f"U {depth_mean(sp):.4f}" for x, sp in sorted(stations.items()))
+
+
+def fill_stations(row: dict, source: str, args: argparse.Namespace) -> dict:
+    """The stations of a stored row from its run file (rows stored by a version of this
+    script that did not report them)."""
+    if row.get("stations"):
+        return row
+    import h5py
+
+    for path in sorted((args.runs / _safe(row["run"])).rglob("run.h5")):
+        with h5py.File(path, "r") as f:
+            if "stations" not in f:
+                continue
+            st = {}
+            for g in f["stations"].values():
+                sp = {k: g[k][()] for k in g}
+                sp["errors"] = {k: float(g.attrs[f"mre_{k}"]) for k in ("main", "surface")}
+                st[float(g.attrs["x_H"])] = sp
+        row["stations"] = stations_text(st)
+        break
+    return row
+
+
 def refresh_ratios(row: dict, source: str, args: argparse.Namespace) -> dict:
     """Recompute the stress and mixing-length ratios of a stored row from its reported run's
     profiles (rows stored before the ratios became medians)."""
@@ -265,7 +300,7 @@ def _committed_rows() -> dict[str, dict]:
     path = RESULTS / "reproduce_paper.csv"
     if not path.exists():
         return {}
-    text_keys = {"run", "gauges_mm", "method", "runs_outer_error"}
+    text_keys = {"run", "gauges_mm", "method", "runs_outer_error", "stations"}
     out: dict[str, dict] = {}
     with open(path, newline="") as fh:
         for rec in csv.DictReader(fh):
@@ -320,6 +355,8 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
             f"{r['lm_ratio']:.2f} | {r['gauges_mm']} | {r['gauge_max_error'] * 100:.2f} % |")
     notes = [f"- {r['run']}: runs (u_g [m/s]: signed outer error) {r['runs_outer_error']}"
              for r in rows if r.get("runs_outer_error")]
+    notes += [f"- {r['run']}: along the flume (station: MRE main / near-surface over its 5 H "
+              f"window, depth-mean U [m/s]) {r['stations']}" for r in rows if r.get("stations")]
     if notes:
         lines += ["", *notes]
     text = "\n".join(lines) + "\n"
@@ -351,12 +388,15 @@ def main() -> None:
         if args.only and not any(label.startswith(o) for o in args.only):
             stored = args.runs / _safe(label) / "row.json"
             if stored.exists():  # keep finished rows in the table
-                rows[label] = refresh_ratios(
-                    fill_memory_bias(json.loads(stored.read_text()), source, ov, args), source, args)
+                rows[label] = fill_stations(refresh_ratios(
+                    fill_memory_bias(json.loads(stored.read_text()), source, ov, args), source,
+                    args), source, args)
             elif label in committed:  # run elsewhere: the committed table's row
                 rows[label] = committed[label]
             continue
-        rows[label] = fill_memory_bias(run_row(label, source, ov, args, rows), source, ov, args)
+        rows[label] = fill_stations(
+            fill_memory_bias(run_row(label, source, ov, args, rows), source, ov, args),
+            source, args)
         print(rows[label], flush=True)
         ordered = [rows[l] for l, _, _ in RUNS if l in rows]
         with open(RESULTS / "reproduce_paper.csv", "w", newline="") as fh:
