@@ -314,7 +314,8 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
                    f"{'' if sp is None else f'{sp:.2f}'} | {bg(r)} | {top_stages(r)} |")
     out.append("")
 
-    out.append("## (b) Effect cost (1e5 particles, 2 threads, symplectic, Wendland h = 1.5 dp)\n")
+    out.append("## (b) Effect cost (1e5 particles, 2 threads, symplectic, Wendland h = 1.5 dp; "
+               "the SPS stress lagged, as the flume runs it)\n")
     out.append("Relative cost = time per step / time per step of the full set. "
                "For a switched-off effect, 1 − relative cost is that effect's share of the "
                "full step; for a replacement it is the extra (or saved) cost of the "
@@ -333,7 +334,8 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
 
     out.append("## (c) DualSPHysics-comparable configuration\n")
     out.append("14,000 particles, symplectic, Wendland h = 1.414 dp, laminar + SPS "
-               "(Smagorinsky), Molteni δ = 0.1, DBC. DualSPHysics 5.4 on this machine: "
+               "(Smagorinsky, the stress lagged by one evaluation as DualSPHysics computes "
+               "it), Molteni δ = 0.1, DBC. DualSPHysics 5.4 on this machine: "
                f"{DUALSPH_REFERENCE / 1e6:.2f} M particle-steps/s on 2 threads, "
                f"{DUALSPH_REFERENCE_1T / 1e6:.3f} M on 1 thread (single precision; sphflume "
                "computes in double).\n")
@@ -352,7 +354,9 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
         out.append("## (d) Against the previous engine, built side by side\n")
         out.append(f"Runs A B A B (A = previous engine `{versus['baseline']}`, B = this one), "
                    f"{versus['rounds']} rounds each; the ratio of every round is B/A in "
-                   "particle-steps/s, measured back to back.\n")
+                   "particle-steps/s, measured back to back. Each engine runs the case with the "
+                   "flags it knows (an engine without `--sps-update` computes the SPS stress "
+                   "from the current strain rate).\n")
         out.append("| case | threads | previous [M/s] | this [M/s] | median ratio | "
                    "per-round ratios |")
         out.append("|---|---:|---:|---:|---:|---|")

@@ -45,8 +45,13 @@ def test_restart_is_bitwise_exact(tmp_path, bed: str) -> None:
     with pytest.raises(RunInterrupted, match="checkpoint was written"):
         run_case(case, tmp_path / "b", quiet=True, max_steps=700)
     assert list_checkpoints(tmp_path / "b")
+    from sphflume.output import read_checkpoint
+
+    before = float(read_checkpoint(list_checkpoints(tmp_path / "b")[-1])["loop"]["wall_seconds"])
     resumed = run_case(case, tmp_path / "b", quiet=True, resume=True)
     assert resumed.steps == straight.steps
+    # The wall time reported counts the steps before the resume too.
+    assert 0 < before < resumed.wall_seconds
     a, b = _final_state(straight), _final_state(resumed)
     for k in a:
         assert np.array_equal(a[k], b[k]), k

@@ -167,13 +167,21 @@ class _Loop:
     umean_series: list[float] = field(default_factory=list)
     sample_times: list[float] = field(default_factory=list)
     bed_rows: list[np.ndarray] = field(default_factory=list)  # wall function: u_tau per node
+    # Wall time of the run's earlier segments (before the resume this one started from), and
+    # when this segment started: a resumed run reports the wall time of all its steps.
+    wall_before: float = 0.0
+    segment_start: float = field(default_factory=time.perf_counter)
+
+    def wall_seconds(self) -> float:
+        return self.wall_before + (time.perf_counter() - self.segment_start)
 
     def state(self) -> dict[str, Any]:
         rows = np.asarray(self.gauge_rows, dtype=float).reshape(len(self.gauge_rows), -1)
         st = {"next_sample": self.next_sample, "next_frame": self.next_frame,
               "next_checkpoint": self.next_checkpoint, "gauge_rows": rows,
               "umean_series": np.asarray(self.umean_series, dtype=float),
-              "sample_times": np.asarray(self.sample_times, dtype=float)}
+              "sample_times": np.asarray(self.sample_times, dtype=float),
+              "wall_seconds": self.wall_seconds()}
         if self.bed_rows:
             st["bed_rows"] = np.asarray(self.bed_rows, dtype=float)
         return st
@@ -184,7 +192,8 @@ class _Loop:
                    float(st["next_checkpoint"]), list(np.asarray(st["gauge_rows"])),
                    [float(x) for x in st["umean_series"]],
                    [float(x) for x in st["sample_times"]],
-                   list(np.asarray(st["bed_rows"])) if "bed_rows" in st else [])
+                   list(np.asarray(st["bed_rows"])) if "bed_rows" in st else [],
+                   wall_before=float(st.get("wall_seconds", 0.0)))
 
 
 class _Progress:
@@ -525,11 +534,11 @@ def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet:
     digest = case_hash(case)
     writer = (_open_writer(folder, case_toml, sim, loop, resumed=ckpt is not None, digest=digest)
               if write else None)
-    t_wall = time.perf_counter()
+    loop.segment_start = time.perf_counter()
     try:
         _loop(case, sim, scene, prb, loop, hooks, writer, folder, case_toml, stop, max_steps,
               quiet, digest)
-        result = _results(case, sim, prb, loop, time.perf_counter() - t_wall,
+        result = _results(case, sim, prb, loop, loop.wall_seconds(),
                           writer.path if writer is not None else None)
         if writer is not None:
             _write_results(writer, case, sim, result)
