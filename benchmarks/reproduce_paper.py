@@ -323,8 +323,8 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
         "# Reproducing the paper's validation runs (u_g and U_buf calibrated)", "",
         f"{args.end_time:g} s simulated, profiles averaged over {args.spinup:g}-{args.end_time:g} s. "
         "Periodic rows: u_g by the secant over fixed-u_g runs (runs: how many; the profile is the "
-        "evaluated run nearest the estimate) or by the single-run controller. Buffered row: the "
-        "u_g of the periodic dp = 4 mm row, U_buf set by the gauge controller (frozen 1 s "
+        "evaluated run nearest the estimate) or by the single-run controller. Buffered rows: the "
+        "u_g of the periodic row at the same dp, U_buf set by the gauge controller (frozen 1 s "
         "before the averaging window). u_g is that of the reported run, the estimate the "
         "method's final value; 'secant, by hand': the secant's runs launched one by one, "
         "listed below the table. wall: all runs of the row. Paper: u_g = -0.025 m/s "
