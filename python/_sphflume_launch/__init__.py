@@ -25,4 +25,8 @@ def main() -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
-    return cli_main()
+    try:
+        return cli_main()
+    except KeyboardInterrupt:  # landed before cli.main installed its own handlers
+        print("sphflume: interrupted", file=sys.stderr)
+        return 130

@@ -406,7 +406,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    parser = build_parser()
+    try:
+        # A signal may land while the parser is built (it imports the case schema and the
+        # engine's word lists): one line and exit 130, as anywhere else before a run.
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("sphflume: interrupted", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
     args = parser.parse_args(argv)
     try:
         return _COMMANDS[args.command](args)
