@@ -98,3 +98,14 @@ def test_hard_case_8s(tmp_path, name: str) -> None:
 def test_long_run_30s(tmp_path) -> None:
     case, res = _run(tmp_path, "H50s2ks10(4)", [], end_time=30.0, spinup=20.0)
     _assert_stable(case, res)
+
+
+# The same hard cases at CFL 0.4, twice the default time step (benchmarks/results/
+# cfl_study.md: the validation case stays within the noise there, periodic and buffered).
+# The case at dp = 2 mm in the 10 H buffered flume is left out for its cost.
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(n for n in CASES if not n.startswith("buffered_fine")))
+def test_hard_case_8s_at_cfl_0_4(tmp_path, name: str) -> None:
+    source, overrides = CASES[name]
+    case, res = _run(tmp_path, source, [*overrides, "numerics.cfl=0.4"], end_time=8.0, spinup=6.0)
+    _assert_stable(case, res)
