@@ -215,6 +215,14 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
   return {ax, ay, wax, way, drho, diff, visc, dudx, dudy, dvdx, dvdy, np};
 }
 
+// sum_fluid_pairs with the diffusion's form chosen here, outside the loop.
+template <bool kGradient, class K, class D, class V, class P>
+FluidSums fluid_sums(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
+                     const NeighbourList& nl, Index a, const Target& ta) {
+  return t.diffusion.exact() ? sum_fluid_pairs<true, kGradient>(t, pr, nl, a, ta)
+                             : sum_fluid_pairs<false, kGradient>(t, pr, nl, a, ta);
+}
+
 template <class K, class D, class V, class P>
 RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
                           const physics::Prepared& pr, const NeighbourList& nl) {
@@ -267,13 +275,12 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
       continue;
     }
     const Target ta = target_of<V>(pr, a);
-    // The diffusion's two forms (density_diffusion.hpp) are chosen here, outside the loop, so
-    // that the loop itself has no branch.
+    // The diffusion's two forms (density_diffusion.hpp) are chosen in fluid_sums, outside
+    // the loop, so that the loop itself has no branch.
     FluidSums r;
     if constexpr (V::sps) {
       if (v.sps_next != nullptr) {
-        r = t.diffusion.exact() ? sum_fluid_pairs<true, true>(t, pr, nl, a, ta)
-                                : sum_fluid_pairs<false, true>(t, pr, nl, a, ta);
+        r = fluid_sums<true>(t, pr, nl, a, ta);
         // tau of the next evaluation, as compute_sps_stress forms it from the gradient.
         const Real sxx = r.dudx, syy = r.dvdy, two_sxy = r.dudy + r.dvdx;
         const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
@@ -282,12 +289,10 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
         turbulence::sps_stress(r.dudx, r.dudy, r.dvdx, r.dvdy, ta.rho, nu_t, t.ci_dl2,
                                v.sps_next + 3 * a);
       } else {
-        r = t.diffusion.exact() ? sum_fluid_pairs<true, false>(t, pr, nl, a, ta)
-                                : sum_fluid_pairs<false, false>(t, pr, nl, a, ta);
+        r = fluid_sums<false>(t, pr, nl, a, ta);
       }
     } else {
-      r = t.diffusion.exact() ? sum_fluid_pairs<true, false>(t, pr, nl, a, ta)
-                              : sum_fluid_pairs<false, false>(t, pr, nl, a, ta);
+      r = fluid_sums<false>(t, pr, nl, a, ta);
     }
     const Index np = r.np;
     const Real ax = r.ax, ay = r.ay, wax = r.wax, way = r.way, drho = r.drho, diff = r.diff,
