@@ -61,7 +61,8 @@ def run_one(mode: str, dp_mm: float, end_time: float, spinup: float, out: Path, 
     ov = [f"numerics.dp={dp_mm / 1000}", f"flume.mode={mode}", f"run.end_time={t_run}",
           f"run.spinup={spinup if cost_only is None else 0.8 * cost_only}", "output.frames=false",
           "run.sample_interval=0.02", f"run.threads={threads}",
-          "flume.ghost_velocity=-0.025"]  # the paper's (the case default is the fitted formula)
+          "flume.ghost_velocity=-0.025",  # the paper's (the case default is the fitted formula)
+          "numerics.cfl=0.2"]  # the committed results were measured at CFL 0.2, the flume's default until cfl_grid.md
     if mode == "buffers":
         ov += ["flume.length_H=50", f"flume.buffer_profile={buffer_profile}"]
     case = case_mod.load("H50s2ks10", ov)

@@ -72,8 +72,9 @@ def record(path: str, rows: list[dict[str, Any]]) -> None:
 
 
 def _run(name: str, u_g: float, folder: str) -> dict[str, Any]:
+    # numerics.cfl: the committed results were measured at CFL 0.2, the flume's default until cfl_grid.md
     case = case_mod.load(name, [f"flume.ghost_velocity={u_g!r}", "run.threads=1",
-                                "output.frames=false"])
+                                "output.frames=false", "numerics.cfl=0.2"])
     res = run_or_reuse(case, Path(folder), quiet=True)
     return {"main": res.errors["main"], "surface": res.errors["surface"],
             "inner": res.errors["inner"], "wall_seconds": res.wall_seconds}

@@ -54,6 +54,9 @@ from sphflume.probes import gauge_tilt, outer_relative_error
 
 RESULTS = Path(__file__).parent / "results"
 PAPER_UG = -0.025
+#: Settings of every row: the committed rows were measured at CFL 0.2, the flume's default
+#: until benchmarks/results/cfl_grid.md (the dp = 2 mm plug row at 0.4 is in cfl_study.md).
+PINNED = ["numerics.cfl=0.2"]
 RUNS = [
     ("H50s2ks10(4) periodic", "H50s2ks10(4)", []),
     ("H50s2ks10(3) periodic", "H50s2ks10(3)", []),
@@ -102,7 +105,7 @@ def run_row(label: str, source: str, ov: list[str], args: argparse.Namespace,
         if row.get("end_time") == args.end_time:
             return row
     settings = [*ov, f"run.end_time={args.end_time}", f"run.spinup={args.spinup}",
-                "run.output_interval=4.0", f"run.threads={args.threads}"]
+                "run.output_interval=4.0", f"run.threads={args.threads}", *PINNED]
     case = case_mod.load(source, settings)
     f = case.flow
     U_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
@@ -281,7 +284,8 @@ def fill_memory_bias(row: dict, source: str, ov: list[str], args: argparse.Names
     cps = list_checkpoints(args.runs / _safe(row["run"]))
     if not cps:
         return row
-    case = case_mod.load(source, [*ov, f"run.end_time={args.end_time}", f"run.spinup={args.spinup}"])
+    case = case_mod.load(source, [*ov, f"run.end_time={args.end_time}", f"run.spinup={args.spinup}",
+                                  *PINNED])
     with h5py.File(cps[-1], "r") as f:
         if "controller" not in f:
             return row

@@ -41,7 +41,8 @@ def main() -> None:
         label = model if cs is None else f"{model} Cs={cs}"
         ov = [f"numerics.dp={args.dp}", f"run.end_time={args.end_time}",
               f"run.spinup={args.spinup}", "output.frames=false",
-              f"flume.ghost_velocity={args.ghost_velocity}", f"turbulence.model={model}"]
+              f"flume.ghost_velocity={args.ghost_velocity}", f"turbulence.model={model}",
+              "numerics.cfl=0.2"]  # the committed results were measured at CFL 0.2, the flume's default until cfl_grid.md
         if cs is not None:
             ov.append(f"turbulence.cs={cs}")
         case = case_mod.load("H50s2ks10", ov)

@@ -32,7 +32,8 @@ from sphflume.flume_calibration import run_or_reuse
 HERE = Path(__file__).parent
 RESULTS = HERE / "results"
 CALIBRATED_UG = {4: -0.0201, 3: 0.006, 2: 0.032}  # m/s, README "Reproducing the paper"
-COMMON = ["run.threads=1", "output.frames=false"]
+# numerics.cfl: the committed results were measured at CFL 0.2, the flume's default until cfl_grid.md
+COMMON = ["run.threads=1", "output.frames=false", "numerics.cfl=0.2"]
 
 
 def variants(dp: int) -> list[tuple[str, list[str]]]:

@@ -69,8 +69,11 @@ def test_estimates_and_long_run_warnings() -> None:
     est = case_mod.estimate(c)
     assert (est.fluid, est.wall) == (600, 150)  # 50 x 12 lattice, 3 bed layers (README)
     assert est.c0 == pytest.approx(7.004, abs=1e-3)  # the derived c0 of the README's example
-    # dt = cfl h / c0 = 0.2 x 6 mm / 7.004 m/s; the 8 s run took 48,195 steps (README ladder)
-    assert est.steps == pytest.approx(48_195, rel=0.2)
+    # dt = cfl h / c0 = 0.4 x 6 mm / 7.004 m/s; the 8 s run took 24,123 steps at CFL 0.4
+    # (benchmarks/results/cfl_study.csv) and 48,195 at 0.2 (README ladder)
+    assert est.steps == pytest.approx(24_123, rel=0.2)
+    slow = case_mod.estimate(case_mod.load("H50s2ks10(4)", ["numerics.cfl=0.2"]))
+    assert slow.steps == pytest.approx(48_195, rel=0.2)
     assert case_mod.warnings_for(c) == []
     long = case_mod.load("H50s2ks10(4)", ["run.end_time=1e5", "run.spinup=1"])
     assert any("run.warn_wall_hours" in w for w in case_mod.warnings_for(long))

@@ -131,7 +131,8 @@ def test_restart_with_both_controllers_is_bitwise_exact(tmp_path) -> None:
     straight = run_case(case, tmp_path / "a", quiet=True, hooks=hooks(ug_a, ub_a))
     ug_b, ub_b = controllers()
     with pytest.raises(RunInterrupted):
-        run_case(case, tmp_path / "b", quiet=True, hooks=hooks(ug_b, ub_b), max_steps=1500)
+        # 750 of the run's ~1170 steps (CFL 0.4)
+        run_case(case, tmp_path / "b", quiet=True, hooks=hooks(ug_b, ub_b), max_steps=750)
     ug_c, ub_c = controllers()
     resumed = run_case(case, tmp_path / "b", quiet=True, resume=True, hooks=hooks(ug_c, ub_c))
     assert ub_a.value != 0.3128 and ug_a.value != -0.025  # both acted
@@ -367,8 +368,9 @@ def test_a_signal_in_the_last_chunk_still_writes_the_results(tmp_path) -> None:
 
 
 def _interrupted_run(folder, case) -> None:
+    # 250 steps of 3.4e-4 s (CFL 0.4): 0.086 s, past the checkpoints at 0.03 and 0.06 s
     with pytest.raises(RunInterrupted):
-        run_case(case, folder, quiet=True, max_steps=500)
+        run_case(case, folder, quiet=True, max_steps=250)
     assert len(list_checkpoints(folder)) == 2
 
 
@@ -377,7 +379,7 @@ DAMAGE_CASE = ["run.end_time=0.12", "run.spinup=0.05", "run.checkpoint_interval=
 
 @pytest.fixture(scope="module")
 def interrupted_and_straight(tmp_path_factory):
-    """An uninterrupted run and the same run stopped after 500 steps (two checkpoints)."""
+    """An uninterrupted run and the same run stopped after 250 steps (two checkpoints)."""
     root = tmp_path_factory.mktemp("damage")
     case = _case(*DAMAGE_CASE)
     straight = run_case(case, root / "straight", quiet=True)

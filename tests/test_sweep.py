@@ -56,6 +56,10 @@ def test_grid_expansion_filters_and_names(tmp_path):
     for s in specs:
         assert s.end_time == 0.2 and s.spinup == 0.1
         assert "run.threads=1" in s.overrides
+        # every row records the CFL number of its runs: the flume's default, or the grid's
+        assert sweep.base_row(s)["cfl"] == 0.4
+    pinned = sweep.load_grid(Path(__file__).parents[1] / "cases/grids/paper_dp4_subcritical.toml")
+    assert {sweep.base_row(s)["cfl"] for s in pinned.cases()} == {0.2}  # as its table was run
 
 
 def test_paper_grid_counts(tmp_path):
@@ -162,8 +166,11 @@ def test_sweep_resumes_after_sigkill(tmp_path):
     """The sweep (a real process) is killed with SIGKILL while the second run of a
     calibration is in flight; the rerun reads the finished run, does not run it again, and
     completes the calibration."""
+    # Runs of 0.4 s (the tiny protocol's 0.2 s at CFL 0.4 could end within the half second
+    # the test waits before the kill).
     grid_text = TINY.format(max_runs=3).replace("ks = [0.01, 0.002]", "ks = [0.01]").replace(
-        'mode = ["calibrate", "fixed"]', 'mode = ["calibrate"]')
+        'mode = ["calibrate", "fixed"]', 'mode = ["calibrate"]').replace(
+        "end_time = 0.2", "end_time = 0.4").replace("spinup = 0.1", "spinup = 0.2")
     grid = tmp_path / "one.toml"
     grid.write_text(grid_text)
     out = tmp_path / "out"
@@ -211,8 +218,8 @@ def test_cli_paper_grid_and_estimate(tmp_path, capsys):
     small.write_text("[sweep]\nH = [0.05]\ns = [0.002]\nks = [0.01]\ndp = [0.004]\n")
     assert main(["sweep", str(small), "--estimate"]) == 0
     out = capsys.readouterr().out
-    # 4 runs x 750 particles x ~48,000 steps x the measured cost (the default case: 17982
-    # steps of 750 particles in 13.5 s): about 2.4 minutes of a core
+    # 4 runs x 750 particles x ~24,000 steps (CFL 0.4) x the measured cost (the default
+    # case: 17982 steps of 750 particles in 13.5 s): about 1.2 minutes of a core
     minutes = float(out.split(": ")[1].split(" min")[0])
-    assert 1.6 < minutes < 3.6
+    assert 0.8 < minutes < 1.8
     assert main(["sweep", str(tmp_path / "missing.toml")]) == 2

@@ -151,7 +151,12 @@ class Numerics:
     h_over_dp: float = _key(1.5, "smoothing length / dp", engine="h")
     c0: float | str = _key(AUTO, "sound speed; auto = 10 max(1.3 u_surface, sqrt(g H))",
                            unit="m/s", kind=float, engine="c0")
-    cfl: float = _key(0.2, "Courant number of the time step", engine="cfl")
+    # 0.4, twice the engine's 0.2 (physics.md §9): over the 24 calibrated grid conditions at
+    # dp = 4 mm every run at 0.4 stayed stable and its MRE by zone matched the run at 0.2
+    # within the noise (benchmarks/results/cfl_grid.md), as did the validation case at dp =
+    # 2 mm, periodic and in the paper's 50 H flume (cfl_study.md); the run costs half.
+    cfl: float = _key(0.4, "Courant number of the time step (0.2 halves it; see the README)",
+                      engine="cfl")
     integrator: str = _key("symplectic", "time integration", engine="integrator")
     kernel: str = _key("wendland_c2", "smoothing kernel", engine="kernel")
     diffusion: str = _key("fourtakas", "density diffusion", engine="diffusion")

@@ -80,7 +80,7 @@ OPTIONS = {"filters", "set", "method", "max_runs", "x1", "threads", "name", "for
 BUILTIN_PROTOCOLS = {"paper": {"end_time": 8.0, "spinup": 6.0, "lags": 0.0}}
 #: Columns of the results table, in order.
 COLUMNS = [
-    "name", "status", "error", "mode", "protocol", "end_time", "spinup", "flume_mode",
+    "name", "status", "error", "mode", "protocol", "end_time", "spinup", "cfl", "flume_mode",
     "H", "s", "ks", "dp", "g", "nu", "u_star", "Re_star", "regime",
     "h_dp", "ks_dp", "h_ks", "h_star", "dp_star", "ks_star", "Fr", "U_log", "lag_time",
     "u_g", "u_g_over_u_star", "u_g_start", "converged", "signed_outer_error",
@@ -507,8 +507,13 @@ def base_row(spec: CaseSpec) -> dict[str, Any]:
     d = dimensionless(i["H"], i["s"], i["ks"], i["dp"], i["g"], i["nu"])
     flume_mode = next((o.split("=", 1)[1].strip("'\"") for o in reversed(spec.overrides)
                        if o.startswith("flume.mode=")), "periodic")
+    try:  # the time step's CFL number is part of the protocol (the default moved 0.2 -> 0.4)
+        cfl: float = _build_case(spec).numerics.cfl
+    except ValueError:
+        cfl = math.nan
     return {"name": spec.name, "status": "pending", "error": "", "mode": spec.mode,
             "protocol": spec.protocol, "end_time": spec.end_time, "spinup": spec.spinup,
+            "cfl": cfl,
             "flume_mode": flume_mode, **i, **{k: d[k] for k in (
                 "u_star", "Re_star", "h_dp", "ks_dp", "h_ks", "h_star", "dp_star", "ks_star",
                 "Fr", "U_log", "lag_time")},

@@ -100,12 +100,13 @@ def test_long_run_30s(tmp_path) -> None:
     _assert_stable(case, res)
 
 
-# The same hard cases at CFL 0.4, twice the default time step (benchmarks/results/
-# cfl_study.md: the validation case stays within the noise there, periodic and buffered).
-# The case at dp = 2 mm in the 10 H buffered flume is left out for its cost.
+# The same hard cases at CFL 0.2, half the flume's default time step (the engine's default,
+# and the flume's before benchmarks/results/cfl_grid.md): a smaller step must not be the
+# one that fails. The case at dp = 2 mm in the 10 H buffered flume is left out for its cost.
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(n for n in CASES if not n.startswith("buffered_fine")))
-def test_hard_case_8s_at_cfl_0_4(tmp_path, name: str) -> None:
+def test_hard_case_8s_at_cfl_0_2(tmp_path, name: str) -> None:
     source, overrides = CASES[name]
-    case, res = _run(tmp_path, source, [*overrides, "numerics.cfl=0.4"], end_time=8.0, spinup=6.0)
+    case, res = _run(tmp_path, source, [*overrides, "numerics.cfl=0.2"], end_time=8.0, spinup=6.0)
+    assert case.numerics.cfl == 0.2
     _assert_stable(case, res)
