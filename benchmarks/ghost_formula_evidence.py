@@ -71,13 +71,27 @@ def record(path: str, rows: list[dict[str, Any]]) -> None:
     ghost_formula.write_data(data, path)
 
 
-def _run(name: str, u_g: float, folder: str) -> dict[str, Any]:
-    # numerics.cfl: the committed results were measured at CFL 0.2, the flume's default until cfl_grid.md
+def _run(name: str, u_g: float, folder: str, cfl: float) -> dict[str, Any]:
     case = case_mod.load(name, [f"flume.ghost_velocity={u_g!r}", "run.threads=1",
-                                "output.frames=false", "numerics.cfl=0.2"])
+                                "output.frames=false", f"numerics.cfl={cfl!r}"])
     res = run_or_reuse(case, Path(folder), quiet=True)
     return {"main": res.errors["main"], "surface": res.errors["surface"],
             "inner": res.errors["inner"], "wall_seconds": res.wall_seconds}
+
+
+def _typed(r: dict[str, str]) -> dict[str, Any]:
+    """A stored row with its numbers and flags as numbers and flags (rows written before the
+    cfl column ran at 0.2)."""
+    out: dict[str, Any] = dict(r)
+    for k in ("train_cases",):
+        out[k] = int(r[k])
+    for k in ("u_g_formula", "expected_error", "u_g_calibrated", "u_g_paper_eqs",
+              "mre_main_formula", "mre_surface_formula", "mre_main_calibrated",
+              "mre_surface_calibrated", "wall_seconds"):
+        out[k] = float(r[k])
+    out["within_1_point"] = r["within_1_point"] == "True"
+    out["cfl"] = float(r.get("cfl") or 0.2)
+    return out
 
 
 def main() -> None:
@@ -87,6 +101,9 @@ def main() -> None:
                                                    "H80s1ks10(4)"])
     ap.add_argument("--runs", default="runs/ghost_formula_evidence")
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (one thread each)")
+    # The first 12 committed cases ran at 0.2 (the flume's default then); the calibrated
+    # grid gives the same MRE at 0.4 within the noise (benchmarks/results/cfl_grid.md).
+    ap.add_argument("--cfl", type=float, default=0.2, help="CFL number of the formula's runs")
     ap.add_argument("--record", metavar="FORMULA.json",
                     help="write the held-out errors of the committed evidence into this formula "
                          "file and exit")
@@ -110,7 +127,8 @@ def main() -> None:
         e = ghost_formula.explain(p["H"], p["s"], p["ks"], p["dp"], path=path)
         prepared.append((name, p, cal, train, e))
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = [pool.submit(_run, name, e["u_g"], str(Path(args.runs) / name))
+        futures = [pool.submit(_run, name, e["u_g"],
+                               str(Path(args.runs) / f"{name}-cfl{args.cfl:g}"), args.cfl)
                    for name, _p, _c, _t, e in prepared]
         results = [f.result() for f in futures]
     out = []
@@ -129,18 +147,27 @@ def main() -> None:
             "mre_surface_calibrated": cal["mre_surface"],
             "within_1_point": abs(d_main) <= 0.01 and abs(d_surf) <= 0.01,
             "outside_fitted_inputs": " ".join(e["outside"]),
-            "wall_seconds": res["wall_seconds"],
+            "wall_seconds": res["wall_seconds"], "cfl": args.cfl,
         })
     RESULTS.mkdir(exist_ok=True)
-    with open(RESULTS / "ghost_formula_evidence.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(out[0]))
+    # The committed rows of the cases not run now stay (a case run again replaces its row).
+    path = RESULTS / "ghost_formula_evidence.csv"
+    kept: list[dict[str, Any]] = []
+    if path.is_file():
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                if r["case"] not in {o["case"] for o in out}:
+                    kept.append(_typed(r))
+    out = kept + out
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(out[-1]))
         w.writeheader()
         w.writerows(out)
     lines = [
         "| held-out case | regime (fit used, training cases) | u_g formula [m/s] (expected error) "
         "| u_g calibrated | u_g paper eqs. 17-19 | MRE main formula / calibrated | MRE surface "
-        "formula / calibrated | within 1 point | inputs outside the fitted range |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "formula / calibrated | within 1 point | inputs outside the fitted range | CFL |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in out:
         lines.append(
@@ -149,13 +176,15 @@ def main() -> None:
             f"{r['u_g_paper_eqs']:+.3g} | {r['mre_main_formula'] * 100:.2f} / "
             f"{r['mre_main_calibrated'] * 100:.2f} % | {r['mre_surface_formula'] * 100:.2f} / "
             f"{r['mre_surface_calibrated'] * 100:.2f} % | {'yes' if r['within_1_point'] else 'no'} | "
-            f"{r['outside_fitted_inputs'] or '-'} |")
+            f"{r['outside_fitted_inputs'] or '-'} | {r['cfl']:g} |")
     n_ok = sum(r["within_1_point"] for r in out)
     lines += ["", f"{n_ok} of {len(out)} held-out cases within 1 point in both zones."]
     text = "\n".join(lines) + "\n"
     (RESULTS / "ghost_formula_evidence.md").write_text(
         "# Held-out conditions: one run at the formula's u_g against the calibrated run\n\n"
-        f"Tables: {table_names}; periodic 4 H, 8 s, averaged over 6-8 s, one thread.\n\n" + text)
+        f"Tables: {table_names}; periodic 4 H, 8 s, averaged over 6-8 s, one thread. The "
+        "calibrated runs ran at CFL 0.2; each formula run at the CFL of its row (the calibrated "
+        "grid gives the same MRE at 0.4 within the noise, cfl_grid.md).\n\n" + text)
     print(text)
     for r in out:
         if not math.isfinite(r["u_g_formula"]):
