@@ -7,12 +7,18 @@ Rows per dp:
   dp (README, Reproducing the paper: -0.0201, +0.006, +0.032 m/s);
 * ``wall function``: the defaults (ghost form, band 0.2-0.8 H, no offset);
 * ``wall function, near-bed band``: the band one dp wide around 0.2 H instead;
-* ``wall function, force form``: the stress as a force, the bed's shear terms off.
+* ``wall function, force form``: the stress as a force, the bed's shear terms off;
+* ``wall function, eddy-Laplacian SPS``: the defaults with the SPS momentum term in the
+  laminar operator's compact form (turbulence.sps_form = "eddy_laplacian", viscosity.hpp).
 
 Writes benchmarks/results/wall_function.{md,csv}; runs are kept under runs/wall_function/ and
 reused when complete (the same case).
 
     python benchmarks/wall_function_evidence.py [--dp 4 3 2] [--runs runs/wall_function]
+        [--only LABEL ...]
+
+With --only, the other rows are taken from the committed wall_function.csv (their runs need
+not be on this machine).
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ def variants(dp: int) -> list[tuple[str, list[str]]]:
         ("wall function, near-bed band", [wf, "flume.wall_function_height=0.2",
                                           f"flume.wall_function_band={band}"]),
         ("wall function, force form", [wf, "flume.wall_function_form=force"]),
+        ("wall function, eddy-Laplacian SPS", [wf, "turbulence.sps_form=eddy_laplacian"]),
     ]
 
 
@@ -71,11 +78,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dp", nargs="+", type=int, default=[4, 3, 2])
     ap.add_argument("--runs", default="runs/wall_function")
+    ap.add_argument("--only", nargs="+", default=None, metavar="LABEL",
+                    help="run only these rows; keep the others from the committed CSV")
     args = ap.parse_args()
+    committed: dict[tuple[str, str], dict] = {}
+    if args.only and (RESULTS / "wall_function.csv").exists():
+        with open(RESULTS / "wall_function.csv", newline="") as f:
+            for r in csv.DictReader(f):
+                committed[(r["case"], r["bed"])] = {
+                    k: (v if k in ("case", "bed") else float(v)) for k, v in r.items()}
     rows = []
     for dp in args.dp:
         for label, sets in variants(dp):
             name = f"H50s2ks10({dp})"
+            if args.only and label not in args.only:
+                if (name, label) in committed:
+                    rows.append(committed[(name, label)])
+                continue
             case = case_mod.load(name, [*COMMON, *sets])
             folder = Path(args.runs) / f"{name}-{label.replace(', ', '-').replace(' ', '_')}"
             res = run_or_reuse(case, folder, overwrite=True)

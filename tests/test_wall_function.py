@@ -87,12 +87,14 @@ def test_a_run_records_the_friction_velocity_of_every_node(tmp_path, form: str) 
 
 
 @pytest.mark.slow
-def test_the_wall_function_bed_balances_gravity_over_a_long_window(tmp_path) -> None:
+@pytest.mark.parametrize("sps_form", ["stress", "eddy_laplacian"])
+def test_the_wall_function_bed_balances_gravity_over_a_long_window(tmp_path, sps_form: str) -> None:
     # H50s2ks10(4), periodic, no calibration, 16 s averaged over 8-16 s (as the ghost-velocity
     # bed's long-window test): the law of the wall's mean bed stress rho u_tau^2 within 3 % of
     # rho g H s, and the total stress within 10 % of u*^2 (1 - xi) over the main zone.
     case = case_mod.load("H50s2ks10(4)", [WF, "run.end_time=16", "run.spinup=8",
-                                          "output.frames=false", "run.sample_interval=0.01"])
+                                          "output.frames=false", "run.sample_interval=0.01",
+                                          f"turbulence.sps_form={sps_form}"])
     res = run_case(case, tmp_path, quiet=True)
     H, s = 0.05, 0.002
     u_star = theory.friction_velocity(H, s)

@@ -58,6 +58,8 @@ const std::pair<BedModel, const char*> kBed[] = {{BedModel::ghost_velocity, "gho
                                                  {BedModel::wall_function, "wall_function"}};
 const std::pair<WallFunctionForm, const char*> kWallFunctionForm[] = {
     {WallFunctionForm::ghost_velocity, "ghost_velocity"}, {WallFunctionForm::force, "force"}};
+const std::pair<SpsForm, const char*> kSpsForm[] = {{SpsForm::stress, "stress"},
+                                                    {SpsForm::eddy_laplacian, "eddy_laplacian"}};
 
 void require(bool ok, const std::string& key, Real value, const std::string& allowed) {
   if (ok) return;
@@ -78,6 +80,7 @@ const char* to_string(NoSlipKind e) { return name_of(e, kNoSlip); }
 const char* to_string(IntegratorKind e) { return name_of(e, kIntegrator); }
 const char* to_string(BedModel e) { return name_of(e, kBed); }
 const char* to_string(WallFunctionForm e) { return name_of(e, kWallFunctionForm); }
+const char* to_string(SpsForm e) { return name_of(e, kSpsForm); }
 void from_string(const std::string& k, const std::string& w, KernelKind& e) { parse(k, w, e, kKernel); }
 void from_string(const std::string& k, const std::string& w, DiffusionKind& e) { parse(k, w, e, kDiffusion); }
 void from_string(const std::string& k, const std::string& w, ViscosityKind& e) { parse(k, w, e, kViscosity); }
@@ -88,6 +91,7 @@ void from_string(const std::string& k, const std::string& w, NoSlipKind& e) { pa
 void from_string(const std::string& k, const std::string& w, IntegratorKind& e) { parse(k, w, e, kIntegrator); }
 void from_string(const std::string& k, const std::string& w, BedModel& e) { parse(k, w, e, kBed); }
 void from_string(const std::string& k, const std::string& w, WallFunctionForm& e) { parse(k, w, e, kWallFunctionForm); }
+void from_string(const std::string& k, const std::string& w, SpsForm& e) { parse(k, w, e, kSpsForm); }
 
 void Config::validate() const {
   auto finite = [](Real x) { return std::isfinite(x); };

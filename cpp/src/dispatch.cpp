@@ -20,7 +20,8 @@ using Kernels = List<kernels::WendlandC2, kernels::CubicSpline>;
 using Diffusions =
     List<density_diffusion::None, density_diffusion::Molteni2009, density_diffusion::Fourtakas2019>;
 using Viscosities =
-    List<viscosity::None, viscosity::Laminar, viscosity::Artificial, viscosity::LaminarSps>;
+    List<viscosity::None, viscosity::Laminar, viscosity::Artificial, viscosity::LaminarSps,
+         viscosity::LaminarEddy>;
 using Pressures = List<pressure_gradient::OverRhoSquared, pressure_gradient::OverRhoProduct>;
 
 template <class K, class D, class V, class P>
@@ -44,7 +45,8 @@ Index sps(const Config& c, const ParticleView& v, physics::Prepared& pr,
           const NeighbourList& nl, bool parallel) {
   const turbulence::EddyViscosity eddy(c);
   const Real dl = c.sps_filter();
-  return compute_sps_stress(K(c), eddy, c.ci * dl * dl, v, pr, nl, parallel);
+  return compute_sps_stress(K(c), eddy, c.ci * dl * dl, v, pr, nl, parallel,
+                            c.sps_form == SpsForm::eddy_laplacian);
 }
 
 template <class K>
@@ -100,7 +102,9 @@ Combination combination_of(const Config& c) {
   switch (c.viscosity) {
     case ViscosityKind::none: v = viscosity::Policy::none; break;
     case ViscosityKind::laminar:
-      v = turb ? viscosity::Policy::laminar_sps : viscosity::Policy::laminar;
+      v = !turb ? viscosity::Policy::laminar
+                : (c.sps_form == SpsForm::eddy_laplacian ? viscosity::Policy::laminar_eddy
+                                                         : viscosity::Policy::laminar_sps);
       break;
     case ViscosityKind::artificial: v = viscosity::Policy::artificial; break;
   }

@@ -140,6 +140,7 @@ ParticleView Particles::view() {
   v.sps = opt("sps_stress");
   v.nu_t = opt("eddy_viscosity");
   v.sps_next = opt("sps_stress_next");
+  v.nu_t_lagged = opt("eddy_viscosity_lagged");
   v.kind = fields.integer("kind").data.data();
   v.id = fields.integer("id").data.data();
   return v;

@@ -103,6 +103,10 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
     // state; the force pass writes the next one beside it.
     f.add_real("sps_stress", 3, "m^2/s^2/(kg/m^3)", false, cfg_.sps_lagged);
     f.add_real("eddy_viscosity", 1, "m^2/s", true, false);
+    // The eddy-Laplacian form with the lagged stress carries nu_t from one evaluation to the
+    // next, as the stress form carries tau (viscosity.hpp, LaminarEddy): state.
+    if (cfg_.sps_lagged && cfg_.sps_form == SpsForm::eddy_laplacian)
+      f.add_real("eddy_viscosity_lagged", 1, "m^2/s", false, true);
     if (cfg_.sps_lagged) f.add_real("sps_stress_next", 3, "m^2/s^2/(kg/m^3)", false, false);
   }
   f.resize(static_cast<Index>(n));
@@ -184,9 +188,10 @@ void Simulation::build_plan() {
                              return Index(0);
                            }};
   const bool lagged = cfg_.turbulence != TurbulenceKind::none && cfg_.sps_lagged;
-  const Stage eos_stage{"equation_of_state", [this, dbc, lagged] {
+  const bool eddy = cfg_.sps_form == SpsForm::eddy_laplacian;
+  const Stage eos_stage{"equation_of_state", [this, dbc, lagged, eddy] {
                           physics::update_pressure(eos_, dbc, view_, prepared_, parallel(),
-                                                   lagged);
+                                                   lagged, eddy);
                           return Index(0);
                         }};
   std::vector<Stage> rates{eos_stage};
@@ -247,6 +252,8 @@ void Simulation::build_plan() {
     step_rates.push_back(Stage{"sps_hand_on", [this] {
                                  const Index n3 = 3 * view_.n;
                                  std::copy(view_.sps_next, view_.sps_next + n3, view_.sps);
+                                 if (view_.nu_t_lagged != nullptr)
+                                   std::copy(view_.nu_t, view_.nu_t + view_.n, view_.nu_t_lagged);
                                  return Index(0);
                                }});
   }

@@ -40,6 +40,7 @@ class Config:
     no_slip: str
     clamp_wall_density: bool
     sps_lagged: bool
+    sps_form: str
     wall_average_time: float
     wall_force: bool
     integrator: str

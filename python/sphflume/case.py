@@ -185,6 +185,12 @@ class Turbulence:
         "strain rate, summed by the force pass itself (one pair pass per evaluation, as "
         "DualSPHysics), current = from this evaluation's (a strain-rate pass before each)",
         choices=("current", "lagged"))
+    sps_form: str = _key(
+        "stress", "form of the SPS momentum term: stress = the divergence of tau (Dalrymple & "
+        "Rogers 2006, DualSPHysics, the paper; the calibrated u_g and the fitted formula were "
+        "made with it), eddy_laplacian = the eddy viscosity in the laminar term's compact "
+        "operator, which damps the row-to-row zigzag the stress form cannot see (README, "
+        "Wall function)", choices=("stress", "eddy_laplacian"), engine="sps_form")
 
 
 @dataclass(frozen=True)

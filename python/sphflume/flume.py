@@ -248,7 +248,7 @@ def scene_from_case(case: Case) -> Scene:
         "viscosity": n.viscosity, "alpha": n.alpha,
         "wall_average_time": n.wall_average_time,
         "turbulence": t.model, "cs": t.cs, "ci": t.ci, "coles_pi": t.coles_pi,
-        "sps_lagged": t.stress_update == "lagged",
+        "sps_lagged": t.stress_update == "lagged", "sps_form": t.sps_form,
         "wall_force": True,
     }
     ghost = resolved_ghost_velocity(case)

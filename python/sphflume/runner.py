@@ -301,6 +301,9 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
                 if t.stress_update == "lagged"
                 else "current: tau from a strain-rate pass before each force evaluation")
         lines.append(f"  turbulence: {t.model} SPS stress, {when} (turbulence.stress_update)")
+        form = ("the divergence of tau" if t.sps_form == "stress"
+                else "nu_t in the laminar term's compact operator")
+        lines.append(f"  SPS momentum term: {form} (turbulence.sps_form = {t.sps_form})")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")

@@ -221,6 +221,9 @@ class Simulation:
         if self.config.sps_lagged and "sps_stress" in self.field_names:
             # A lagged SPS stress is carried from one evaluation to the next: it is state.
             state["sps_stress"] = self.field("sps_stress").copy()
+            if self.config.sps_form == "eddy_laplacian":
+                # ... and so is the eddy viscosity the eddy-Laplacian form reads.
+                state["eddy_viscosity_lagged"] = self.field("eddy_viscosity_lagged").copy()
         return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
@@ -246,6 +249,13 @@ class Simulation:
                                  "carries the SPS stress between evaluations); it was written "
                                  "by a run with the current stress update")
             self._sim.field("sps_stress", True)[...] = np.asarray(state["sps_stress"])
+            if self.config.sps_form == "eddy_laplacian":
+                if "eddy_viscosity_lagged" not in state:
+                    raise ValueError("state lacks 'eddy_viscosity_lagged' (turbulence.sps_form = "
+                                     "'eddy_laplacian' with the lagged stress carries nu_t between "
+                                     "evaluations); it was written by a run with the stress form")
+                self._sim.field("eddy_viscosity_lagged", True)[...] = np.asarray(
+                    state["eddy_viscosity_lagged"])
         if self._sim.has_wall_function:
             if "wall_function" not in state:
                 raise ValueError("state lacks 'wall_function' (the wall function's filtered "

@@ -355,7 +355,12 @@ inline Output rates(const Config& c, const Input& in) {
         // No eta^2 guard in the laminar term (viscosity.hpp): r . grad W / r^2 is regular.
         const Real t = m_b * 4 * c.nu0 / kappa * rdotgrad / ((rho_a + rho_b) * r2);
         for (int k = 0; k < 2; ++k) acc_l[k] += t * ush[k];
-        if (sps) {
+        if (sps && c.sps_form == sphflume::SpsForm::eddy_laplacian) {
+          // The eddy viscosity in the laminar operator, nu_t,ab = (nu_t,a + nu_t,b)/2, walls 0.
+          const Real nu_ab = (o.nu_t[a] + (fluid(b) ? o.nu_t[b] : 0)) / 2;
+          const Real te = m_b * 4 * nu_ab / kappa * rdotgrad / ((rho_a + rho_b) * r2);
+          for (int k = 0; k < 2; ++k) acc_s[k] += te * ush[k];
+        } else if (sps) {
           Real txx = o.sps[3 * a], txy = o.sps[3 * a + 1], tyy = o.sps[3 * a + 2];
           if (fluid(b)) txx += o.sps[3 * b], txy += o.sps[3 * b + 1], tyy += o.sps[3 * b + 2];
           acc_s[0] += m_b * (txx * grad[0] + txy * grad[1]);

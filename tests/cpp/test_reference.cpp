@@ -98,8 +98,10 @@ Parsed parse_combination(const std::string& name, Config c) {
   sphflume::from_string("diffusion", parts[1], c.diffusion);
   sphflume::from_string("pressure_form", parts[3], c.pressure_form);
   Parsed p;
-  if (parts[2] == "laminar_sps") {
+  if (parts[2] == "laminar_sps" || parts[2] == "laminar_eddy") {
     c.viscosity = sphflume::ViscosityKind::laminar;
+    c.sps_form = parts[2] == "laminar_eddy" ? sphflume::SpsForm::eddy_laplacian
+                                            : sphflume::SpsForm::stress;
     p.sps = true;
   } else {
     sphflume::from_string("viscosity", parts[2], c.viscosity);
@@ -298,11 +300,12 @@ void run_all(const WallMode& mode, bool periodic, Stats& stats) {
 
 namespace {
 
-// Number of names with a laminar_sps pair viscosity (each runs with 3 eddy models, with the
-// SPS stress current and lagged).
+// Number of names with an SPS pair viscosity, either form (each runs with 3 eddy models, with
+// the SPS stress current and lagged).
 std::size_t sps_entries(const std::vector<std::string>& names) {
   return static_cast<std::size_t>(std::count_if(names.begin(), names.end(), [](const std::string& n) {
-    return n.find("/laminar_sps/") != std::string::npos;
+    return n.find("/laminar_sps/") != std::string::npos ||
+           n.find("/laminar_eddy/") != std::string::npos;
   }));
 }
 
@@ -323,7 +326,7 @@ TEST_CASE("reference: the supported combinations are the full product and parse 
   }
   CHECK(axis[0].size() == 2);  // both kernels of config.hpp
   CHECK(axis[1].size() == 3);  // every DiffusionKind
-  CHECK(axis[2].size() == 4);  // none, laminar, artificial, laminar_sps
+  CHECK(axis[2].size() == 5);  // none, laminar, artificial, laminar_sps, laminar_eddy
   CHECK(axis[3].size() == 2);  // both pressure forms
   CHECK(names.size() == axis[0].size() * axis[1].size() * axis[2].size() * axis[3].size());
   CHECK(std::set<std::string>(names.begin(), names.end()).size() == names.size());

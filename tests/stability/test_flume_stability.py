@@ -37,6 +37,13 @@ CASES = {
     "buffered_paper_plug": ("H50s2ks10(4)", ["flume.mode=buffers", "flume.length_H=10"]),
     "buffered_fine_log_law": ("H50s2ks10(2)", [
         "flume.mode=buffers", "flume.length_H=10", "flume.buffer_profile=log_law"]),
+    # The paper's plug at dp = 3 and 2 mm with the bed held at the hydrostatic state 1 H
+    # past the inflow buffer (boundaries/buffers.hpp): without the hold these stopped on the
+    # density check next to the inflow buffer at 6.22 s and 3.31 s (README, buffers).
+    "buffered_plug_bed_held_dp3": ("H50s2ks10(3)", [
+        "flume.mode=buffers", "flume.length_H=10", "flume.buffer_bed_hold_H=1"]),
+    "buffered_fine_plug_bed_held": ("H50s2ks10(2)", [
+        "flume.mode=buffers", "flume.length_H=10", "flume.buffer_bed_hold_H=1"]),
 }
 # The same hard cases with the wall function's bed instead of the ghost velocity (the u_g of
 # a case does not enter them; the strongly negative u_g case has no counterpart).

@@ -27,6 +27,10 @@ enum class BedModel { ghost_velocity, wall_function };
 // How the wall function makes the bed transmit its stress: through the bed particles' ghost
 // velocity, set per node by the wall function, or as a force with the bed's shear terms off.
 enum class WallFunctionForm { ghost_velocity, force };
+// How the SPS momentum term is formed (physics/viscosity.hpp): the divergence of the stress
+// tau (Dalrymple & Rogers 2006, DualSPHysics, the paper), or the eddy viscosity in the
+// laminar term's compact operator.
+enum class SpsForm { stress, eddy_laplacian };
 
 struct Config {
   // Kernel
@@ -56,6 +60,7 @@ struct Config {
   // then uses the tau of the previous one (half a time step old); one pair pass fewer per
   // evaluation, as in DualSPHysics.
   bool sps_lagged = false;
+  SpsForm sps_form = SpsForm::stress;
   Real depth = 0;     // flow depth H [m] (mixing length, buffers)
   Real bed_y = 0;     // y of the numerical bed (top of the bed particles' reach) [m]
   Real log_offset = 0;  // Delta y: reference bed lies this far below bed_y [m]
@@ -124,6 +129,7 @@ const char* to_string(NoSlipKind);
 const char* to_string(IntegratorKind);
 const char* to_string(BedModel);
 const char* to_string(WallFunctionForm);
+const char* to_string(SpsForm);
 // Parsers; they throw std::invalid_argument listing the allowed words.
 void from_string(const std::string& key, const std::string& word, KernelKind&);
 void from_string(const std::string& key, const std::string& word, DiffusionKind&);
@@ -135,5 +141,6 @@ void from_string(const std::string& key, const std::string& word, NoSlipKind&);
 void from_string(const std::string& key, const std::string& word, IntegratorKind&);
 void from_string(const std::string& key, const std::string& word, BedModel&);
 void from_string(const std::string& key, const std::string& word, WallFunctionForm&);
+void from_string(const std::string& key, const std::string& word, SpsForm&);
 
 }  // namespace sphflume

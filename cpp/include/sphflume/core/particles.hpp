@@ -27,6 +27,10 @@ struct ParticleView {
   Real* rho_n = nullptr;
   Real* sps = nullptr;       // (n, 3) tau/rho^2 (xx, xy, yy), only with a turbulence model
   Real* nu_t = nullptr;      // m^2/s eddy viscosity, only with a turbulence model
+  // The eddy viscosity carried to the next evaluation (lagged stress with the eddy-Laplacian
+  // form, viscosity.hpp LaminarEddy): handed on from nu_t after each step's force pass, as
+  // sps_next is to sps.
+  Real* nu_t_lagged = nullptr;
   Real* sps_next = nullptr;  // (n, 3) tau/rho^2 for the next evaluation (Config::sps_lagged)
   std::int64_t* kind = nullptr;
   std::int64_t* id = nullptr;

@@ -35,9 +35,12 @@ struct Tait {
 // Runs before every rates evaluation, and at the end of a step for output. With
 // `carried_sps` (Config::sps_lagged) it also copies each fluid particle's SPS stress, carried
 // from the previous evaluation; otherwise the strain-rate pass writes it after this stage.
+// With `eddy_form` (turbulence.sps_form = "eddy_laplacian") the pair terms read the carried
+// eddy viscosity (ParticleView::nu_t_lagged) instead, in the txy column (viscosity.hpp,
+// LaminarEddy).
 inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleView& v,
                             Prepared& pr, [[maybe_unused]] bool parallel,
-                            bool carried_sps = false) {
+                            bool carried_sps = false, bool eddy_form = false) {
   using C = Prepared::Col;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
@@ -63,6 +66,9 @@ inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleV
     r[C::uy] = v.vel[2 * i + 1];
     if (v.sps == nullptr || !fluid) {
       r[C::txx] = r[C::txy] = r[C::tyy] = 0;
+    } else if (carried_sps && eddy_form) {
+      r[C::txx] = r[C::tyy] = 0;
+      r[C::txy] = v.nu_t_lagged[i];
     } else if (carried_sps) {
       r[C::txx] = v.sps[3 * i];
       r[C::txy] = v.sps[3 * i + 1];

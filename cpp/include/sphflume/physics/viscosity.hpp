@@ -63,7 +63,7 @@ inline Real lattice_second_moment(const Config& c) {
 
 // The pair-viscosity policy implied by (viscosity, turbulence): the SPS stress is added to the
 // laminar term, so a turbulence model needs viscosity = laminar.
-enum class Policy { none, laminar, artificial, laminar_sps };
+enum class Policy { none, laminar, artificial, laminar_sps, laminar_eddy };
 
 struct None {
   static constexpr const char* name = "none";
@@ -124,12 +124,50 @@ struct LaminarSps {
   }
 };
 
+// The SPS model's momentum term in the laminar term's compact form (turbulence.sps_form =
+// "eddy_laplacian"): the eddy viscosity nu_t (of the previous evaluation with the lagged
+// stress, as tau is in LaminarSps) enters the Morris operator beside nu0,
+//   sum_b m_b [4 (nu_t,ab / kappa) (r_ab . grad_a W_ab) / ((rho_a + rho_b) r^2)] u_ab,
+//   nu_t,ab = (nu_t,a + nu_t,b) / 2 (nu_t = 0 for walls, as tau = 0 for walls in LaminarSps),
+// which is div(nu_t grad u) with the flux between two particles carried by their velocity
+// difference, as a finite-volume face flux with the mean of the two viscosities. For the mean
+// shear flow of the flume it equals the stress form's div(nu_t (grad u + grad u^T)) (the second
+// part is du_j/dx_i d(nu_t)/dx_j = 0 when u = u(y), and div u = 0 otherwise); the isotropic
+// part -(2/3) C_I dl^2 |S|^2 is left out (a pressure: about 1e-4 of p/rho at the bed of
+// H50s2ks10 at dp = 4 mm). The Prepared columns carry nu_t in txy (txx, tyy = 0).
+// Why: the stress form forms the velocity gradient with the SPH first derivative and then
+// takes its divergence with it again, a stencil two rows wide that is blind to a row-to-row
+// zigzag (the gradient of u_k = (-1)^k at row k is sum over rows k +- 1 of opposite terms:
+// zero). Only nu0 damps that mode. Measured on H50s2ks10(4), periodic, 8 s (README, Wall
+// function): the first particle row ran at 2.26 times the log law and the second at 0.85
+// with the stress form, 1.38 and 1.06 with this one; main / near-surface MRE 2.89 / 1.80 %
+// against 1.00 / 0.69 % with the wall function's bed.
+struct LaminarEddy {
+  static constexpr const char* name = "laminar_eddy";
+  static constexpr Policy kind = Policy::laminar_eddy;
+  static constexpr bool active = true;
+  static constexpr bool laminar = true, artificial = false, sps = true;
+  Laminar lam;
+  Real coef_per_nu = 0;  // 4 / kappa, halved for the mean nu_t,ab = (nu_t,a + nu_t,b) / 2
+  LaminarEddy() = default;
+  explicit LaminarEddy(const Config& c)
+      : lam(c), coef_per_nu(2 / lattice_second_moment(c)) {}
+  void add(const physics::Pair& q, Real& ax, Real& ay) const {
+    const Real fac = q.r2 > 0 ? q.fac : Real(0);
+    // laminar and eddy parts together: (4 nu0 + 2 (nu_t,a + nu_t,b)) / kappa
+    const Real s = q.ms_b * (lam.coef + coef_per_nu * (q.txy_a + q.txy_b)) * fac * q.inv_rho_sum;
+    ax += s * q.usx;
+    ay += s * q.usy;
+  }
+};
+
 inline const char* to_string(Policy p) {
   switch (p) {
     case Policy::none: return None::name;
     case Policy::laminar: return Laminar::name;
     case Policy::artificial: return Artificial::name;
     case Policy::laminar_sps: return LaminarSps::name;
+    case Policy::laminar_eddy: return LaminarEddy::name;
   }
   return "?";
 }

@@ -360,7 +360,8 @@ void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta
 template <class K>
 Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy, Real ci_dl2,
                          const ParticleView& v, physics::Prepared& pr,
-                         const NeighbourList& nl, [[maybe_unused]] bool parallel) {
+                         const NeighbourList& nl, [[maybe_unused]] bool parallel,
+                         bool eddy_form = false) {
   const Index n = v.n;
   const Real r2max = kernel.support * kernel.support;
   const Real* offsets = nl.image_offsets();
@@ -408,9 +409,10 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
     const Real nu_t = eddy.nu_t(s_abs, ya);
     v.nu_t[a] = nu_t;
     turbulence::sps_stress(dudx, dudy, dvdx, dvdy, ra[Col::rho], nu_t, ci_dl2, out);
-    ra[Col::txx] = out[0];
-    ra[Col::txy] = out[1];
-    ra[Col::tyy] = out[2];
+    // The pair terms' columns: tau/rho^2 (LaminarSps) or nu_t in txy (LaminarEddy).
+    ra[Col::txx] = eddy_form ? Real(0) : out[0];
+    ra[Col::txy] = eddy_form ? nu_t : out[1];
+    ra[Col::tyy] = eddy_form ? Real(0) : out[2];
   }
   return pairs;
 }

@@ -1,0 +1,103 @@
+"""The SPS momentum term's two forms (turbulence.sps_form) on a row-to-row zigzag.
+
+A uniform shear u = G y with a zigzag A (-1)^k on the particle rows k, on the undisturbed
+lattice of a periodic channel. The SPH velocity gradient of the zigzag is zero at every interior
+row (the rows k +- 1 give opposite terms, the rows k +- 2 the same velocity), so the stress
+form's tau, and its divergence, do not see it: only the laminar term damps it. The
+eddy-viscosity form puts nu_t into the laminar term's operator, so it damps the zigzag as the
+laminar term does, scaled by nu_t / nu0 (viscosity.hpp, LaminarEddy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sphflume
+from sphflume.scenes import couette_channel
+
+WIDTH, ACROSS = 0.03, 20
+G, A = 2.0, 0.004  # shear [1/s] and zigzag amplitude [m/s]
+
+
+def _rates(**overrides: object) -> tuple[np.ndarray, sphflume.Simulation]:
+    scene = couette_channel(WIDTH, ACROSS, wall_speed=0.05, nu=1e-6)
+    sim = sphflume.Simulation.from_scene(scene, **overrides)
+    state = sim.get_state()
+    pos, vel = state["position"], state["velocity"].copy()
+    fluid = sim.is_fluid
+    dp = WIDTH / ACROSS
+    row = np.floor(pos[:, 1] / dp).astype(int)
+    vel[fluid, 0] = G * pos[fluid, 1] + A * (-1.0) ** row[fluid]
+    vel[fluid, 1] = 0.0
+    state["velocity"] = vel
+    sim.set_state(state)  # evaluates the rates of this state
+    return sim.field("acceleration")[:, 0].copy(), sim
+
+
+def _interior(sim: sphflume.Simulation) -> tuple[np.ndarray, np.ndarray]:
+    """Fluid rows at least 6 rows from either wall (gradient and stress supports inside), and
+    the zigzag's sign on them."""
+    dp = WIDTH / ACROSS
+    pos = sim.field("position")
+    row = np.floor(pos[:, 1] / dp).astype(int)
+    mask = sim.is_fluid & (row >= 6) & (row < ACROSS - 6)
+    return mask, (-1.0) ** row[mask]
+
+
+def test_stress_form_does_not_see_the_zigzag_and_the_eddy_form_damps_it() -> None:
+    common = {"turbulence": "smagorinsky", "sps_lagged": False}
+    a_lam, sim = _rates()
+    a_stress, _ = _rates(**common, sps_form="stress")
+    a_eddy, sim_e = _rates(**common, sps_form="eddy_laplacian")
+    assert sim_e.combination.split("/")[2] == "laminar_eddy"
+    mask, sign = _interior(sim)
+    nu_t = sim_e.field("eddy_viscosity")[mask]
+    # Uniform shear: nu_t = (C_s dp)^2 |S| the same at every interior particle, and about
+    # 6e-7 m^2/s here, of the order of nu0, so both terms matter at the tolerance below.
+    assert np.ptp(nu_t) <= 1e-9 * nu_t.mean()
+    nu0 = 1e-6
+    lam_zig = np.mean(sign * a_lam[mask])  # the laminar term's damping of the zigzag
+    assert lam_zig < 0  # it damps: acceleration against the zigzag
+    # The stress form adds nothing on the interior rows (the zigzag is invisible to it and
+    # the stress of the uniform shear is uniform): |a| at rounding level of the laminar term.
+    assert np.max(np.abs(a_stress[mask] - a_lam[mask])) <= 1e-9 * abs(lam_zig)
+    # The eddy form damps it as the laminar operator does with nu0 -> nu0 + nu_t.
+    eddy_zig = np.mean(sign * (a_eddy[mask] - a_lam[mask]))
+    assert eddy_zig / lam_zig == pytest.approx(nu_t.mean() / nu0, rel=1e-9)
+
+
+def test_eddy_form_restarts_bitwise() -> None:
+    # The eddy viscosity is state with the lagged stress (carried between evaluations).
+    scene = couette_channel(WIDTH, ACROSS, wall_speed=0.05, nu=1e-6)
+    kw = {"turbulence": "smagorinsky", "sps_lagged": True, "sps_form": "eddy_laplacian"}
+    a = sphflume.Simulation.from_scene(scene, **kw)
+    a.step(5)
+    state = a.get_state()
+    assert "eddy_viscosity_lagged" in state
+    a.step(5)
+    b = sphflume.Simulation.from_scene(scene, **kw)
+    b.set_state(state)
+    b.step(5)
+    for name in ("position", "velocity", "density", "eddy_viscosity_lagged", "eddy_viscosity"):
+        assert np.array_equal(a.field(name), b.field(name)), name
+    del state["eddy_viscosity_lagged"]
+    c = sphflume.Simulation.from_scene(scene, **kw)
+    with pytest.raises(ValueError, match="eddy_viscosity_lagged"):
+        c.set_state(state)
+
+
+
+def test_case_key_selects_the_form_and_refuses_a_bad_word() -> None:
+    from sphflume import case as case_mod
+    from sphflume.flume import scene_from_case
+    from sphflume.runner import describe
+
+    assert case_mod.load("H50s2ks10(5)").turbulence.sps_form == "stress"
+    case = case_mod.load("H50s2ks10(5)", ["turbulence.sps_form=eddy_laplacian"])
+    scene = scene_from_case(case)
+    sim = sphflume.Simulation.from_scene(scene)
+    assert sim.combination == "wendland_c2/fourtakas/laminar_eddy/over_rho_product"
+    assert any("turbulence.sps_form = eddy_laplacian" in line for line in describe(case, scene, sim))
+    with pytest.raises(ValueError, match="sps_form"):
+        case_mod.load("H50s2ks10(5)", ["turbulence.sps_form=tau"])
