@@ -56,8 +56,11 @@ def summarise(run: Path, t_from: float, window: float, bin_H: float) -> list[str
             V, _ = np.histogram(fr["position"][:][fluid, 0], edges, weights=vol)
             surf.append(V / np.diff(edges))
         stations = {name: dict(st.attrs) for name, st in f["stations"].items()}
-        st_u = {name: float(np.sum(st["u"][:] * st["count"][:]) / np.sum(st["count"][:]))
-                for name, st in f["stations"].items()}
+        st_u = {}
+        for name, st in f["stations"].items():
+            u, c = st["u"][:], st["count"][:]
+            ok = c > 0  # a bin above the surface has no sample (u = NaN)
+            st_u[name] = float(np.sum(u[ok] * c[ok]) / np.sum(c[ok]))
         st_rows = {name: (st["u"][:], st["u_theory"][:]) for name, st in f["stations"].items()}
     out = [f"## `{run.name}`", "",
            f"U_buf = {res['buffer_velocity']:.4f} m/s, u_g = {res['ghost_velocity']:+.4f} m/s, "

@@ -140,7 +140,7 @@ struct LaminarSps {
 // zigzag (the gradient of u_k = (-1)^k at row k is sum over rows k +- 1 of opposite terms:
 // zero). Only nu0 damps that mode. Measured on H50s2ks10(4), periodic, 8 s (README, Wall
 // function): the first particle row ran at 2.26 times the log law and the second at 0.85
-// with the stress form, 1.38 and 1.06 with this one; main / near-surface MRE 2.89 / 1.80 %
+// with the stress form, 1.38 and 1.06 with this one; main / near-surface MRE 2.84 / 1.80 %
 // against 1.00 / 0.69 % with the wall function's bed.
 struct LaminarEddy {
   static constexpr const char* name = "laminar_eddy";
