@@ -88,10 +88,12 @@ def main() -> None:
                 committed[(r["case"], r["bed"])] = {
                     k: (v if k in ("case", "bed") else float(v)) for k, v in r.items()}
     rows = []
-    for dp in args.dp:
+    # With --only, every dp of the committed table keeps its rows, run or not.
+    kept = {int(c[len("H50s2ks10("):-1]) for c, _ in committed}
+    for dp in sorted(set(args.dp) | kept, reverse=True):
         for label, sets in variants(dp):
             name = f"H50s2ks10({dp})"
-            if args.only and label not in args.only:
+            if dp not in args.dp or (args.only and label not in args.only):
                 if (name, label) in committed:
                     rows.append(committed[(name, label)])
                 continue

@@ -53,8 +53,8 @@ def test_stress_form_does_not_see_the_zigzag_and_the_eddy_form_damps_it() -> Non
     assert sim_e.combination.split("/")[2] == "laminar_eddy"
     mask, sign = _interior(sim)
     nu_t = sim_e.field("eddy_viscosity")[mask]
-    # Uniform shear: nu_t = (C_s dp)^2 |S| the same at every interior particle, and about
-    # 6e-7 m^2/s here, of the order of nu0, so both terms matter at the tolerance below.
+    # Uniform shear: nu_t = (C_s dp)^2 |S| the same at every interior particle, about
+    # 6.5e-8 m^2/s here (6.5 % of nu0), far above the 1e-9 tolerance of the ratio below.
     assert np.ptp(nu_t) <= 1e-9 * nu_t.mean()
     nu0 = 1e-6
     lam_zig = np.mean(sign * a_lam[mask])  # the laminar term's damping of the zigzag

@@ -221,7 +221,7 @@ class Simulation:
         if self.config.sps_lagged and "sps_stress" in self.field_names:
             # A lagged SPS stress is carried from one evaluation to the next: it is state.
             state["sps_stress"] = self.field("sps_stress").copy()
-            if self.config.sps_form == "eddy_laplacian":
+            if "eddy_viscosity_lagged" in self.field_names:
                 # ... and so is the eddy viscosity the eddy-Laplacian form reads.
                 state["eddy_viscosity_lagged"] = self.field("eddy_viscosity_lagged").copy()
         return state
@@ -249,7 +249,7 @@ class Simulation:
                                  "carries the SPS stress between evaluations); it was written "
                                  "by a run with the current stress update")
             self._sim.field("sps_stress", True)[...] = np.asarray(state["sps_stress"])
-            if self.config.sps_form == "eddy_laplacian":
+            if "eddy_viscosity_lagged" in self.field_names:
                 if "eddy_viscosity_lagged" not in state:
                     raise ValueError("state lacks 'eddy_viscosity_lagged' (turbulence.sps_form = "
                                      "'eddy_laplacian' with the lagged stress carries nu_t between "
