@@ -16,6 +16,7 @@
 //              [--diffusion none|molteni|fourtakas] [--viscosity none|laminar|artificial]
 //              [--turbulence none|smagorinsky|mixing_length] [--wall-pressure dbc|adami]
 //              [--no-slip prescribed|adami] [--sps-update current|lagged]
+//              [--sps-form stress|eddy_laplacian]
 #include <sphflume/simulation.hpp>
 
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -58,6 +59,7 @@ struct Options {
   std::string wall_pressure = "dbc";
   std::string no_slip = "prescribed";
   std::string sps_update = "current";
+  std::string sps_form = "stress";
 };
 
 [[noreturn]] void usage(const std::string& msg) {
@@ -69,7 +71,8 @@ struct Options {
             << "                  [--viscosity none|laminar|artificial]\n"
             << "                  [--turbulence none|smagorinsky|mixing_length]\n"
             << "                  [--wall-pressure dbc|adami] [--no-slip prescribed|adami]\n"
-            << "                  [--sps-update current|lagged]\n";
+            << "                  [--sps-update current|lagged]\n"
+            << "                  [--sps-form stress|eddy_laplacian]\n";
   std::exit(2);
 }
 
@@ -120,6 +123,7 @@ Options parse(int argc, char** argv) {
     else if (key == "--wall-pressure") o.wall_pressure = val;
     else if (key == "--no-slip") o.no_slip = val;
     else if (key == "--sps-update") o.sps_update = val;
+    else if (key == "--sps-form") o.sps_form = val;
     else usage("unknown option " + key);
   }
   return o;
@@ -153,6 +157,7 @@ Scene build_scene(const Options& o) {
   if (o.sps_update != "current" && o.sps_update != "lagged")
     usage("--sps-update must be current or lagged, got " + o.sps_update);
   c.sps_lagged = o.sps_update == "lagged";
+  sphflume::from_string("sps_form", o.sps_form, c.sps_form);
 
   if (!(o.dp > 0)) usage("--dp must be positive");
   const Real dp = o.dp;
@@ -324,6 +329,7 @@ int run(const Options& o) {
     << ", \"wall_pressure\": " << json_string(sphflume::to_string(c.wall_pressure))
     << ", \"no_slip\": " << json_string(sphflume::to_string(c.no_slip))
     << ", \"sps_update\": " << json_string(c.sps_lagged ? "lagged" : "current")
+    << ", \"sps_form\": " << json_string(sphflume::to_string(c.sps_form))
     << ", \"pressure_form\": " << json_string(sphflume::to_string(c.pressure_form)) << "}"
     << ", \"combination\": " << json_string(sim.combination())
     << ", \"neighbours_per_particle\": " << num(neighbours)

@@ -9,7 +9,8 @@ side. Rows whose calibration did not converge are listed and kept out of the sum
 
     python benchmarks/case_grid_compare.py \
         [--wall-function benchmarks/results/case_grid_wall_function.csv] \
-        [--calibrated benchmarks/results/case_grid.csv] [--out benchmarks/results/case_grid_compare]
+        [--calibrated benchmarks/results/case_grid.csv] [--out benchmarks/results/case_grid_compare] \
+        [--label "wall function"]
 
 Writes OUT.md, OUT.csv and OUT.png.
 """
@@ -93,7 +94,7 @@ def table(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def figure(rows: list[dict[str, Any]], path: Path) -> None:
+def figure(rows: list[dict[str, Any]], path: Path, label: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -104,7 +105,7 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     x = np.arange(len(rows))
     for ax, z in zip(axes, ZONES):
         ax.bar(x - 0.2, [r[f"mre_{z}_cal"] * 100 for r in rows], 0.4, label="calibrated u_g")
-        ax.bar(x + 0.2, [r[f"mre_{z}_wf"] * 100 for r in rows], 0.4, label="wall function")
+        ax.bar(x + 0.2, [r[f"mre_{z}_wf"] * 100 for r in rows], 0.4, label=label)
         ax.set_ylabel(f"MRE {z} [%]")
         ax.set_yscale("log")
         ax.axhline(2.0, color="k", lw=0.6, ls="--")
@@ -112,7 +113,7 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     axes[0].legend(loc="upper right", fontsize=8)
     axes[-1].set_xticks(x)
     axes[-1].set_xticklabels([r["case"] for r in rows], rotation=90, fontsize=7)
-    fig.suptitle("MRE by zone: wall-function bed (no calibration) against the calibrated "
+    fig.suptitle(f"MRE by zone: {label} (no calibration) against the calibrated "
                  "constant u_g (dashed: 2 %)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -124,6 +125,8 @@ def main() -> None:
     ap.add_argument("--wall-function", default=str(RESULTS / "case_grid_wall_function.csv"))
     ap.add_argument("--calibrated", default=str(RESULTS / "case_grid.csv"))
     ap.add_argument("--out", default=str(RESULTS / "case_grid_compare"))
+    ap.add_argument("--label", default="wall function",
+                    help="what the wall-function table ran, for the title and the figure")
     args = ap.parse_args()
     rows = join(sweep.read_table(args.wall_function), sweep.read_table(args.calibrated))
     if not rows:
@@ -135,16 +138,17 @@ def main() -> None:
         w.writeheader()
         w.writerows(rows)
     skipped = [r["case"] for r in rows if r["calibration"] != "done"]
-    text = ["# Wall-function bed against the calibrated constant u_g, by zone", "",
+    text = [f"# {args.label[0].upper() + args.label[1:]} against the calibrated constant u_g, "
+            "by zone", "",
             f"Tables: {Path(args.wall_function).name} (one run per condition, no calibration) "
             f"and {Path(args.calibrated).name} (secant over runs). Periodic 4 H, the paper's 8 s protocol. "
-            "wf: wall function; cal: calibrated.", "",
+            f"wf: {args.label}; cal: calibrated.", "",
             "Medians of the conditions whose calibration converged:", "", *summary(rows), ""]
     if skipped:
         text += [f"Not converged, kept out of the medians: {', '.join(skipped)}.", ""]
     text += ["Every condition:", "", *table(rows), ""]
     out.with_suffix(".md").write_text("\n".join(text))
-    figure(rows, out.with_suffix(".png"))
+    figure(rows, out.with_suffix(".png"), args.label)
     print("\n".join(text))
 
 
