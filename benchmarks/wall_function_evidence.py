@@ -5,11 +5,13 @@ and 2 mm in the periodic 4 H flume on the paper's protocol (log-law start, 8 s, 
 Rows per dp:
 * ``ghost, calibrated``: the paper's bed at the u_g the over-runs calibration found for this
   dp (README, Reproducing the paper: -0.0201, +0.006, +0.032 m/s);
-* ``wall function``: the defaults (ghost form, band 0.2-0.8 H, no offset);
+* ``wall function``: ghost form, band 0.2-0.8 H, no offset, the SPS stress form
+  (turbulence.sps_form = "stress", the default before "auto");
 * ``wall function, near-bed band``: the band one dp wide around 0.2 H instead;
 * ``wall function, force form``: the stress as a force, the bed's shear terms off;
-* ``wall function, eddy-Laplacian SPS``: the defaults with the SPS momentum term in the
-  laminar operator's compact form (turbulence.sps_form = "eddy_laplacian", viscosity.hpp).
+* ``wall function, eddy-Laplacian SPS``: the first row's with the SPS momentum term in the
+  laminar operator's compact form (turbulence.sps_form = "eddy_laplacian", viscosity.hpp):
+  the wall function's defaults now (sps_form = "auto").
 
 Writes benchmarks/results/wall_function.{md,csv}; runs are kept under runs/wall_function/ and
 reused when complete (the same case).
@@ -45,12 +47,13 @@ COMMON = ["run.threads=1", "output.frames=false", "numerics.cfl=0.2"]
 def variants(dp: int) -> list[tuple[str, list[str]]]:
     band = f"{dp * 1e-3 / 0.05:.4g}"  # one dp, in H
     wf = "flume.bed=wall_function"
+    stress = "turbulence.sps_form=stress"
     return [
         ("ghost, calibrated", [f"flume.ghost_velocity={CALIBRATED_UG[dp]}"]),
-        ("wall function", [wf]),
-        ("wall function, near-bed band", [wf, "flume.wall_function_height=0.2",
+        ("wall function", [wf, stress]),
+        ("wall function, near-bed band", [wf, stress, "flume.wall_function_height=0.2",
                                           f"flume.wall_function_band={band}"]),
-        ("wall function, force form", [wf, "flume.wall_function_form=force"]),
+        ("wall function, force form", [wf, stress, "flume.wall_function_form=force"]),
         ("wall function, eddy-Laplacian SPS", [wf, "turbulence.sps_form=eddy_laplacian"]),
     ]
 

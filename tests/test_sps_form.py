@@ -93,7 +93,20 @@ def test_case_key_selects_the_form_and_refuses_a_bad_word() -> None:
     from sphflume.flume import scene_from_case
     from sphflume.runner import describe
 
-    assert case_mod.load("H50s2ks10(5)").turbulence.sps_form == "stress"
+    # auto: the stress form with the ghost-velocity bed, the eddy form with the wall function
+    ghost = case_mod.load("H50s2ks10(5)")
+    assert ghost.turbulence.sps_form == "auto"
+    assert case_mod.resolved_sps_form(ghost) == "stress"
+    sim = sphflume.Simulation.from_scene(scene_from_case(ghost))
+    assert sim.combination == "wendland_c2/fourtakas/laminar_sps/over_rho_product"
+    wf = case_mod.load("H50s2ks10(5)", ["flume.bed=wall_function"])
+    assert case_mod.resolved_sps_form(wf) == "eddy_laplacian"
+    sim = sphflume.Simulation.from_scene(scene_from_case(wf))
+    assert sim.combination.split("/")[2] == "laminar_eddy"
+    assert any("turbulence.sps_form = auto -> eddy_laplacian" in line
+               for line in describe(wf, scene_from_case(wf), sim))
+    pinned = case_mod.load("H50s2ks10(5)", ["flume.bed=wall_function", "turbulence.sps_form=stress"])
+    assert case_mod.resolved_sps_form(pinned) == "stress"
     case = case_mod.load("H50s2ks10(5)", ["turbulence.sps_form=eddy_laplacian"])
     scene = scene_from_case(case)
     sim = sphflume.Simulation.from_scene(scene)
@@ -101,3 +114,15 @@ def test_case_key_selects_the_form_and_refuses_a_bad_word() -> None:
     assert any("turbulence.sps_form = eddy_laplacian" in line for line in describe(case, scene, sim))
     with pytest.raises(ValueError, match="sps_form"):
         case_mod.load("H50s2ks10(5)", ["turbulence.sps_form=tau"])
+
+
+def test_a_run_stored_with_the_form_written_out_is_the_same_case_as_auto() -> None:
+    """Runs before "auto" stored sps_form = "stress": for the ghost-velocity bed that is the
+    case "auto" resolves to (its runs are reused and resumed), for the wall function it is not."""
+    from sphflume import case as case_mod
+    from sphflume.runner import case_hash
+
+    for bed, same in (("ghost_velocity", True), ("wall_function", False)):
+        auto = case_mod.load("H50s2ks10(5)", [f"flume.bed={bed}"])
+        written = auto.replace(turbulence={"sps_form": "stress"})
+        assert (case_hash(auto) == case_hash(written)) is same

@@ -142,6 +142,9 @@ def test_tiny_sweep_on_a_local_cluster(tmp_path):
     assert [t["name"] for t in table] == [r["name"] for r in rows]
     assert math.isclose(table[0]["Re_star"], 313.2, rel_tol=1e-3)  # physics.md §8
     assert table[0]["regime"] == "rough" and table[2]["regime"] == "transitional"
+    # the ghost-velocity bed: turbulence.sps_form = auto resolves to the stress form
+    assert {(t["bed"], t["sps_form"]) for t in table if t["status"] != "failed"} == {
+        ("ghost_velocity", "stress")}
     assert (out / "mre_by_zone.png").stat().st_size > 0
     assert (out / "ug_vs_inputs.png").stat().st_size > 0
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("cases/*/run-*/run.h5")}

@@ -186,11 +186,13 @@ class Turbulence:
         "DualSPHysics), current = from this evaluation's (a strain-rate pass before each)",
         choices=("current", "lagged"))
     sps_form: str = _key(
-        "stress", "form of the SPS momentum term: stress = the divergence of tau (Dalrymple & "
+        AUTO, "form of the SPS momentum term: stress = the divergence of tau (Dalrymple & "
         "Rogers 2006, DualSPHysics, the paper; the calibrated u_g and the fitted formula were "
         "made with it), eddy_laplacian = the eddy viscosity in the laminar term's compact "
         "operator, which damps the row-to-row zigzag the stress form cannot see (README, "
-        "Wall function)", choices=("stress", "eddy_laplacian"), engine="sps_form")
+        "Wall function); auto (default) = eddy_laplacian with flume.bed = wall_function, "
+        "stress with the ghost-velocity bed", choices=("stress", "eddy_laplacian"),
+        engine="sps_form")
 
 
 @dataclass(frozen=True)
@@ -670,6 +672,25 @@ def _check_size(case: Case) -> None:
         raise CaseError(f"the run would take about {est.steps:.3g} steps (dt = {est.dt:.3g} s for "
                         f"run.end_time = {case.run.end_time:g} s), more than {MAX_STEPS:g}: check "
                         "run.end_time, numerics.c0, numerics.dp and numerics.cfl")
+
+
+def resolved_sps_form(case: Case) -> str:
+    """turbulence.sps_form with "auto" resolved: the eddy-Laplacian form for the wall
+    function's bed (its evidence, README: Wall function), the stress form for the ghost-velocity
+    bed (its calibrated u_g, the fitted formula and the committed grids were made with it)."""
+    form = case.turbulence.sps_form
+    if form != AUTO:
+        return form
+    return "eddy_laplacian" if case.flume.bed == "wall_function" else "stress"
+
+
+def with_resolved_sps_form(case: Case) -> Case:
+    """The case with turbulence.sps_form resolved (a copy if it was "auto"). Case hashes and
+    run reuse compare cases in this form, so that a run stored with the form written out
+    (as every run before "auto" was: sps_form = "stress") is the same case as the "auto"
+    that resolves to it, and a wall-function run of the stress form is not."""
+    form = resolved_sps_form(case)
+    return case if form == case.turbulence.sps_form else case.replace(turbulence={"sps_form": form})
 
 
 def warnings_for(case: Case) -> list[str]:

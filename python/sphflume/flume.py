@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from sphflume import ghost_formula, theory
-from sphflume.case import AUTO, VELOCITY_BOUND, Case, lattice_length
+from sphflume.case import AUTO, VELOCITY_BOUND, Case, lattice_length, resolved_sps_form
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
@@ -248,7 +248,7 @@ def scene_from_case(case: Case) -> Scene:
         "viscosity": n.viscosity, "alpha": n.alpha,
         "wall_average_time": n.wall_average_time,
         "turbulence": t.model, "cs": t.cs, "ci": t.ci, "coles_pi": t.coles_pi,
-        "sps_lagged": t.stress_update == "lagged", "sps_form": t.sps_form,
+        "sps_lagged": t.stress_update == "lagged", "sps_form": resolved_sps_form(case),
         "wall_force": True,
     }
     ghost = resolved_ghost_velocity(case)

@@ -69,8 +69,10 @@ class RunInterrupted(RuntimeError):
 
 def case_hash(case: Case) -> str:
     """SHA-256 of a case's TOML with run.threads left out (the thread count does not change
-    the result): what checkpoints and run files carry to tell their case."""
-    return hashlib.sha256(case_mod.dumps(case.replace(run={"threads": 0})).encode()).hexdigest()
+    the result) and turbulence.sps_form resolved (case.with_resolved_sps_form): what
+    checkpoints and run files carry to tell their case."""
+    same = case_mod.with_resolved_sps_form(case).replace(run={"threads": 0})
+    return hashlib.sha256(case_mod.dumps(same).encode()).hexdigest()
 
 
 class _FolderLock:
@@ -301,9 +303,11 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
                 if t.stress_update == "lagged"
                 else "current: tau from a strain-rate pass before each force evaluation")
         lines.append(f"  turbulence: {t.model} SPS stress, {when} (turbulence.stress_update)")
-        form = ("the divergence of tau" if t.sps_form == "stress"
+        sps_form = case_mod.resolved_sps_form(case)
+        form = ("the divergence of tau" if sps_form == "stress"
                 else "nu_t in the laminar term's compact operator")
-        lines.append(f"  SPS momentum term: {form} (turbulence.sps_form = {t.sps_form})")
+        how = f"{t.sps_form} -> {sps_form}" if t.sps_form != sps_form else sps_form
+        lines.append(f"  SPS momentum term: {form} (turbulence.sps_form = {how})")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")

@@ -90,6 +90,8 @@ COLUMNS = [
     # the bed model; with the wall function, u_g is the bed's mean at the end and u_tau the
     # law of the wall's mean over the averaging window
     "bed", "u_tau_over_u_star",
+    # the SPS momentum term's form the runs used (turbulence.sps_form resolved)
+    "sps_form",
 ]
 
 
@@ -481,7 +483,7 @@ def _calibrate_case(case: Case, folder: Path, spec: CaseSpec) -> dict[str, Any]:
             u_g = float(r["ghost_velocity"])  # the bed's mean u_g at the end of the run
             u_tau = float(r.get("bed_friction_velocity", math.nan))
     return {
-        "bed": case.flume.bed, "u_tau": u_tau,
+        "bed": case.flume.bed, "u_tau": u_tau, "sps_form": case_mod.resolved_sps_form(case),
         "u_g": u_g, "u_g_start": u_start, "converged": converged, "message": message,
         "signed_outer_error": fc.outer_error(res), "mre_inner": res.errors["inner"],
         "mre_main": res.errors["main"], "mre_surface": res.errors["surface"],
@@ -563,6 +565,7 @@ def run_task(spec_dict: dict[str, Any], out: str) -> dict[str, Any]:
                 "particles": m["particles"], "steps": m["steps"],
                 "wall_seconds": m["wall_seconds"], "run_file": m["run_file"],
                 "bed": m["bed"], "u_tau_over_u_star": m["u_tau"] / u_star,
+                "sps_form": m["sps_form"],
             })
         except Exception as err:  # a failed case is a row, not the end of the sweep
             row.update({"status": "failed", "error": f"{type(err).__name__}: {err}"})
@@ -624,7 +627,7 @@ def read_table(path: str | Path) -> list[dict[str, Any]]:
                     row[k] = float(v) if k not in ("name", "status", "error", "mode",
                                                    "protocol", "regime", "flume_mode",
                                                    "gauges_mm", "runs_u_g", "run_file",
-                                                   "converged") else v
+                                                   "converged", "bed", "sps_form") else v
                 except ValueError:
                     row[k] = math.nan if v == "" else v
             out.append(row)
