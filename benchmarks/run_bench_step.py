@@ -74,6 +74,8 @@ EFFECT_ROWS = [
     ("Molteni instead of Fourtakas", {"diffusion": "molteni"}, "alt"),
     ("SPS stress current instead of lagged (a strain-rate pass per evaluation)",
      {"sps-update": "current"}, "alt"),
+    ("SPS term eddy-Laplacian instead of the divergence of tau (the wall function's)",
+     {"sps-form": "eddy_laplacian"}, "alt"),
 ]
 
 

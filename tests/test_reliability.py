@@ -592,3 +592,18 @@ def test_resume_of_a_checkpoint_written_before_a_key_was_added(tmp_path) -> None
     a, b = _final_state(straight), _final_state(resumed)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
+
+
+def test_progress_of_a_resumed_run_counts_from_where_it_resumed(monkeypatch, capsys) -> None:
+    """A run resumed at t = 6 s after 38,000 steps: 1,000 steps in 50 s of wall time are
+    20 steps/s, and the remaining 1.5 s take 150 s more (not the whole run's 38,000 steps
+    over 50 s, nor 8 s / 6.5 s of the wall)."""
+    from sphflume import runner
+
+    clock = iter([100.0, 150.0])
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: next(clock))
+    p = runner._Progress(8.0, quiet=False, t_start=6.0, steps_start=38_000)
+    p.tty, p.bar = False, None
+    p.update(6.5, 39_000)
+    out = capsys.readouterr().out
+    assert "20 steps/s" in out and "ETA 150 s" in out, out

@@ -201,8 +201,10 @@ class _Loop:
 class _Progress:
     """tqdm bar on a terminal, plain log lines in batch."""
 
-    def __init__(self, end: float, quiet: bool) -> None:
+    def __init__(self, end: float, quiet: bool, t_start: float = 0.0, steps_start: int = 0) -> None:
+        # A resumed run starts at t_start after steps_start steps: rate and ETA count from there.
         self.end, self.quiet = end, quiet
+        self.t_start, self.steps_start = t_start, steps_start
         self.tty = sys.stderr.isatty() and not quiet
         self.bar: Any = None
         self.t0 = time.perf_counter()
@@ -215,13 +217,14 @@ class _Progress:
 
     def update(self, t: float, steps: int) -> None:
         wall = time.perf_counter() - self.t0
-        rate = steps / wall if wall > 0 else 0.0
+        rate = (steps - self.steps_start) / wall if wall > 0 else 0.0
         if self.bar is not None:
             self.bar.n = min(t, self.end)
             self.bar.set_postfix_str(f"{rate:.0f} steps/s")
         elif not self.quiet and (wall - self.last_log >= 30 or t >= self.end):
             self.last_log = wall
-            eta = max(0.0, wall / t * (self.end - t)) if t > 0 else float("nan")
+            done = t - self.t_start
+            eta = max(0.0, wall / done * (self.end - t)) if done > 0 else float("nan")
             print(f"t = {t:.3f}/{self.end:g} s, {steps} steps, {rate:.0f} steps/s, "
                   f"wall {wall:.0f} s, ETA {eta:.0f} s", flush=True)
 
@@ -620,7 +623,7 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
         bed_tolerance=0.5 * dp, x_range=(-2 * h, scene.meta["length"] + 2 * h), y_max=3 * H,
         dt_collapse=r.dt_collapse, u_max=scene.params["c0"] / 3)
     checkpoints = writer is not None and folder is not None
-    progress = _Progress(r.end_time, quiet)
+    progress = _Progress(r.end_time, quiet, sim.time, sim.step_count)
     last_ckpt_wall = time.perf_counter()
     steps_at_start = sim.step_count
     try:
