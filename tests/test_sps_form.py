@@ -126,3 +126,18 @@ def test_a_run_stored_with_the_form_written_out_is_the_same_case_as_auto() -> No
         auto = case_mod.load("H50s2ks10(5)", [f"flume.bed={bed}"])
         written = auto.replace(turbulence={"sps_form": "stress"})
         assert (case_hash(auto) == case_hash(written)) is same
+
+
+def test_the_stress_forms_formula_with_the_eddy_form_is_warned() -> None:
+    """ghost_velocity = auto takes the formula fitted on the stress form's calibrated u_g:
+    with the eddy form on the ghost bed that is a known mismatch, and the case says so."""
+    from sphflume import case as case_mod
+
+    def warned(overrides: list[str]) -> bool:
+        case = case_mod.load("H50s2ks10(4)", overrides)
+        return any("sps_form = eddy_laplacian" in w for w in case_mod.warnings_for(case))
+
+    assert warned(["turbulence.sps_form=eddy_laplacian"])
+    assert not warned([])  # auto -> stress on the ghost bed
+    assert not warned(["turbulence.sps_form=eddy_laplacian", "flume.ghost_velocity=0.0668"])
+    assert not warned(["flume.bed=wall_function"])  # the wall function sets u_g itself

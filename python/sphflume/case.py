@@ -728,6 +728,16 @@ def warnings_for(case: Case) -> list[str]:
             "H50s2ks10 the plug stopped on the density check next to the inflow buffer at "
             "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_bed_hold_H = 1 ran the "
             "full 8 s at H/dp = 25 (flume.buffer_profile = \"log_law\" also runs there)")
+    # The shipped formula was fitted on u_g calibrated with the stress form; the eddy form
+    # transmits more stress across the first rows and needs a larger u_g (README, Wall function).
+    if (fl.bed == "ghost_velocity" and fl.ghost_velocity == AUTO
+            and resolved_sps_form(case) == "eddy_laplacian"):
+        out.append(
+            "flume.ghost_velocity = auto with turbulence.sps_form = eddy_laplacian: the fitted "
+            "formula's u_g was calibrated with the stress form, and with the eddy form it runs "
+            "the flow slow (17 % in H50s2ks10(4)); give u_g a number, e.g. the end u_g of one "
+            "run with flume.bed = wall_function (in H50s2ks10(4) main / near-surface MRE "
+            "0.88 / 0.70 % at that u_g, 1.00 / 0.69 % for the wall-function run)")
     return out
 
 
