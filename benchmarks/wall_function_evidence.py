@@ -9,8 +9,8 @@ Rows per dp:
   (turbulence.sps_form = "stress", the default before "auto");
 * ``wall function, near-bed band``: the band one dp wide around 0.2 H instead;
 * ``wall function, force form``: the stress as a force, the bed's shear terms off;
-* ``wall function, eddy-Laplacian SPS``: the first row's with the SPS momentum term in the
-  laminar operator's compact form (turbulence.sps_form = "eddy_laplacian", viscosity.hpp):
+* ``wall function, eddy-Laplacian SPS``: the ``wall function`` row with the SPS momentum
+  term in the laminar operator's compact form (turbulence.sps_form = "eddy_laplacian", viscosity.hpp):
   the wall function's defaults now (sps_form = "auto").
 
 Writes benchmarks/results/wall_function.{md,csv}; runs are kept under runs/wall_function/ and
