@@ -12,10 +12,17 @@ benchmarks/results/ghost_formula_evidence.{md,csv}; runs are kept under
 runs/ghost_formula_evidence/ and reused.
 
     python benchmarks/ghost_formula_evidence.py [--table TABLE.csv [TABLE.csv ...]]
-        [--cases "H50s2ks10(4)" "H50s1ks005(4)" ...] [--jobs 2]
+        [--cases "H50s2ks10(4)" "H50s1ks005(4)" ...] [--jobs 2] [--cfl 0.4]
+        [--set KEY=VALUE ...] [--reference TABLE.csv] [--calibrated TABLE.csv] [--name NAME]
 
 Several tables are merged (a case in two keeps the row of the first). The runs take one
-thread each; ``--jobs`` runs that many at once (one per core).
+thread each; ``--jobs`` runs that many at once (one per core), each task the held-out fit
+and its run. ``--set`` adds case overrides to the formula's runs (for the eddy form's
+formula: ``turbulence.sps_form=eddy_laplacian``). The criterion compares with the row of
+the fitted table (the calibrated run, or for a table of wall-function runs, that run);
+``--reference`` names another table for it, and ``--calibrated`` adds the rows of a
+calibrated table as further columns. ``--name`` is the stem of the result files (default
+ghost_formula_evidence).
 
     python benchmarks/ghost_formula_evidence.py --record python/sphflume/data/ghost_velocity_formula.json \
         [--table ...]
@@ -48,11 +55,11 @@ def merged_rows(tables: list[str]) -> list[dict[str, Any]]:
     return [r for r in sweep.read_tables(tables) if r["status"] == "done"]
 
 
-def record(path: str, rows: list[dict[str, Any]]) -> None:
-    """The held-out RMS of u_g/u* of ghost_formula_evidence.csv, per regime and over all,
-    into the formula file at ``path`` (``held_out`` beside each fit's ``chosen``)."""
+def record(path: str, rows: list[dict[str, Any]], name: str = "ghost_formula_evidence") -> None:
+    """The held-out RMS of u_g/u* of results/NAME.csv, per regime and over all, into the
+    formula file at ``path`` (``held_out`` beside each fit's ``chosen``)."""
     u_star = {r["name"].split("-")[0]: r["u_star"] for r in rows}
-    with open(RESULTS / "ghost_formula_evidence.csv", newline="") as f:
+    with open(RESULTS / f"{name}.csv", newline="") as f:
         ev = list(csv.DictReader(f))
     dev: dict[str, list[float]] = {}
     for r in ev:
@@ -65,18 +72,27 @@ def record(path: str, rows: list[dict[str, Any]]) -> None:
         if reg in fits:
             fits[reg]["held_out"] = {
                 "rmse": math.sqrt(sum(d * d for d in ds) / len(ds)), "n": len(ds),
-                "source": "benchmarks/results/ghost_formula_evidence.csv"}
+                "source": f"benchmarks/results/{name}.csv"}
             print(f"{reg}: held-out RMS of u_g/u* {fits[reg]['held_out']['rmse']:.3f} "
                   f"({len(ds)} conditions); LOCO {fits[reg]['chosen']['loco_rmse']:.3f}")
     ghost_formula.write_data(data, path)
 
 
-def _run(name: str, u_g: float, folder: str, cfl: float) -> dict[str, Any]:
-    case = case_mod.load(name, [f"flume.ghost_velocity={u_g!r}", "run.threads=1",
-                                "output.frames=false", f"numerics.cfl={cfl!r}"])
+def _held_out(name: str, train: list[dict[str, Any]], source: str, formula_path: str,
+              folder: str, cfl: float, extra: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One task: the search rerun on ``train`` (the table without the held-out condition),
+    its estimate for ``name``, and one run at it. A formula file already written is reused
+    (the row's train_cases are that file's)."""
+    p = case_mod.parse_name(name)
+    if not Path(formula_path).is_file():
+        ghost_formula.write_data(ghost_formula.fit_table(train, source=source), formula_path)
+    e = ghost_formula.explain(p["H"], p["s"], p["ks"], p["dp"], path=formula_path)
+    e["train_cases"] = ghost_formula.load_data(formula_path)["source"]["rows"]
+    case = case_mod.load(name, [f"flume.ghost_velocity={e['u_g']!r}", "run.threads=1",
+                                "output.frames=false", f"numerics.cfl={cfl!r}", *extra])
     res = run_or_reuse(case, Path(folder), quiet=True)
-    return {"main": res.errors["main"], "surface": res.errors["surface"],
-            "inner": res.errors["inner"], "wall_seconds": res.wall_seconds}
+    return e, {"main": res.errors["main"], "surface": res.errors["surface"],
+               "inner": res.errors["inner"], "wall_seconds": res.wall_seconds}
 
 
 def _typed(r: dict[str, str]) -> dict[str, Any]:
@@ -89,6 +105,9 @@ def _typed(r: dict[str, str]) -> dict[str, Any]:
               "mre_main_formula", "mre_surface_formula", "mre_main_calibrated",
               "mre_surface_calibrated", "wall_seconds"):
         out[k] = float(r[k])
+    for k in ("u_g_calibrated_table", "mre_main_calibrated_table", "mre_surface_calibrated_table"):
+        if k in r:
+            out[k] = float(r[k])
     out["within_1_point"] = r["within_1_point"] == "True"
     out["cfl"] = float(r.get("cfl") or 0.2)
     return out
@@ -104,42 +123,54 @@ def main() -> None:
     # The first 12 committed cases ran at 0.2 (the flume's default then); the calibrated
     # grid gives the same MRE at 0.4 within the noise (benchmarks/results/cfl_grid.md).
     ap.add_argument("--cfl", type=float, default=0.2, help="CFL number of the formula's runs")
+    ap.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="KEY=VALUE", help="case override of the formula's runs (repeatable)")
+    ap.add_argument("--reference", metavar="TABLE.csv",
+                    help="the rows the criterion compares with (default: the fitted table's)")
+    ap.add_argument("--calibrated", metavar="TABLE.csv",
+                    help="a calibrated table whose MRE and u_g are added as columns")
+    ap.add_argument("--name", default="ghost_formula_evidence",
+                    help="stem of the result files under benchmarks/results/")
     ap.add_argument("--record", metavar="FORMULA.json",
                     help="write the held-out errors of the committed evidence into this formula "
                          "file and exit")
     args = ap.parse_args()
     rows = merged_rows(args.table)
     if args.record:
-        record(args.record, rows)
+        record(args.record, rows, args.name)
         return
     table_names = " + ".join(Path(t).name for t in args.table)
+    ref_rows = merged_rows([args.reference]) if args.reference else rows
+    ref_name = Path(args.reference).name if args.reference else table_names
+    cal_rows = merged_rows([args.calibrated]) if args.calibrated else []
+    # The runs of different overrides are different cases: each set gets its own folders.
+    tag = "".join(f"-{o.split('=')[0].split('.')[-1]}={o.split('=', 1)[1].strip(chr(39))}"
+                  for o in args.overrides)
     prepared = []
     for name in args.cases:
         p = case_mod.parse_name(name)
-        cal = next((r for r in rows if r["name"].split("-")[0] == name), None)
+        cal = next((r for r in ref_rows if r["name"].split("-")[0] == name), None)
         if cal is None:
-            raise SystemExit(f"{name}: no finished calibration in {table_names}")
+            raise SystemExit(f"{name}: no finished row in {ref_name}")
         cond = (p["H"], p["s"], p["ks"])
         train = [r for r in rows if (r["H"], r["s"], r["ks"]) != cond]
-        data = ghost_formula.fit_table(train, source=f"{table_names} without {name}")
-        path = Path(args.runs) / f"formula-without-{name}.json"
-        ghost_formula.write_data(data, path)
-        e = ghost_formula.explain(p["H"], p["s"], p["ks"], p["dp"], path=path)
-        prepared.append((name, p, cal, train, e))
+        path = Path(args.runs) / f"formula-without-{name}{tag}.json"
+        prepared.append((name, p, cal, train, path))
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = [pool.submit(_run, name, e["u_g"],
-                               str(Path(args.runs) / f"{name}-cfl{args.cfl:g}"), args.cfl)
-                   for name, _p, _c, _t, e in prepared]
+        futures = [pool.submit(_held_out, name, train, f"{table_names} without {name}",
+                               str(path), str(Path(args.runs) / f"{name}-cfl{args.cfl:g}{tag}"),
+                               args.cfl, args.overrides)
+                   for name, _p, _c, train, path in prepared]
         results = [f.result() for f in futures]
     out = []
-    for (name, p, cal, train, e), res in zip(prepared, results):
+    for (name, p, cal, _train, _path), (e, res) in zip(prepared, results):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", theory.UnverifiedFormulaWarning)
             paper = theory.epr_ghost_velocity(p["H"], p["s"], p["ks"], p["dp"])
         d_main = res["main"] - cal["mre_main"]
         d_surf = res["surface"] - cal["mre_surface"]
         out.append({
-            "case": name, "regime": cal["regime"], "fit": e["fit"], "train_cases": len(train),
+            "case": name, "regime": cal["regime"], "fit": e["fit"], "train_cases": e["train_cases"],
             "formula": e["formula"], "u_g_formula": e["u_g"],
             "expected_error": e["expected_error"], "u_g_calibrated": cal["u_g"],
             "u_g_paper_eqs": paper, "mre_main_formula": res["main"],
@@ -149,9 +180,15 @@ def main() -> None:
             "outside_fitted_inputs": " ".join(e["outside"]),
             "wall_seconds": res["wall_seconds"], "cfl": args.cfl,
         })
+        if args.calibrated:
+            c = next((r for r in cal_rows if r["name"].split("-")[0] == name), None)
+            out[-1].update({
+                "u_g_calibrated_table": c["u_g"] if c else math.nan,
+                "mre_main_calibrated_table": c["mre_main"] if c else math.nan,
+                "mre_surface_calibrated_table": c["mre_surface"] if c else math.nan})
     RESULTS.mkdir(exist_ok=True)
     # The committed rows of the cases not run now stay (a case run again replaces its row).
-    path = RESULTS / "ghost_formula_evidence.csv"
+    path = RESULTS / f"{args.name}.csv"
     kept: list[dict[str, Any]] = []
     if path.is_file():
         with open(path, newline="") as f:
@@ -163,28 +200,38 @@ def main() -> None:
         w = csv.DictWriter(f, fieldnames=list(out[-1]))
         w.writeheader()
         w.writerows(out)
+    both = "mre_main_calibrated_table" in out[-1]
+    ref_word = "reference" if args.reference or both else "calibrated"
     lines = [
         "| held-out case | regime (fit used, training cases) | u_g formula [m/s] (expected error) "
-        "| u_g calibrated | u_g paper eqs. 17-19 | MRE main formula / calibrated | MRE surface "
-        "formula / calibrated | within 1 point | inputs outside the fitted range | CFL |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"| u_g {ref_word} | u_g paper eqs. 17-19 | MRE main formula / {ref_word} | MRE surface "
+        f"formula / {ref_word} | within 1 point |"
+        + (" u_g calibrated | MRE main / surface calibrated |" if both else "")
+        + " inputs outside the fitted range | CFL |",
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if both else "") + "---|---|",
     ]
     for r in out:
+        extra = ""
+        if both:
+            extra = (f" {r['u_g_calibrated_table']:+.4f} | "
+                     f"{r['mre_main_calibrated_table'] * 100:.2f} / "
+                     f"{r['mre_surface_calibrated_table'] * 100:.2f} % |")
         lines.append(
             f"| {r['case']} | {r['regime']} ({r['fit']}, {r['train_cases']}) | "
             f"{r['u_g_formula']:+.4f} (+-{r['expected_error']:.4f}) | {r['u_g_calibrated']:+.4f} | "
             f"{r['u_g_paper_eqs']:+.3g} | {r['mre_main_formula'] * 100:.2f} / "
             f"{r['mre_main_calibrated'] * 100:.2f} % | {r['mre_surface_formula'] * 100:.2f} / "
-            f"{r['mre_surface_calibrated'] * 100:.2f} % | {'yes' if r['within_1_point'] else 'no'} | "
-            f"{r['outside_fitted_inputs'] or '-'} | {r['cfl']:g} |")
+            f"{r['mre_surface_calibrated'] * 100:.2f} % | {'yes' if r['within_1_point'] else 'no'} |"
+            f"{extra} {r['outside_fitted_inputs'] or '-'} | {r['cfl']:g} |")
     n_ok = sum(r["within_1_point"] for r in out)
     lines += ["", f"{n_ok} of {len(out)} held-out cases within 1 point in both zones."]
     text = "\n".join(lines) + "\n"
-    (RESULTS / "ghost_formula_evidence.md").write_text(
-        "# Held-out conditions: one run at the formula's u_g against the calibrated run\n\n"
-        f"Tables: {table_names}; periodic 4 H, 8 s, averaged over 6-8 s, one thread. The "
-        "calibrated runs ran at CFL 0.2; each formula run at the CFL of its row (the calibrated "
-        "grid gives the same MRE at 0.4 within the noise, cfl_grid.md).\n\n" + text)
+    (RESULTS / f"{args.name}.md").write_text(
+        "# Held-out conditions: one run at the formula's u_g against the reference run\n\n"
+        f"Fitted tables: {table_names}; reference rows: {ref_name}; runs' overrides: "
+        f"{' '.join(args.overrides) or 'none'}; periodic 4 H, 8 s, averaged over 6-8 s, one "
+        "thread. The reference runs ran at CFL 0.2; each formula run at the CFL of its row (the "
+        "calibrated grid gives the same MRE at 0.4 within the noise, cfl_grid.md).\n\n" + text)
     print(text)
     for r in out:
         if not math.isfinite(r["u_g_formula"]):

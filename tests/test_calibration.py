@@ -409,12 +409,16 @@ def test_end_to_end_secant_calibration_reproduces_its_profile(tmp_path, capsys) 
     out = capsys.readouterr().out
     assert "calibrated u_g = " in out
     runs = sorted((tmp_path / "cal").glob("run-*/run.h5"))
-    assert 2 <= len(runs) <= 3
+    # the eddy form's formula may start within the tolerance: one run is then the answer
+    assert 1 <= len(runs) <= 3
     reported = [r for r in runs if "calibration" in h5py.File(r, "r")]
     assert len(reported) == 1
     with h5py.File(reported[0], "r") as f:
         res_cal = dict(f["results"].attrs)
         u_cal = f["profiles/u"][()]
+    # started from u_g = auto, the calibration ran the eddy form, and the case it wrote
+    # says so (a bare number would resolve sps_form = auto to the stress form)
+    assert 'sps_form = "eddy_laplacian"' in written.read_text()
     assert main(["run", str(written), "--out", str(tmp_path / "rerun"), "--quiet"]) == 0
     with h5py.File(tmp_path / "rerun" / "run.h5", "r") as f:
         res_re = dict(f["results"].attrs)
@@ -436,7 +440,10 @@ def test_single_run_controller_profile_remembers_its_spin_up(tmp_path) -> None:
     from sphflume.flume_calibration import calibrate_controller, outer_error
     from sphflume.runner import run_case
 
-    settings = ["run.end_time=12", "run.spinup=10", "output.frames=false", "run.threads=1"]
+    # started at -0.025 m/s as measured (the stress form: u_g = auto would start at the
+    # eddy form's formula)
+    settings = ["run.end_time=12", "run.spinup=10", "output.frames=false", "run.threads=1",
+                "flume.ghost_velocity=-0.025"]
     result, _ = calibrate_controller(case_mod.load("H50s2ks10(5)", settings), tmp_path / "c",
                                      quiet=True)
     bias = result.info["memory_bias"]

@@ -103,7 +103,9 @@ def test_shipped_formula_and_auto_ghost_velocity(tmp_path):
                                           "run.spinup=0.05", "run.threads=1",
                                           "output.frames=false"])
     assert case.flume.ghost_velocity == "auto"
-    u_g, err = gf.estimate(0.05, 0.002, 0.01, 0.005)
+    # u_g = auto with sps_form = auto: the eddy form and its formula
+    assert case_mod.resolved_sps_form(case) == "eddy_laplacian"
+    u_g, err = gf.estimate(0.05, 0.002, 0.01, 0.005, sps_form="eddy_laplacian")
     assert math.isfinite(u_g) and err > 0
     u_star = theory.friction_velocity(0.05, 0.002)
     assert abs(u_g) < 5 * u_star  # a ghost velocity of the order of u*, not the paper's 2 m/s
@@ -119,7 +121,7 @@ def test_shipped_formula_and_auto_ghost_velocity(tmp_path):
         assert "ghost_velocity = \"auto\"" in f.attrs["case_toml"]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        lines = gf.check_lines(0.05, 0.002, 0.01, 0.005)
+        lines = gf.check_lines(0.05, 0.002, 0.01, 0.005, sps_form="eddy_laplacian")
     assert "fitted formula" in lines[0] and "corrupt" in lines[-1]
 
 
@@ -129,8 +131,8 @@ def test_check_prints_the_estimate(capsys):
     assert main(["check", "H50s2ks10(4)", "--set", "flume.ghost_velocity='auto'"]) == 0
     out = capsys.readouterr().out
     assert "ghost velocity u_g = auto" in out and "fitted formula" in out
-    u_g, err = gf.estimate(0.05, 0.002, 0.01, 0.004)
-    assert f"{u_g:+.4f} m/s +- {err:.4f}" in out
+    u_g, err = gf.estimate(0.05, 0.002, 0.01, 0.004, sps_form="eddy_laplacian")
+    assert f"{u_g:+.4f} m/s +- {err:.4f}" in out and "eddy_laplacian SPS form" in out
     assert "the paper's eqs. 17-19 as printed" in out
 
 
@@ -166,21 +168,25 @@ def test_fit_command_merges_tables_each_case_once(tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_shipped_formula_is_the_fit_of_its_committed_tables():
-    """The shipped formula file names the committed results tables it was fitted on; on
-    those tables' finished calibrations it reproduces u_g/u* with the RMS it records, and
-    every case within 4 times that RMS (a file that drifted from its tables fails)."""
+@pytest.mark.parametrize("form", sorted(gf.DATA_FILES))
+def test_shipped_formula_is_the_fit_of_its_committed_tables(form):
+    """Each shipped formula file names the committed results tables it was fitted on, whose
+    rows ran its SPS form; on those tables' finished rows it reproduces u_g/u* with the RMS
+    it records, and every case within 4 times that RMS (a file that drifted from its tables
+    fails)."""
     from pathlib import Path
 
     from sphflume import sweep
 
-    data = gf.load_data()
+    data = gf.load_data(sps_form=form)
+    assert data["source"].get("sps_form", "stress") == form
     results = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
     tables = [results / t for t in data["source"]["table"].split(" + ")]
     assert all(t.is_file() for t in tables), tables
     rows = [r for r in sweep.read_tables(tables) if r["status"] == "done"
             and math.isfinite(r["u_g_over_u_star"])]
     assert len(rows) == data["source"]["rows"]
+    assert gf.table_sps_form(rows) == form
     for reg, fit in data["regimes"].items():
         sel = [r for r in rows if theory.regime(r["Re_star"]) == reg]
         assert len(sel) == fit["n_cases"]
@@ -207,3 +213,68 @@ def test_auto_refuses_an_estimate_beyond_the_bound(monkeypatch):
         flume.resolved_ghost_velocity(case)
     monkeypatch.setattr(gf, "estimate", lambda *a, **k: (-0.02, 0.005))
     assert flume.resolved_ghost_velocity(case) == -0.02
+
+
+def test_formula_per_sps_form(tmp_path):
+    """The two SPS forms need different u_g for one flow, so each has its own formula: a
+    case's estimate comes from the file of the form it runs (resolved), `check` names it,
+    a table of mixed forms is refused, and a fit is written to its form's file."""
+    from sphflume import flume
+
+    stress = gf.explain(0.05, 0.002, 0.01, 0.004)
+    eddy = gf.explain(0.05, 0.002, 0.01, 0.004, sps_form="eddy_laplacian")
+    assert stress["sps_form"] == "stress" and eddy["sps_form"] == "eddy_laplacian"
+    assert "wall_function" in eddy["beds"]
+    # H50s2ks10(4): calibrated u_g of the stress form -0.020 to -0.024 m/s, the wall
+    # function's end u_g with the eddy form +0.067 m/s (the formula's training row).
+    assert stress["u_g"] == pytest.approx(-0.022, abs=0.006)
+    assert eddy["u_g"] == pytest.approx(0.0668, abs=3 * eddy["expected_error"])
+    assert eddy["outside"] == []  # a training case is inside its own ranges
+    case = case_mod.load("H50s2ks10(4)", ["turbulence.sps_form='eddy_laplacian'"])
+    assert flume.ghost_velocity_estimate(case)[0] == pytest.approx(eddy["u_g"])
+    case = case_mod.load("H50s2ks10(4)", ["turbulence.sps_form='stress'"])
+    assert flume.ghost_velocity_estimate(case)[0] == pytest.approx(stress["u_g"])
+    lines = gf.check_lines(0.05, 0.002, 0.01, 0.004, sps_form="eddy_laplacian")
+    assert "eddy_laplacian SPS form" in lines[0] and "wall-function runs" in lines[0]
+    with pytest.raises(ValueError, match=r"turbulence\.sps_form = 'smagorinsky'"):
+        gf.data_path("smagorinsky")
+
+    rows = [r for r in _synthetic_rows(noise=0.0) if r["Re_star"] > 70][:8]
+    mixed = [{**r, "sps_form": "stress" if i % 2 else "eddy_laplacian"} for i, r in enumerate(rows)]
+    with pytest.raises(ValueError, match="different SPS forms"):
+        gf.fit_table(mixed, generations=2, pop_size=10)
+    data = gf.fit_table([{**r, "sps_form": "eddy_laplacian"} for r in rows], generations=2,
+                        pop_size=10)
+    assert data["source"]["sps_form"] == "eddy_laplacian"
+    assert gf.fit_table(rows, generations=2, pop_size=10)["source"]["sps_form"] == "stress"
+
+
+def test_auto_refuses_an_estimate_far_outside_its_training_targets(tmp_path):
+    """A formula evaluated where it predicts far beyond the u_g/u* it was fitted on (held out
+    of a fit with no other smooth condition at dp = 2 mm, the smooth fit gave -7.0 for a
+    case whose wall function ends at +6.5) is refused on the ghost bed, with what to do; the
+    wall function, whose nodes only start there, starts at the nearest end of the range."""
+    import copy
+    import json
+
+    from sphflume import flume
+
+    data = copy.deepcopy(gf.load_data(sps_form="eddy_laplacian"))
+    e = gf.explain(0.05, 0.002, 5e-05, 0.004, sps_form="eddy_laplacian")
+    assert e["regime"] == "smooth" and not e["beyond_targets"]
+    ugs = e["u_g_over_u_star"]
+    data["regimes"]["smooth"]["u_g_over_u_star_range"] = [ugs + 3.0, ugs + 3.5]
+    path = tmp_path / "narrow.json"
+    path.write_text(json.dumps(data))
+    e2 = gf.explain(0.05, 0.002, 5e-05, 0.004, path=path)
+    # margin: the range's width or a tenth of its magnitude, whichever is larger
+    assert e2["beyond_targets"] and e2["u_g_over_u_star_allowed"][0] > ugs
+    shipped = gf.check_lines(0.05, 0.002, 5e-05, 0.004, sps_form="eddy_laplacian")
+    assert not any("far outside" in line for line in shipped)
+    case = case_mod.load("H50s2ks005(4)")
+    with pytest.raises(ValueError, match=r"far outside.*flume\.bed = .wall_function."):
+        flume.resolved_ghost_velocity(case, path)
+    wf = case_mod.load("H50s2ks005(4)", ["flume.bed=wall_function"])
+    u_star = theory.friction_velocity(0.05, 0.002)
+    assert flume.resolved_ghost_velocity(wf, path) == pytest.approx((ugs + 3.0) * u_star)
+    assert flume.resolved_ghost_velocity(case) == pytest.approx(e["u_g"])  # the shipped file

@@ -93,8 +93,9 @@ def test_case_key_selects_the_form_and_refuses_a_bad_word() -> None:
     from sphflume.flume import scene_from_case
     from sphflume.runner import describe
 
-    # auto: the stress form with the ghost-velocity bed, the eddy form with the wall function
-    ghost = case_mod.load("H50s2ks10(5)")
+    # auto: the stress form with the ghost-velocity bed at a given u_g, the eddy form with
+    # the wall function and with u_g = auto (the eddy form's formula)
+    ghost = case_mod.load("H50s2ks10(5)", ["flume.ghost_velocity=-0.025"])
     assert ghost.turbulence.sps_form == "auto"
     assert case_mod.resolved_sps_form(ghost) == "stress"
     sim = sphflume.Simulation.from_scene(scene_from_case(ghost))
@@ -123,21 +124,34 @@ def test_a_run_stored_with_the_form_written_out_is_the_same_case_as_auto() -> No
     from sphflume.runner import case_hash
 
     for bed, same in (("ghost_velocity", True), ("wall_function", False)):
-        auto = case_mod.load("H50s2ks10(5)", [f"flume.bed={bed}"])
+        auto = case_mod.load("H50s2ks10(5)", [f"flume.bed={bed}", "flume.ghost_velocity=-0.025"])
         written = auto.replace(turbulence={"sps_form": "stress"})
         assert (case_hash(auto) == case_hash(written)) is same
 
 
-def test_the_stress_forms_formula_with_the_eddy_form_is_warned() -> None:
-    """ghost_velocity = auto takes the formula fitted on the stress form's calibrated u_g:
-    with the eddy form on the ghost bed that is a known mismatch, and the case says so."""
+def test_auto_ghost_velocity_runs_the_eddy_form_with_its_formula(tmp_path) -> None:
+    """flume.ghost_velocity = auto on the ghost bed resolves sps_form = auto to the eddy
+    form, whose formula (fitted on wall-function runs of that form) gives the number; the
+    resolved case pins that form, so the number does not fall back to the stress form; a
+    formula file of the other form is refused; a given u_g keeps the stress form."""
     from sphflume import case as case_mod
+    from sphflume import ghost_formula
+    from sphflume.flume import ghost_velocity_estimate, with_resolved_ghost_velocity
 
-    def warned(overrides: list[str]) -> bool:
-        case = case_mod.load("H50s2ks10(4)", overrides)
-        return any("sps_form = eddy_laplacian" in w for w in case_mod.warnings_for(case))
-
-    assert warned(["turbulence.sps_form=eddy_laplacian"])
-    assert not warned([])  # auto -> stress on the ghost bed
-    assert not warned(["turbulence.sps_form=eddy_laplacian", "flume.ghost_velocity=0.0668"])
-    assert not warned(["flume.bed=wall_function"])  # the wall function sets u_g itself
+    auto = case_mod.load("H50s2ks10(4)")
+    assert auto.flume.ghost_velocity == "auto" and auto.turbulence.sps_form == "auto"
+    assert case_mod.resolved_sps_form(auto) == "eddy_laplacian"
+    resolved = with_resolved_ghost_velocity(auto)
+    assert resolved.turbulence.sps_form == "eddy_laplacian"
+    u_eddy, _ = ghost_formula.estimate(0.05, 0.002, 0.01, 0.004, sps_form="eddy_laplacian")
+    assert resolved.flume.ghost_velocity == pytest.approx(u_eddy)
+    pinned = case_mod.load("H50s2ks10(4)", ["turbulence.sps_form=stress"])
+    u_stress, _ = ghost_formula.estimate(0.05, 0.002, 0.01, 0.004)
+    assert with_resolved_ghost_velocity(pinned).flume.ghost_velocity == pytest.approx(u_stress)
+    # H50s2ks10(4): the stress form's calibrated u_g about -0.02 m/s, the eddy form's +0.07
+    assert u_eddy - u_stress > 0.05
+    number = case_mod.load("H50s2ks10(4)", ["flume.ghost_velocity=-0.025"])
+    assert case_mod.resolved_sps_form(number) == "stress"
+    with pytest.raises(ValueError, match="fitted on runs of the stress SPS form"):
+        ghost_velocity_estimate(auto, ghost_formula.data_path("stress"))
+    assert ghost_velocity_estimate(pinned, ghost_formula.data_path("stress"))[0] == pytest.approx(u_stress)

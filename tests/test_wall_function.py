@@ -50,8 +50,8 @@ def test_check_prints_the_bed_model_and_its_defaults() -> None:
     assert "filter 0.1 s" in lines and "response 0.2 s" in lines and "from -0.0250 m/s" in lines
     paper = case_mod.load("H50s2ks10(4)", ["flume.ghost_velocity=-0.025"])
     assert "bed: ghost velocity u_g = -0.025 m/s" in "\n".join(describe(paper, scene_from_case(paper)))
-    default = case_mod.load("H50s2ks10(4)")  # u_g = auto: the fitted formula's
-    u_g, _err = ghost_formula.estimate(0.05, 0.002, 0.01, 0.004)
+    default = case_mod.load("H50s2ks10(4)")  # u_g = auto: the eddy form's fitted formula's
+    u_g, _err = ghost_formula.estimate(0.05, 0.002, 0.01, 0.004, sps_form="eddy_laplacian")
     text = "\n".join(describe(default, scene_from_case(default)))
     assert f"bed: ghost velocity u_g = auto: {u_g:+.4f} m/s" in text, text
 

@@ -190,8 +190,9 @@ class Turbulence:
         "Rogers 2006, DualSPHysics, the paper; the calibrated u_g and the fitted formula were "
         "made with it), eddy_laplacian = the eddy viscosity in the laminar term's compact "
         "operator, which damps the row-to-row zigzag the stress form cannot see (README, "
-        "Wall function); auto (default) = eddy_laplacian with flume.bed = wall_function, "
-        "stress with the ghost-velocity bed", choices=("stress", "eddy_laplacian"),
+        "Wall function); auto (default) = eddy_laplacian with flume.bed = wall_function "
+        "and with flume.ghost_velocity = auto (whose formula is the eddy form's), stress with "
+        "the ghost-velocity bed at a given u_g (calibrated u_g were made with it)", choices=("stress", "eddy_laplacian"),
         engine="sps_form")
 
 
@@ -676,12 +677,16 @@ def _check_size(case: Case) -> None:
 
 def resolved_sps_form(case: Case) -> str:
     """turbulence.sps_form with "auto" resolved: the eddy-Laplacian form for the wall
-    function's bed (its evidence, README: Wall function), the stress form for the ghost-velocity
-    bed (its calibrated u_g, the fitted formula and the committed grids were made with it)."""
+    function's bed (its evidence, README: Wall function) and for the ghost-velocity bed at
+    flume.ghost_velocity = "auto" (the eddy form's fitted formula, made from wall-function
+    runs with that form, README: held-out evidence); the stress form for the ghost-velocity
+    bed at a given u_g (every calibrated u_g, committed case and grid was made with it)."""
     form = case.turbulence.sps_form
     if form != AUTO:
         return form
-    return "eddy_laplacian" if case.flume.bed == "wall_function" else "stress"
+    if case.flume.bed == "wall_function" or case.flume.ghost_velocity == AUTO:
+        return "eddy_laplacian"
+    return "stress"
 
 
 def with_resolved_sps_form(case: Case) -> Case:
@@ -728,16 +733,6 @@ def warnings_for(case: Case) -> list[str]:
             "H50s2ks10 the plug stopped on the density check next to the inflow buffer at "
             "H/dp = 16.7 and 25 (t = 6.2 and 3.3 s); flume.buffer_bed_hold_H = 1 ran the "
             "full 8 s at H/dp = 25 (flume.buffer_profile = \"log_law\" also runs there)")
-    # The shipped formula was fitted on u_g calibrated with the stress form; the eddy form
-    # transmits more stress across the first rows and needs a larger u_g (README, Wall function).
-    if (fl.bed == "ghost_velocity" and fl.ghost_velocity == AUTO
-            and resolved_sps_form(case) == "eddy_laplacian"):
-        out.append(
-            "flume.ghost_velocity = auto with turbulence.sps_form = eddy_laplacian: the fitted "
-            "formula's u_g was calibrated with the stress form, and with the eddy form it runs "
-            "the flow slow (17 % in H50s2ks10(4)); give u_g a number, e.g. the end u_g of one "
-            "run with flume.bed = wall_function (in H50s2ks10(4) main / near-surface MRE "
-            "0.88 / 0.70 % at that u_g, 1.00 / 0.69 % for the wall-function run)")
     return out
 
 

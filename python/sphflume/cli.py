@@ -148,7 +148,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     print(f"  profile x-window: {xw[0] / H:.1f}-{xw[1] / H:.1f} H; gauges at "
           + ", ".join(f"{x / H:.1f} H" for x in gauge_positions(case)))
     f = case.flow
-    print("\n".join(check_lines(f.H, f.s, f.ks, case.numerics.dp, f.g, f.nu)))
+    print("\n".join(check_lines(f.H, f.s, f.ks, case.numerics.dp, f.g, f.nu,
+                                 case_mod.resolved_sps_form(case))))
     r = case.run
     stable = sim.stable_dt()
     print(f"  run: {r.end_time} s, averaging after {r.spinup} s, initial dt = "
@@ -281,13 +282,17 @@ def _add_sweep_parsers(sub: Any) -> None:
                     "d*p, k*s: pymoo's NSGA-II over term structures (at most 4 terms, ln as "
                     "inner function), coefficients by least squares; objectives fit error and "
                     "number of terms. Prints the Pareto fronts and the chosen formulas with "
-                    "R^2 and leave-one-condition-out error, and writes the formula file.")
+                    "R^2 and leave-one-condition-out error, and writes the formula file. The "
+                    "rows must share one SPS form (turbulence.sps_form): the two forms need "
+                    "different u_g for one flow.")
     fit.add_argument("table", nargs="+",
                      help="results table(s) of sweeps (CSV); a case (H, s, ks, dp) in several "
                           "tables counts once, with the row of the first")
     fit.add_argument("--out", metavar="PATH",
-                     help="formula file to write (default: the one shipped in the package, "
-                          "sphflume/data/ghost_velocity_formula.json)")
+                     help="formula file to write (default: the one shipped in the package "
+                          "for the SPS form the table's rows ran, its sps_form column: "
+                          "sphflume/data/ghost_velocity_formula.json for the stress form, "
+                          "ghost_velocity_formula_eddy.json for the eddy-Laplacian form)")
     fit.add_argument("--solver", choices=["lstsq", "nnls"], default="lstsq",
                      help="coefficients by least squares (default) or non-negative least "
                           "squares with a free constant (the paper's)")

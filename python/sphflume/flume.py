@@ -34,7 +34,14 @@ from typing import Any
 import numpy as np
 
 from sphflume import ghost_formula, theory
-from sphflume.case import AUTO, VELOCITY_BOUND, Case, lattice_length, resolved_sps_form
+from sphflume.case import (
+    AUTO,
+    VELOCITY_BOUND,
+    Case,
+    lattice_length,
+    resolved_sps_form,
+    with_resolved_sps_form,
+)
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
@@ -204,20 +211,47 @@ def build_flume(
 def ghost_velocity_estimate(case: Case, formula_path: str | Path | None = None
                             ) -> tuple[float, float]:
     """(u_g, expected error) [m/s] of sphflume's fitted formula for the case's H, s, ks, dp,
-    g and nu (:func:`sphflume.ghost_formula.estimate`; ``formula_path``: another formula
-    file than the shipped one)."""
+    g and nu (:func:`sphflume.ghost_formula.estimate`): the shipped formula of the SPS form
+    the case runs (turbulence.sps_form resolved), or ``formula_path``, another formula file."""
     f = case.flow
+    form = resolved_sps_form(case)
+    if formula_path is not None:
+        made = ghost_formula.load_data(formula_path)["source"].get("sps_form", "stress")
+        if made != form:
+            raise ValueError(f"the formula file {formula_path} was fitted on runs of the {made} "
+                             f"SPS form and the case runs the {form} form "
+                             "(turbulence.sps_form): their u_g differ for one flow; set "
+                             f"turbulence.sps_form = \"{made}\" or fit the {form} form's rows")
     return ghost_formula.estimate(f.H, f.s, f.ks, case.numerics.dp, f.g, f.nu,
-                                  path=formula_path)
+                                  path=formula_path, sps_form=form)
 
 
 def resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) -> float:
-    """flume.ghost_velocity as a number [m/s]: "auto" is the fitted formula's estimate."""
+    """flume.ghost_velocity as a number [m/s]: "auto" is the fitted formula's estimate. An
+    estimate far outside the u_g/u* the formula was fitted on (ghost_formula.explain's
+    ``beyond_targets``) or beyond the velocity bound is refused on the ghost-velocity bed;
+    for the wall function, whose nodes only start there, it is brought to the nearest end
+    of the fitted range."""
     u = case.flume.ghost_velocity
     if u != AUTO:
         return float(u)
     u_g, _err = ghost_velocity_estimate(case, formula_path)
     f = case.flow
+    e = ghost_formula.explain(f.H, f.s, f.ks, case.numerics.dp, f.g, f.nu, path=formula_path,
+                              sps_form=resolved_sps_form(case))
+    if e["beyond_targets"] and case.flume.bed == "wall_function":
+        # only the nodes' start: the nearest end of the range the formula was fitted on
+        lo, hi = e["u_g_over_u_star_trained"]
+        u_g = min(max(e["u_g_over_u_star"], lo), hi) * math.sqrt(f.g * f.H * f.s)
+    elif e["beyond_targets"]:
+        lo, hi = e["u_g_over_u_star_trained"]
+        raise ValueError(
+            f"flume.ghost_velocity = auto: the fitted formula ({e['sps_form']} SPS form, "
+            f"{e['fit']}) gives u_g/u* = {e['u_g_over_u_star']:+.3g} for this case, far outside "
+            f"the {lo:.3g} to {hi:.3g} of the cases it was fitted on (an extrapolation: "
+            f"{', '.join(e['outside']) or 'its inputs'} outside the fitted range); use "
+            "flume.bed = \"wall_function\", which needs no u_g, or give flume.ghost_velocity a "
+            "number, or calibrate it (`sphflume calibrate`)")
     U_log = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     if not (math.isfinite(u_g) and abs(u_g) <= VELOCITY_BOUND * U_log):
         # the same bound as for a number (sphflume.case): an extrapolation gone astray
@@ -230,10 +264,13 @@ def resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) 
 
 
 def with_resolved_ghost_velocity(case: Case, formula_path: str | Path | None = None) -> Case:
-    """The case with flume.ghost_velocity a number (a copy if it was "auto")."""
+    """The case with flume.ghost_velocity a number (a copy if it was "auto"), and
+    turbulence.sps_form pinned to the form "auto" resolved to with u_g = "auto" (the form
+    whose formula gave the number: a number alone would resolve to the stress form)."""
     if case.flume.ghost_velocity != AUTO:
         return case
-    return case.replace(flume={"ghost_velocity": resolved_ghost_velocity(case, formula_path)})
+    u_g = resolved_ghost_velocity(case, formula_path)
+    return with_resolved_sps_form(case).replace(flume={"ghost_velocity": u_g})
 
 
 def scene_from_case(case: Case) -> Scene:

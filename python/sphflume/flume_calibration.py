@@ -105,7 +105,11 @@ def outer_error(res: RunResult) -> float:
 
 
 def _with_ug(case: Case, u_g: float) -> Case:
-    return case.replace(flume={"ghost_velocity": float(u_g)})
+    """The case at a given u_g, with turbulence.sps_form pinned to what it resolved to
+    before: "auto" with u_g = "auto" is the eddy form, with a number the stress form, so
+    a calibration started from the formula, and the case file it writes, keep the form
+    the start was made for."""
+    return case_mod.with_resolved_sps_form(case).replace(flume={"ghost_velocity": float(u_g)})
 
 
 def _comparable(case: Case) -> Case:

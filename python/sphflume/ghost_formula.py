@@ -24,8 +24,14 @@ compared with that condition's calibration, ``benchmarks/ghost_formula_evidence.
 --record``): LOCO keeps the structure chosen on every condition, so it flatters the formula
 (on the dp = 4 mm grid, 0.02-0.18 u* against 0.18-0.99 u* held out).
 
-The fitted formulas are shipped in ``sphflume/data/ghost_velocity_formula.json``
-(``sphflume fit-ghost-velocity TABLE.csv`` rewrites it from a sweep's results table).
+The fitted formulas are shipped one file per form of the SPS momentum term
+(turbulence.sps_form), since the two forms need different u_g for the same flow (the eddy
+form transmits more stress across the first rows): ``sphflume/data/ghost_velocity_formula.json``
+for the stress form, fitted on u_g calibrated over runs, and
+``ghost_velocity_formula_eddy.json`` for the eddy-Laplacian form, fitted on the end u_g of
+single wall-function runs (flume.bed = "wall_function" with that form: its nodes' u_g is the
+bed the wall function finds, and a ghost bed with the eddy form at that u_g reproduces its
+profile). ``sphflume fit-ghost-velocity TABLE.csv`` rewrites the file of the table's form.
 """
 
 from __future__ import annotations
@@ -55,6 +61,8 @@ MAX_TERMS = 4
 LOCO_MARGIN = 0.10
 REGIMES = ("smooth", "transitional", "rough")
 DATA_FILE = "ghost_velocity_formula.json"
+#: The shipped formula file of each SPS form (turbulence.sps_form, resolved).
+DATA_FILES = {"stress": DATA_FILE, "eddy_laplacian": "ghost_velocity_formula_eddy.json"}
 #: log of each input over the four independent groups ln(H/dp), ln(ks/dp), ln s, ln d*p
 #: (h* = H/dp d*p, k*s = ks/dp d*p, H/ks = (H/dp)/(ks/dp)): used to tell equivalent terms.
 _BASIS = np.array([
@@ -477,12 +485,15 @@ def fit_table(rows: list[dict[str, Any]], *, solver: str = "lstsq", generations:
           and math.isfinite(float(r.get("u_g_over_u_star", math.nan)))]
     if not ok:
         raise ValueError("the table has no finished calibration (status 'done')")
+    form = table_sps_form(ok)
     data: dict[str, Any] = {
         "format": 1, "target": "u_g/u*", "inputs": list(INPUTS), "exponents": list(EXPONENTS),
         "source": {"table": source, "rows": len(ok),
                    "dp": sorted({float(r["dp"]) for r in ok}),
                    "protocols": sorted({str(r.get("protocol", "")) for r in ok}),
-                   "modes": sorted({str(r.get("mode", "")) for r in ok})},
+                   "modes": sorted({str(r.get("mode", "")) for r in ok}),
+                   "sps_form": form,
+                   "beds": sorted({str(r.get("bed") or "ghost_velocity") for r in ok})},
         "regimes": {},
     }
     for reg in REGIMES:
@@ -495,9 +506,26 @@ def fit_table(rows: list[dict[str, Any]], *, solver: str = "lstsq", generations:
     return data
 
 
+def table_sps_form(rows: list[dict[str, Any]]) -> str:
+    """The SPS form (turbulence.sps_form, resolved) the rows were run with: a table written
+    before the sweep had the column ran the stress form, the only one then. Rows of both
+    forms are refused: their u_g answer different beds."""
+    forms = {str(r.get("sps_form") or "stress") for r in rows}
+    if len(forms) > 1:
+        raise ValueError("the rows were run with different SPS forms (" + ", ".join(sorted(forms))
+                         + "): their u_g differ for the same flow; fit one form's rows")
+    form = forms.pop()
+    if form not in DATA_FILES:
+        raise ValueError(f"unknown SPS form {form!r} in the table (expected one of "
+                         + ", ".join(DATA_FILES) + ")")
+    return form
+
+
 def report_lines(data: dict[str, Any]) -> list[str]:
-    lines = [f"fitted on {data['source']['rows']} case(s) of {data['source']['table'] or 'a table'}"
-             f" (dp = {', '.join(f'{d * 1e3:g}' for d in data['source']['dp'])} mm)"]
+    src = data["source"]
+    lines = [f"fitted on {src['rows']} case(s) of {src['table'] or 'a table'}"
+             f" (dp = {', '.join(f'{d * 1e3:g}' for d in src['dp'])} mm; SPS form "
+             f"{src.get('sps_form', 'stress')})"]
     for reg, fit in list(data["regimes"].items()) + [("all regimes", data["all"])]:
         lines.append(f"{reg}: {fit['n_cases']} cases, {fit['n_conditions']} conditions; "
                      "Pareto front (terms, RMS, R^2, leave-one-condition-out RMS):")
@@ -513,15 +541,19 @@ def report_lines(data: dict[str, Any]) -> list[str]:
 # ----------------------------------------------------------------------------
 
 
-def data_path() -> Path:
-    return Path(str(resources.files("sphflume") / "data" / DATA_FILE))
+def data_path(sps_form: str = "stress") -> Path:
+    """The shipped formula file of an SPS form (turbulence.sps_form, resolved)."""
+    if sps_form not in DATA_FILES:
+        raise ValueError(f"no ghost-velocity formula for turbulence.sps_form = {sps_form!r} "
+                         "(expected one of " + ", ".join(DATA_FILES) + ")")
+    return Path(str(resources.files("sphflume") / "data" / DATA_FILES[sps_form]))
 
 
 _CACHE: dict[str, Any] = {}
 
 
-def load_data(path: str | Path | None = None) -> dict[str, Any]:
-    p = Path(path) if path is not None else data_path()
+def load_data(path: str | Path | None = None, sps_form: str = "stress") -> dict[str, Any]:
+    p = Path(path) if path is not None else data_path(sps_form)
     key = str(p)
     if key not in _CACHE:
         if not p.is_file():
@@ -532,7 +564,8 @@ def load_data(path: str | Path | None = None) -> dict[str, Any]:
 
 
 def write_data(data: dict[str, Any], path: str | Path | None = None) -> Path:
-    p = Path(path) if path is not None else data_path()
+    """Write the formula data to ``path``, by default the shipped file of its SPS form."""
+    p = Path(path) if path is not None else data_path(data["source"].get("sps_form", "stress"))
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(data, indent=1, default=float) + "\n")
     _CACHE.pop(str(p), None)
@@ -540,11 +573,13 @@ def write_data(data: dict[str, Any], path: str | Path | None = None) -> Path:
 
 
 def explain(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
-            nu: float = theory.NU, *, path: str | Path | None = None) -> dict[str, Any]:
+            nu: float = theory.NU, *, path: str | Path | None = None,
+            sps_form: str = "stress") -> dict[str, Any]:
     """The fitted estimate with where it comes from: u_g [m/s], expected error [m/s]
     (the LOCO RMS of the chosen formula times u*), regime, the fit used, whether the case
-    lies outside the fitted input ranges."""
-    data = load_data(path)
+    lies outside the fitted input ranges. ``sps_form`` picks the shipped file of that form
+    (``path``, when given, is read instead)."""
+    data = load_data(path, sps_form)
     re_star = float(theory.roughness_reynolds(H, s, ks, nu=nu, g=g))
     reg = str(theory.regime(re_star))
     fit = data["regimes"].get(reg)
@@ -568,44 +603,67 @@ def explain(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
     err_from = "leave-one-condition-out RMS"
     if held and math.isfinite(held.get("rmse", math.nan)) and not held["rmse"] <= err:
         err, err_from = float(held["rmse"]), f"held-out RMS of {held['n']} conditions"
+    # The ranges come from a results table written with 6 significant digits: a training
+    # case's own inputs may lie up to 5e-6 outside them.
     outside = [k for k in INPUTS
-               if not fit["ranges"][k][0] * (1 - 1e-9) <= x[k] <= fit["ranges"][k][1] * (1 + 1e-9)]
+               if not fit["ranges"][k][0] * (1 - 1e-5) <= x[k] <= fit["ranges"][k][1] * (1 + 1e-5)]
+    # A regression evaluated where it predicts far beyond the targets it was fitted on is an
+    # extrapolation gone astray: held out of a fit with no other smooth condition at dp =
+    # 2 mm, the smooth fit gave u_g/u* = -7.0 for H50s2ks005(2), whose wall function ends at
+    # +6.5 (main MRE 32 %), all its training cases lying at 6.5-9.4. More than the training
+    # range's width beyond it is flagged (flume.resolved_ghost_velocity refuses it).
+    lo, hi = fit["u_g_over_u_star_range"]
+    margin = max(hi - lo, 0.1 * max(abs(lo), abs(hi)))
+    target_range = (lo - margin, hi + margin)
     return {"u_g": ugs * u_star, "u_g_over_u_star": ugs, "expected_error": err * u_star,
+            "u_g_over_u_star_trained": (lo, hi), "u_g_over_u_star_allowed": target_range,
+            "beyond_targets": not target_range[0] <= ugs <= target_range[1],
             "expected_error_over_u_star": err, "expected_error_from": err_from,
             "regime": reg, "fit": used,
-            "formula": f.text(), "n_cases": fit["n_cases"], "outside": outside}
+            "formula": f.text(), "n_cases": fit["n_cases"], "outside": outside,
+            "sps_form": data["source"].get("sps_form", "stress"),
+            "beds": data["source"].get("beds", ["ghost_velocity"])}
 
 
 def estimate(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
              nu: float = theory.NU, *, formula: str = "fitted",
-             path: str | Path | None = None) -> tuple[float, float]:
+             path: str | Path | None = None, sps_form: str = "stress") -> tuple[float, float]:
     """(u_g [m/s], expected error [m/s]) for a flume case.
 
     ``formula="fitted"``: sphflume's EPR formula (module docstring), its expected error the
     leave-one-condition-out RMS of the fit. ``formula="paper"``: the paper's eqs. 17-19 as
     printed (:func:`sphflume.theory.epr_ghost_velocity`, which warns that they are corrupt),
-    expected error unknown (NaN)."""
+    expected error unknown (NaN). ``sps_form``: the SPS form the run uses, whose shipped
+    formula is read (the paper's has one, for its stress form)."""
     if formula == "paper":
         return theory.epr_ghost_velocity(H, s, ks, dp, g=g, nu=nu), math.nan
     if formula != "fitted":
         raise ValueError(f"formula must be 'fitted' or 'paper', got {formula!r}")
-    e = explain(H, s, ks, dp, g, nu, path=path)
+    e = explain(H, s, ks, dp, g, nu, path=path, sps_form=sps_form)
     return e["u_g"], e["expected_error"]
 
 
 def check_lines(H: float, s: float, ks: float, dp: float, g: float = theory.GRAVITY,
-                nu: float = theory.NU) -> list[str]:
-    """What ``sphflume check`` prints about the formula estimates."""
+                nu: float = theory.NU, sps_form: str = "stress") -> list[str]:
+    """What ``sphflume check`` prints about the formula estimates (``sps_form``: the form the
+    case runs, whose formula is read)."""
     lines = []
     try:
-        e = explain(H, s, ks, dp, g, nu)
-        lines.append(f"  ghost velocity by sphflume's fitted formula ({e['fit']}, {e['n_cases']} "
-                     f"calibrated cases): u_g = {e['u_g']:+.4f} m/s +- {e['expected_error']:.4f} "
+        e = explain(H, s, ks, dp, g, nu, sps_form=sps_form)
+        made = ("wall-function runs" if "wall_function" in e["beds"] else "calibrated cases")
+        lines.append(f"  ghost velocity by sphflume's fitted formula for the {e['sps_form']} SPS "
+                     f"form ({e['fit']}, {e['n_cases']} {made}): "
+                     f"u_g = {e['u_g']:+.4f} m/s +- {e['expected_error']:.4f} "
                      f"({e['expected_error_from']}; u_g/u* = {e['u_g_over_u_star']:+.3f}); "
                      f"{e['formula']}")
         if e["outside"]:
             lines.append("  warning: the case lies outside the inputs the formula was fitted "
                          "on (" + ", ".join(e["outside"]) + "): an extrapolation")
+        if e["beyond_targets"]:
+            lo, hi = e["u_g_over_u_star_trained"]
+            lines.append(f"  warning: u_g/u* = {e['u_g_over_u_star']:+.3f} lies far outside the "
+                         f"{lo:.3f} to {hi:.3f} of the cases the formula was fitted on: "
+                         "ghost_velocity = auto refuses it")
     except ValueError as err:
         lines.append(f"  ghost velocity formula: {err}")
     with warnings.catch_warnings():

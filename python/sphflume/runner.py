@@ -285,7 +285,8 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
         if fl.ghost_velocity == case_mod.AUTO:
             _, err = ghost_velocity_estimate(case)
             lines.append(f"  bed: ghost velocity u_g = auto: {u_g:+.4f} m/s +- {err:.4f} from "
-                         f"the fitted formula (u_g/u* = {u_g / d.u_star:.3f})")
+                         f"the {case_mod.resolved_sps_form(case)} SPS form's fitted formula "
+                         f"(u_g/u* = {u_g / d.u_star:.3f})")
         else:
             lines.append(f"  bed: ghost velocity u_g = {fl.ghost_velocity} m/s "
                          f"(u_g/u* = {u_g / d.u_star:.3f})")

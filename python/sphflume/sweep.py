@@ -451,11 +451,12 @@ def _calibrate_case(case: Case, folder: Path, spec: CaseSpec) -> dict[str, Any]:
     shipped one by default). The run folders are the case's own: one that holds another
     case's run (left by an earlier version of the grid) is replaced."""
     from sphflume import flume_calibration as fc
-    from sphflume.flume import ghost_velocity_estimate
+    from sphflume.flume import with_resolved_ghost_velocity
 
-    if spec.mode == "formula" or case.flume.ghost_velocity == AUTO:
-        u_g, _err = ghost_velocity_estimate(case, spec.formula)
-        case = case.replace(flume={"ghost_velocity": u_g})
+    if spec.mode == "formula":
+        case = case.replace(flume={"ghost_velocity": AUTO})
+    # "auto" becomes the formula's number, with the SPS form it resolved to pinned
+    case = with_resolved_ghost_velocity(case, spec.formula)
     u_start = float(case.flume.ghost_velocity)
     if spec.mode == "calibrate":
         cal, res = fc.calibrate_runs(case, folder, method=spec.method, x1=spec.x1,
