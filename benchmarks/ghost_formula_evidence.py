@@ -56,11 +56,14 @@ def merged_rows(tables: list[str]) -> list[dict[str, Any]]:
 
 
 def record(path: str, rows: list[dict[str, Any]], name: str = "ghost_formula_evidence") -> None:
-    """The held-out RMS of u_g/u* of results/NAME.csv, per regime and over all, into the
-    formula file at ``path`` (``held_out`` beside each fit's ``chosen``)."""
+    """The held-out RMS of u_g/u* of results/NAME.csv (several stems: comma-separated), per
+    regime and over all, into the formula file at ``path`` (``held_out`` beside each fit's
+    ``chosen``)."""
     u_star = {r["name"].split("-")[0]: r["u_star"] for r in rows}
-    with open(RESULTS / f"{name}.csv", newline="") as f:
-        ev = list(csv.DictReader(f))
+    ev = []
+    for stem in name.split(","):
+        with open(RESULTS / f"{stem}.csv", newline="") as f:
+            ev += list(csv.DictReader(f))
     dev: dict[str, list[float]] = {}
     for r in ev:
         d = (float(r["u_g_formula"]) - float(r["u_g_calibrated"])) / u_star[r["case"]]
@@ -72,9 +75,9 @@ def record(path: str, rows: list[dict[str, Any]], name: str = "ghost_formula_evi
         if reg in fits:
             fits[reg]["held_out"] = {
                 "rmse": math.sqrt(sum(d * d for d in ds) / len(ds)), "n": len(ds),
-                "source": f"benchmarks/results/{name}.csv"}
+                "source": " + ".join(f"benchmarks/results/{s}.csv" for s in name.split(","))}
             print(f"{reg}: held-out RMS of u_g/u* {fits[reg]['held_out']['rmse']:.3f} "
-                  f"({len(ds)} conditions); LOCO {fits[reg]['chosen']['loco_rmse']:.3f}")
+                  f"({len(ds)} held-out cases); LOCO {fits[reg]['chosen']['loco_rmse']:.3f}")
     ghost_formula.write_data(data, path)
 
 
@@ -130,7 +133,8 @@ def main() -> None:
     ap.add_argument("--calibrated", metavar="TABLE.csv",
                     help="a calibrated table whose MRE and u_g are added as columns")
     ap.add_argument("--name", default="ghost_formula_evidence",
-                    help="stem of the result files under benchmarks/results/")
+                    help="stem of the result files under benchmarks/results/ (with --record, "
+                         "several comma-separated)")
     ap.add_argument("--record", metavar="FORMULA.json",
                     help="write the held-out errors of the committed evidence into this formula "
                          "file and exit")
