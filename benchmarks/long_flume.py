@@ -8,6 +8,7 @@ with ``run.gauges_H`` and ``run.stations_H`` set) and writes a Markdown summary:
   volume sum m/rho in bins of ``--bin`` H divided by the bin length (each particle's mass
   from its volume dp dy at t = 0, matched by id), and the least-squares slope of the
   surface between the first and last gauge, against the bed's;
+- the test section's total shear stress against u*^2 (1 - y/H), median over the main zone;
 - the profile stations' depth-mean velocity and MRE by zone.
 
     python benchmarks/long_flume.py RUN [RUN ...] [--from 20] [--window 2] [--bin 5]
@@ -53,8 +54,11 @@ def summarise(run: Path, t_from: float, window: float, bin_H: float) -> list[str
             fluid = fr["kind"][:] == 0
             ids = fr["id"][:][fluid]
             vol = np.array([mass[i] for i in ids.tolist()]) / fr["density"][:][fluid]
+            if fr.attrs["time"] >= res.get("level_time", np.inf) - 1e-9:
+                vol *= res["level_factor"]  # flume.level_window scaled every fluid mass
             V, _ = np.histogram(fr["position"][:][fluid, 0], edges, weights=vol)
             surf.append(V / np.diff(edges))
+        prof = {k: f["profiles"][k][()] for k in ("y", "tau_total", "tau_balance", "tau_theory")}
         stations = {name: dict(st.attrs) for name, st in f["stations"].items()}
         st_u = {}
         for name, st in f["stations"].items():
@@ -67,7 +71,25 @@ def summarise(run: Path, t_from: float, window: float, bin_H: float) -> list[str
            f"{case.flume.length_H:g} H, dp = {dp * 1e3:g} mm, {int(res['steps'])} steps, "
            f"{int(res['particles'])} particles, {res['wall_seconds']:.0f} s wall; "
            f"MRE inner / main / near-surface {100 * res['mre_inner']:.2f} / "
-           f"{100 * res['mre_main']:.2f} / {100 * res['mre_surface']:.2f} %", "",
+           f"{100 * res['mre_main']:.2f} / {100 * res['mre_surface']:.2f} %", ""]
+    xi = prof["y"] / H
+    band = (xi > 0.2) & (xi < 0.8) & (np.abs(prof["tau_theory"]) > 0)
+    ratios = {k: float(np.nanmedian(prof[k][band] / prof["tau_theory"][band]))
+              for k in ("tau_total", "tau_balance")}
+    out += [f"Test section's total stress over u*^2 (1 - y/H), median over 0.2-0.8 H: "
+            f"{ratios['tau_total']:.3f} ({ratios['tau_balance']:.3f} with the measured unsteady "
+            "term).", ""]
+    if "buffer_discharge" in res:
+        out += [f"Discharge control (flume.buffer_control = discharge): the buffers carry "
+                f"{res['buffer_discharge'] * 1e3:.3f} l/s per m; their depth at the end "
+                f"{res['buffer_depth'] * 1e3:.2f} mm, so U_buf at the end "
+                f"{res['buffer_velocity']:.4f} m/s (the U_buf above).", ""]
+    if "level_factor" in res:
+        out += [f"Level (flume.level_window = {case.flume.level_window}): the gauges' mean over "
+                f"the window read {res['level_gauge_mean'] * 1e3:.3f} mm; at "
+                f"{res['level_time']:.2f} s the water was topped up by "
+                f"{(res['level_factor'] - 1) * 100:.3f} %.", ""]
+    out += [
            "### Gauges [mm], means over windows", "",
            "| window [s] | " + " | ".join(f"{x:g} H" for x in gx) + " | max off H |",
            "|---|" + "---:|" * (len(gx) + 1)]

@@ -73,6 +73,16 @@ RUNS = [
     # buffers' hydrostatic state 1 H past the inflow buffer (boundaries/buffers.hpp).
     ("H50s2ks10(2) buffers 50H, bed held 1 H", "H50s2ks10(2)",
      ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1"]),
+    # The same flume with nothing calibrated: the wall function's bed, the buffers carrying
+    # the periodic wall-function run's discharge U_buf H, the water topped up so that the
+    # gauges read H (sphflume.level), 24 s averaged over 20-24 s. Built from one finished run
+    # each (--row-from-runs LABEL RUN_H5; the commands are in the README).
+    ("H50s2ks10(3) buffers 50H, wall function, discharge, level", "H50s2ks10(3)",
+     ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
+      "flume.bed=wall_function", "flume.buffer_control=discharge"]),
+    ("H50s2ks10(2) buffers 50H, wall function, discharge, level", "H50s2ks10(2)",
+     ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
+      "flume.bed=wall_function", "flume.buffer_control=discharge"]),
 ]
 
 
@@ -183,8 +193,13 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     runs_by_path = dict(zip(paths, runs))
     best_path = paths[min(range(len(runs)), key=lambda i: abs(runs[i][1]))]
     runs.sort(key=lambda r: abs(r[1]))
-    (u1, f1, prof, res), (u2, f2, _, _) = runs[0], runs[1]
-    estimate = u1 - f1 * (u1 - u2) / (f1 - f2)
+    single = len(runs) == 1  # one run of the wall function's bed: nothing to calibrate
+    (u1, f1, prof, res) = runs[0]
+    if single:
+        estimate = u1
+    else:
+        u2, f2 = runs[1][0], runs[1][1]
+        estimate = u1 - f1 * (u1 - u2) / (f1 - f2)
     u_star = theory.friction_velocity(H, s_)
     gauges = np.asarray(res["gauge_depth"], dtype=float)
     row = {
@@ -209,6 +224,10 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
         "runs_outer_error": " ".join(f"{u:+.4f}:{fo * 100:+.2f}%" for u, fo, _, _ in
                                      sorted(runs, key=lambda r: r[0])),
     }
+    if single:
+        # u_g: the wall function's nodes' mean at the end; the run's own end time and window.
+        row.update(method=f"wall function, {float(res['end_time']):g} s", runs_outer_error="",
+                   end_time=float(res["end_time"]))
     folder = args.runs / _safe(label)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "row.json").write_text(json.dumps(row, indent=1))
@@ -329,7 +348,11 @@ def write_md(rows: list[dict], args: argparse.Namespace) -> str:
         "Periodic rows: u_g by the secant over fixed-u_g runs (runs: how many; the profile is the "
         "evaluated run nearest the estimate) or by the single-run controller. Buffered rows: the "
         "u_g of the periodic row at the same dp, U_buf set by the gauge controller (frozen 1 s "
-        "before the averaging window). u_g is that of the reported run, the estimate the "
+        "before the averaging window). Wall-function rows: nothing calibrated, one run of the "
+        "wall function's bed (u_g: its nodes' mean at the end) with the buffers carrying the "
+        "periodic wall-function run's discharge and the water topped up so that the gauges "
+        "read H (sphflume.level), run to the time in the method column and averaged over its "
+        "last 4 s. u_g is that of the reported run, the estimate the "
         "method's final value; 'secant, by hand': the secant's runs launched one by one, "
         "listed below the table. wall: all runs of the row. Paper: u_g = -0.025 m/s "
         "(u_g/u* = -0.798) and U_buf = 0.312 m/s for H50s2ks10, gauges within 0.08 %, MRE < 2 % "

@@ -40,6 +40,8 @@ else:  # pragma: no cover - Python 3.10
 AUTO = "auto"
 #: |u_g| and U_buf at most this many times the log-law depth mean (a number, or auto's estimate).
 VELOCITY_BOUND = 5.0
+#: Rounding slack of sample times k * sample_interval against a window's ends.
+_WINDOW_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -143,6 +145,27 @@ class Flume:
              "buffer, in H (0: under the buffers and beyond the ends only)", unit="H",
         engine="buffer_bed_hold")
     initial: str = _key("log_law", "initial velocity", choices=("log_law", "uniform", "rest"))
+    buffer_control: str = _key(
+        "velocity", "buffers: velocity = the buffers force U_buf (paper); discharge = they "
+                    "carry the unit discharge U_buf H, their velocity set every sample to "
+                    "U_buf H / their depth (sphflume.level: the outflow buffer piles the "
+                    "arriving flow's upper rows up, so U_buf alone passes more than U_buf H)",
+        choices=("velocity", "discharge"))
+    # 0.5 s: the strip over the two buffers (6 dp) moves by up to a particle's volume, dp / 6
+    # of depth, as particles cross its edges; 25 samples (at 0.02 s) average that down about
+    # fivefold, while 0.5 s stays short against the 50 H flume's own times (the fill time
+    # L / U and the period of the long wave between the buffers, 8 and 7 s). A depth moving
+    # at dh/dt makes the filtered one lag by about filter * dh/dt, and the discharge err by
+    # that over h (tests/test_level.py runs a short flume, whose transients are fast, at 0.05).
+    buffer_discharge_filter: float = _key(
+        0.5, "buffer_control = discharge: time constant of the low-pass filter on the buffers' "
+             "depth (against the particle-count noise of the strip, 6 dp wide)", unit="s")
+    level_window: list[float] = _key(
+        [], "buffers: [t0, t1]: the gauges' mean depth averaged over t0-t1 s and the water "
+            "topped up at t1 so that it reads H (sphflume.level: a recycled flume's water is "
+            "fixed by its fill, and the developing stretch past the inflow holds more than the "
+            "normal depth); t1 before run.spinup; [] = off (the fill only)",
+        unit="s", kind=list)
 
 
 @dataclass(frozen=True)
@@ -614,6 +637,23 @@ def validate(case: Case) -> None:
                    f"must lie in [0, flume.length_H = {fl.length_H:g}] (H)")
     if not r.end_time > 0:
         raise _bad("run.end_time", r.end_time, "must be positive [s]")
+    if fl.buffer_control != "velocity" and fl.mode != "buffers":
+        raise _bad("flume.buffer_control", fl.buffer_control, "controls the buffers of a "
+                   "buffered flume (flume.mode = buffers)")
+    if not fl.buffer_discharge_filter > 0:
+        raise _bad("flume.buffer_discharge_filter", fl.buffer_discharge_filter,
+                   "must be positive [s]")
+    lw = fl.level_window
+    if lw:
+        if fl.mode != "buffers":
+            raise _bad("flume.level_window", lw, "levels a buffered flume (flume.mode = "
+                       "buffers); a periodic flume's gauges read its fill, H")
+        if len(lw) != 2 or not 0 <= lw[0] < lw[1] < r.spinup:
+            raise _bad("flume.level_window", lw, f"must be [t0, t1] with 0 <= t0 < t1 < "
+                       f"run.spinup = {r.spinup:g} s (the averaging starts after the top-up)")
+        if math.ceil(lw[0] / r.sample_interval - _WINDOW_SLACK) * r.sample_interval >= lw[1] - 1e-12:
+            raise _bad("flume.level_window", lw, f"no gauge sample (every run.sample_interval "
+                       f"= {r.sample_interval:g} s) falls in it")
     if not 0 <= r.spinup < r.end_time:
         raise _bad("run.spinup", r.spinup, f"must lie in [0, end_time = {r.end_time})")
     for key in ("sample_interval", "output_interval", "checkpoint_interval",

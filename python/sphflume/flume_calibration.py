@@ -377,6 +377,10 @@ def calibrate_buffer_velocity(case: Case, out_dir: Path, *,
     """
     if case.flume.mode != "buffers":
         raise ValueError("calibrate_buffer_velocity needs flume.mode = 'buffers'")
+    if case.flume.buffer_control != "velocity":
+        raise ValueError("calibrate_buffer_velocity moves U_buf by the gauges' tilt, which "
+                         "flume.buffer_control = 'discharge' sets at every sample itself: "
+                         "calibrate with buffer_control = 'velocity'")
     f = case.flow
     U = theory.depth_mean_velocity(f.H, f.s, f.ks, g=f.g, nu=f.nu)
     ub = starting_buffer_velocity(case)

@@ -37,6 +37,7 @@ from sphflume.flume import (
     station_windows,
     x_window,
 )
+from sphflume.level import DischargeHook, LevelHook
 from sphflume.output import (
     CheckpointError,
     RunWriter,
@@ -295,12 +296,20 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
         shape = ("uniform" if case.flume.buffer_profile == "uniform"
                  else "log-law shape, depth mean U_buf")
         lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s ({shape})")
+        if case.flume.buffer_control == "discharge":
+            lines.append(f"  buffer control: discharge, the buffers carry U_buf H = "
+                         f"{float(scene.meta['buffer_velocity']) * case.flow.H * 1e3:.4f} "
+                         "l/s per m at whatever depth they hold (flume.buffer_control)")
         if case.flume.buffer_bed_ramp_H > 0 and case.flume.bed == "ghost_velocity":
             lines.append(f"  bed under the inflow buffer at the buffer's near-bed velocity, "
                          f"ramped to u_g over {case.flume.buffer_bed_ramp_H:g} H past it")
         if case.flume.buffer_bed_hold_H > 0:
             lines.append(f"  bed held at the hydrostatic state {case.flume.buffer_bed_hold_H:g} H "
                          "past the inflow buffer")
+        lw = case.flume.level_window
+        if lw:
+            lines.append(f"  level: the water topped up at {lw[1]:g} s so that the gauges' mean "
+                         f"over {lw[0]:g}-{lw[1]:g} s reads H (flume.level_window)")
     t = case.turbulence
     if t.model != "none":
         when = ("lagged: tau of the previous force evaluation, one pair pass each"
@@ -520,6 +529,10 @@ def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet:
         case = case.replace(run={"threads": int(threads)})
     case_toml = case_mod.dumps(case)
     scene = scene_from_case(case)
+    # The case's own hook (flume.level_window), checkpointed and resumed with the run's.
+    level = LevelHook(case) if case.flume.level_window else None
+    discharge = DischargeHook(case, scene) if case.flume.buffer_control == "discharge" else None
+    hooks = [*hooks, *(hk for hk in (discharge, level) if hk is not None)]
     set_threads(case.run.threads)
     sim = Simulation.from_scene(scene)
     prb = _Probes(case, scene)
@@ -551,6 +564,13 @@ def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet:
               quiet, digest)
         result = _results(case, sim, prb, loop, loop.wall_seconds(),
                           writer.path if writer is not None else None)
+        if level is not None:
+            result.extra["level"] = level.results()
+            result.extra["level_lines"] = level.lines()
+        if discharge is not None:
+            result.extra["level"] = {**result.extra.get("level", {}), **discharge.results()}
+            result.extra["level_lines"] = [*result.extra.get("level_lines", []),
+                                           *discharge.lines(sim)]
         if writer is not None:
             _write_results(writer, case, sim, result)
     finally:
@@ -767,6 +787,7 @@ def _write_results(writer: RunWriter, case: Case, sim: Simulation,
         "bed": case.flume.bed,
         **({"buffer_velocity": sim.buffer_velocity} if sim.buffer_velocity is not None else {}),
         **{k: res.extra[k] for k in ("bed_friction_velocity", "bed_stress") if k in res.extra},
+        **res.extra.get("level", {}),
     })
 
 
@@ -792,6 +813,7 @@ def summary_lines(res: RunResult) -> list[str]:
                      f"{(u_tau / u_star - 1) * 100:+.2f} %), bed stress {tau_b:.4f} Pa "
                      f"(rho g H s = {f.rho0 * u_star ** 2:.4f}, "
                      f"{(tau_b / (f.rho0 * u_star ** 2) - 1) * 100:+.2f} %)")
+    lines += res.extra.get("level_lines", [])
     if res.path is not None:
         lines.append(f"output: {res.path}")
     return lines
