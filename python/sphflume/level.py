@@ -30,8 +30,10 @@ relax to a normal depth by itself: the uniform raise stays where it was put.
 
 The discharge. The buffers force u = U_buf, so they pass U_buf h_b, h_b the depth they hold,
 not U_buf H. And h_b is not H: the outflow buffer slows the fast upper rows of the arriving
-flow to U_buf, and the water piles up in it. Measured on the same run after the top-up:
-h_b = 51.1 mm over the two buffers at 20 s, the test section carrying 16.25e-3 m^2/s at
+flow to U_buf, and the water piles up in it. Measured on the same flume with the water
+topped up and the buffers forcing U_buf (benchmarks/results/
+long_flume_50H_dp3_discharge_level.md, its second run): h_b = 51.1 mm over the two buffers
+at 20 s, the test section carrying 16.25e-3 m^2/s at
 49.99 mm against U_buf H = 15.94e-3 (its depth mean 0.325 m/s against the periodic flume's
 0.3187 at depth H); the surface falls along the whole flume at 1.4e-4 (friction above the
 drive) and the gauges spread over 0.1 mm. With ``buffer_control = "discharge"`` the
@@ -39,9 +41,9 @@ buffers' velocity is set at every sample to U_buf H / h_b, h_b the fluid volume 
 unit length in a strip over both buffers (across the seam, the volume gauge of
 :func:`sphflume.probes.free_surface_elevation`), low-pass filtered over
 ``flume.buffer_discharge_filter`` s against the particle-count noise of a strip 6 dp wide
-(its default and why: sphflume.case). U_buf of
-the case is then the depth-mean velocity of the flow the flume is to carry at depth H (the
-periodic flume's, or the log law's).
+(its default and why: sphflume.case). U_buf of the case is then the depth-mean velocity of
+the flow the flume is to carry at depth H (the periodic flume's, or the log law's). With
+both, the gauges of that flume read H within 0.08 % (README: The buffered flume's level).
 """
 
 from __future__ import annotations
