@@ -226,8 +226,16 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
     }
     if single:
         # u_g: the wall function's nodes' mean at the end; the run's own end time and window.
-        row.update(method=f"wall function, {float(res['end_time']):g} s", runs_outer_error="",
-                   end_time=float(res["end_time"]))
+        row.update(method=f"wall function, {round(float(res['end_time']), 3):g} s",
+                   runs_outer_error="", end_time=round(float(res["end_time"]), 3))
+        with h5py.File(best_path, "r") as h:
+            if "stations" in h:
+                st = {}
+                for g in h["stations"].values():
+                    sp = {k: g[k][()] for k in g}
+                    sp["errors"] = {k: float(g.attrs[f"mre_{k}"]) for k in ("main", "surface")}
+                    st[float(g.attrs["x_H"])] = sp
+                row["stations"] = stations_text(st)
     folder = args.runs / _safe(label)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "row.json").write_text(json.dumps(row, indent=1))
@@ -426,13 +434,19 @@ def main() -> None:
             source, args)
         print(rows[label], flush=True)
         ordered = [rows[l] for l, _, _ in RUNS if l in rows]
-        with open(RESULTS / "reproduce_paper.csv", "w", newline="") as fh:
-            keys = list(dict.fromkeys(k for r in ordered for k in r))
-            w = csv.DictWriter(fh, fieldnames=keys, restval="")
-            w.writeheader()
-            w.writerows(ordered)
+        write_csv(ordered)
         write_md(ordered, args)
-    print(write_md([rows[l] for l, _, _ in RUNS if l in rows], args))
+    ordered = [rows[l] for l, _, _ in RUNS if l in rows]
+    write_csv(ordered)  # rows built from finished runs (--row-from-runs) too
+    print(write_md(ordered, args))
+
+
+def write_csv(rows: list[dict]) -> None:
+    with open(RESULTS / "reproduce_paper.csv", "w", newline="") as fh:
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        w = csv.DictWriter(fh, fieldnames=keys, restval="")
+        w.writeheader()
+        w.writerows(rows)
 
 
 if __name__ == "__main__":
