@@ -9,7 +9,9 @@ of the table. The criterion (issue: the formula's single run within 1 percentage
 the calibrated run in the main and near-surface zones) is checked per case. The paper's
 printed formulas (eqs. 17-19) are evaluated on the same cases. Writes
 benchmarks/results/ghost_formula_evidence.{md,csv}; runs are kept under
-runs/ghost_formula_evidence/ and reused.
+runs/ghost_formula_evidence/ and reused: a held-out formula file and its run folder are
+named by the condition and a digest of the rows it was fitted on, so that a run after the
+tables change fits and runs afresh instead of reusing a formula of the old table.
 
     python benchmarks/ghost_formula_evidence.py [--table TABLE.csv [TABLE.csv ...]]
         [--cases "H50s2ks10(4)" "H50s1ks005(4)" ...] [--jobs 2] [--cfl 0.4]
@@ -36,6 +38,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
+import json
 import math
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -98,6 +102,12 @@ def _held_out(name: str, train: list[dict[str, Any]], source: str, formula_path:
                "inner": res.errors["inner"], "wall_seconds": res.wall_seconds}
 
 
+def _digest(train: list[dict[str, Any]]) -> str:
+    """A short digest of the rows a held-out formula is fitted on (their order kept)."""
+    text = json.dumps(train, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
 def _typed(r: dict[str, str]) -> dict[str, Any]:
     """A stored row with its numbers and flags as numbers and flags (rows written before the
     cfl column ran at 0.2)."""
@@ -158,16 +168,18 @@ def main() -> None:
             raise SystemExit(f"{name}: no finished row in {ref_name}")
         cond = (p["H"], p["s"], p["ks"])
         train = [r for r in rows if (r["H"], r["s"], r["ks"]) != cond]
-        path = Path(args.runs) / f"formula-without-{name}{tag}.json"
-        prepared.append((name, p, cal, train, path))
+        digest = _digest(train)
+        path = Path(args.runs) / f"formula-without-{name}{tag}-{digest}.json"
+        prepared.append((name, p, cal, train, path, digest))
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         futures = [pool.submit(_held_out, name, train, f"{table_names} without {name}",
-                               str(path), str(Path(args.runs) / f"{name}-cfl{args.cfl:g}{tag}"),
+                               str(path),
+                               str(Path(args.runs) / f"{name}-cfl{args.cfl:g}{tag}-{digest}"),
                                args.cfl, args.overrides)
-                   for name, _p, _c, train, path in prepared]
+                   for name, _p, _c, train, path, digest in prepared]
         results = [f.result() for f in futures]
     out = []
-    for (name, p, cal, _train, _path), (e, res) in zip(prepared, results):
+    for (name, p, cal, _train, _path, _key), (e, res) in zip(prepared, results):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", theory.UnverifiedFormulaWarning)
             paper = theory.epr_ghost_velocity(p["H"], p["s"], p["ks"], p["dp"])
