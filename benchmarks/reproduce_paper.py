@@ -75,15 +75,23 @@ RUNS = [
      ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1"]),
     # The same flume with nothing calibrated: the wall function's bed, the buffers carrying
     # the periodic wall-function run's discharge U_buf H, the water topped up so that the
-    # gauges read H (sphflume.level), 24 s averaged over 20-24 s. Built from one finished run
-    # each (--row-from-runs LABEL RUN_H5; the commands are in the README).
+    # gauges read H (sphflume.level), 24 s averaged over 20-24 s. Nothing to calibrate, so
+    # this script does not run them: their rows are built from one finished run each
+    # (--row-from-runs LABEL RUN_H5), run with these settings (FROM_RUNS).
     ("H50s2ks10(3) buffers 50H, wall function, discharge, level", "H50s2ks10(3)",
      ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
-      "flume.bed=wall_function", "flume.buffer_control=discharge"]),
+      "flume.bed=wall_function", "flume.buffer_velocity=0.3187", "flume.ghost_velocity=0.08",
+      "flume.buffer_control=discharge", "flume.level_window=[12,18]", "run.end_time=24",
+      "run.spinup=20", "run.stations_H=[10,20,30,40]"]),
     ("H50s2ks10(2) buffers 50H, wall function, discharge, level", "H50s2ks10(2)",
      ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
-      "flume.bed=wall_function", "flume.buffer_control=discharge"]),
+      "flume.bed=wall_function", "flume.buffer_velocity=0.3176", "flume.ghost_velocity=0.09",
+      "flume.buffer_control=discharge", "flume.level_window=[12,18]", "run.end_time=24",
+      "run.spinup=20", "run.stations_H=[10,20,30,40]"]),
 ]
+#: Rows built only from finished runs (``sphflume run SOURCE --set ...`` with their settings,
+#: then --row-from-runs): the script keeps their stored or committed row and runs nothing.
+FROM_RUNS = {label for label, _, ov in RUNS if "flume.bed=wall_function" in ov}
 
 
 #: Second secant points: the u_g the single-run controller (12 s, control 5-9 s, gain 0.4)
@@ -410,7 +418,8 @@ def main() -> None:
     ap.add_argument("--runs", type=Path, default=Path("runs/reproduce"))
     ap.add_argument("--fresh", action="store_true", help="ignore rows stored by earlier runs")
     ap.add_argument("--row-from-runs", nargs="+", metavar=("LABEL", "RUN_H5"),
-                    help="build LABEL's row from finished fixed-u_g runs (secant estimate)")
+                    help="build LABEL's row from finished fixed-u_g runs (secant estimate), "
+                         "or from one run that calibrates nothing (the wall-function rows)")
     args = ap.parse_args()
     if args.row_from_runs:
         label, *paths = args.row_from_runs
@@ -420,7 +429,7 @@ def main() -> None:
     rows: dict[str, dict] = {}
     committed = _committed_rows()
     for label, source, ov in RUNS:
-        if args.only and not any(label.startswith(o) for o in args.only):
+        if label in FROM_RUNS or (args.only and not any(label.startswith(o) for o in args.only)):
             stored = args.runs / _safe(label) / "row.json"
             if stored.exists():  # keep finished rows in the table
                 rows[label] = fill_stations(refresh_ratios(

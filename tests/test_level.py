@@ -92,9 +92,14 @@ def test_level_window_tops_up_by_the_gauges_mean_and_resumes_exactly(tmp_path) -
                                rtol=1e-12)
     # Interrupted before the top-up and after it, the resumed runs end where the straight
     # one does (the hook's sums and its factor are in the checkpoint).
+    from sphflume.output import list_checkpoints, read_checkpoint
+
     for k, steps in enumerate((300, 900)):
         with pytest.raises(RunInterrupted):
             run_case(case, tmp_path / f"b{k}", quiet=True, max_steps=steps)
+        # The first resumes before the top-up, the second after it.
+        held = read_checkpoint(list_checkpoints(tmp_path / f"b{k}")[-1])["level"]["factor"]
+        assert np.isnan(held) if k == 0 else held == lv["level_factor"]
         resumed = run_case(case, tmp_path / f"b{k}", quiet=True, resume=True)
         assert resumed.extra["level"] == lv
         rs = resumed.extra["sim"]
@@ -105,10 +110,16 @@ def test_level_window_tops_up_by_the_gauges_mean_and_resumes_exactly(tmp_path) -
 
 @pytest.mark.parametrize("extra, match", [
     (["flume.mode=periodic"], "buffered flume"),
+    (["flume.mode=periodic", "flume.level_window=[]", "flume.buffer_control=discharge"],
+     "buffered flume"),
+    (["flume.buffer_control=discharge", "flume.buffer_profile=log_law"], "uniform"),
+    (["flume.buffer_discharge_filter=0"], "must be positive"),
     (["flume.level_window=[0.1, 0.45]"], "run.spinup"),
+    (["flume.level_window=[0.1, 0.39]"], "run.spinup"),  # its top-up sample is 0.4 = spinup
     (["flume.level_window=[0.3, 0.1]"], "t0 < t1"),
     (["flume.level_window=[0.1]"], "t0 < t1"),
-    (["flume.level_window=[0.101, 0.115]"], "no gauge sample"),
+    (["flume.level_window=[0.101, 0.135]"], "fewer than two"),
+    (["flume.level_window=[0.1, 0.2]", "run.sample_interval=0"], "run.sample_interval"),
 ])
 def test_level_window_is_checked(extra: list[str], match: str) -> None:
     with pytest.raises(case_mod.CaseError, match=match):
@@ -195,3 +206,26 @@ def test_discharge_control_passes_u_buf_h_where_velocity_control_passes_u_buf_h_
     assert flux_q == pytest.approx(U0 * H, rel=tol)
     # ... which the velocity control's flux is not.
     assert abs(flux_v / (U0 * H) - 1) > 2 * tol
+
+
+@pytest.mark.slow
+def test_paper_flume_with_discharge_and_level_reads_h_within_0_1_percent(tmp_path) -> None:
+    # The paper's 50 H flume at dp = 4 mm with nothing calibrated: the wall function's bed,
+    # the buffers carrying the discharge of the periodic wall-function run at depth H (its
+    # depth mean 0.3194 m/s, benchmarks/results/case_grid_wall_function_eddy.csv), the water
+    # topped up at 18 s, 24 s averaged over 20-24 s (README: The buffered flume's level; at
+    # dp = 3 and 2 mm in benchmarks/results/long_flume_50H_dp*_discharge_level.md). Every
+    # gauge within 0.1 % of H (the paper reports 0.08 %), and the test section carries the
+    # discharge at depth H: its depth-mean velocity is U_buf to the gauges' 0.1 % and the
+    # running mean's scatter.
+    U_buf = 0.3194
+    case = case_mod.load("H50s2ks10(4)", [
+        "flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
+        "flume.bed=wall_function", f"flume.buffer_velocity={U_buf}",
+        "flume.buffer_control=discharge", "flume.level_window=[12, 18]",
+        "run.end_time=24", "run.spinup=20", "output.frames=false", "run.stations_H=[]"])
+    res = run_case(case, tmp_path, quiet=True)
+    depth = np.asarray(res.gauges_mean)
+    assert np.abs(depth / case.flow.H - 1).max() <= 1e-3, depth
+    assert res.depth_mean_u == pytest.approx(U_buf, rel=5e-3)
+    assert res.extra["level"]["level_factor"] > 1  # the plug's stretch holds more than H

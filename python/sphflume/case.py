@@ -637,23 +637,6 @@ def validate(case: Case) -> None:
                    f"must lie in [0, flume.length_H = {fl.length_H:g}] (H)")
     if not r.end_time > 0:
         raise _bad("run.end_time", r.end_time, "must be positive [s]")
-    if fl.buffer_control != "velocity" and fl.mode != "buffers":
-        raise _bad("flume.buffer_control", fl.buffer_control, "controls the buffers of a "
-                   "buffered flume (flume.mode = buffers)")
-    if not fl.buffer_discharge_filter > 0:
-        raise _bad("flume.buffer_discharge_filter", fl.buffer_discharge_filter,
-                   "must be positive [s]")
-    lw = fl.level_window
-    if lw:
-        if fl.mode != "buffers":
-            raise _bad("flume.level_window", lw, "levels a buffered flume (flume.mode = "
-                       "buffers); a periodic flume's gauges read its fill, H")
-        if len(lw) != 2 or not 0 <= lw[0] < lw[1] < r.spinup:
-            raise _bad("flume.level_window", lw, f"must be [t0, t1] with 0 <= t0 < t1 < "
-                       f"run.spinup = {r.spinup:g} s (the averaging starts after the top-up)")
-        if math.ceil(lw[0] / r.sample_interval - _WINDOW_SLACK) * r.sample_interval >= lw[1] - 1e-12:
-            raise _bad("flume.level_window", lw, f"no gauge sample (every run.sample_interval "
-                       f"= {r.sample_interval:g} s) falls in it")
     if not 0 <= r.spinup < r.end_time:
         raise _bad("run.spinup", r.spinup, f"must lie in [0, end_time = {r.end_time})")
     for key in ("sample_interval", "output_interval", "checkpoint_interval",
@@ -668,6 +651,32 @@ def validate(case: Case) -> None:
         raise _bad("run.dt_collapse", r.dt_collapse, "must lie in (0, 1)")
     if r.threads < 0:
         raise _bad("run.threads", r.threads, "must be an integer >= 0 (0 = all cores)")
+    if fl.buffer_control != "velocity" and fl.mode != "buffers":
+        raise _bad("flume.buffer_control", fl.buffer_control, "controls the buffers of a "
+                   "buffered flume (flume.mode = buffers)")
+    if fl.buffer_control == "discharge" and fl.buffer_profile != "uniform":
+        raise _bad("flume.buffer_control", fl.buffer_control, "the discharge control sets a "
+                   "uniform buffer velocity from the buffers' depth; with buffer_profile = "
+                   f"{fl.buffer_profile} the shape above H would carry more than U_buf H")
+    if not fl.buffer_discharge_filter > 0:
+        raise _bad("flume.buffer_discharge_filter", fl.buffer_discharge_filter,
+                   "must be positive [s]")
+    lw = fl.level_window
+    if lw:
+        if fl.mode != "buffers":
+            raise _bad("flume.level_window", lw, "levels a buffered flume (flume.mode = "
+                       "buffers); a periodic flume's gauges read its fill, H")
+        si = r.sample_interval
+        if len(lw) != 2 or not 0 <= lw[0] < lw[1] <= r.spinup - si + 1e-12:
+            raise _bad("flume.level_window", lw, f"must be [t0, t1] with 0 <= t0 < t1 <= "
+                       f"run.spinup - run.sample_interval = {r.spinup - si:g} s (the top-up "
+                       "comes at the first sample at or after t1, before the averaging)")
+        # A sample due at k * sample_interval comes at the first step end at or after it, so
+        # two due in [t0, t1) guarantee one that the window counts.
+        first = math.ceil(lw[0] / si - _WINDOW_SLACK)
+        if (first + 1) * si >= lw[1] - 1e-12:
+            raise _bad("flume.level_window", lw, f"holds fewer than two gauge samples (every "
+                       f"run.sample_interval = {si:g} s)")
     xw = r.x_window_H
     if isinstance(xw, list) and (len(xw) != 2 or not 0 <= xw[0] < xw[1] <= fl.length_H):
         raise _bad("run.x_window_H", xw, f"must be [x0, x1] with 0 <= x0 < x1 <= length_H = {fl.length_H}")

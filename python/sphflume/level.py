@@ -49,6 +49,7 @@ both, the gauges of that flume read H within 0.08 % (README: The buffered flume'
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -62,12 +63,16 @@ if TYPE_CHECKING:
 _SLACK = 1e-9
 
 
-def top_up(sim: Simulation, factor: float, bed_y: float = 0.0) -> None:
-    """Scale every fluid particle's height above ``bed_y``, its mass and its pressure by
-    ``factor`` (density from the equation of state), then evaluate the rates again."""
+def top_up(sim: Simulation, factor: float) -> None:
+    """Scale every fluid particle's height above the bed (``config.bed_y``), its mass and its
+    pressure by ``factor`` (density from the equation of state), then evaluate the rates
+    again. The buffers and the bed they hold are reset to the hydrostatic state of depth H
+    at every step anyway; the free bed keeps its state (an acoustic transient of order
+    g (factor - 1) H / c0, tests/test_level.py)."""
     if not (math.isfinite(factor) and 0.5 < factor < 2.0):
         raise ValueError(f"top-up factor {factor!r}: must be finite and within (0.5, 2)")
     cfg = sim.config
+    bed_y = cfg.bed_y
     fluid = sim.is_fluid
     pos = sim.field("position")
     pos[fluid, 1] = bed_y + (pos[fluid, 1] - bed_y) * factor
@@ -85,8 +90,11 @@ class LevelHook:
 
     name = "level"
 
-    def __init__(self, case: Case) -> None:
+    def __init__(self, case: Case,
+                 on_top_up: Callable[[Simulation, float], None] | None = None) -> None:
         t0, t1 = case.flume.level_window
+        # Told of the top-up: the discharge control's filtered depth (DischargeHook.rescale).
+        self.on_top_up = on_top_up
         self.t0, self.t1 = float(t0), float(t1)
         self.H = case.flow.H
         self.depth_sum = 0.0
@@ -115,6 +123,8 @@ class LevelHook:
         self.factor = self.H / self.gauge_mean
         self.time = sample.time
         top_up(sim, self.factor)
+        if self.on_top_up is not None:
+            self.on_top_up(sim, self.factor)
 
     def lines(self) -> list[str]:
         if not self.applied:
@@ -148,10 +158,7 @@ class DischargeHook:
 
     def __init__(self, case: Case, scene: Any) -> None:
         fl = case.flume
-        if not isinstance(fl.buffer_velocity, float):
-            self.unit_velocity = float(scene.meta["buffer_velocity"])
-        else:
-            self.unit_velocity = fl.buffer_velocity
+        self.unit_velocity = float(scene.meta["buffer_velocity"])  # "auto" resolved
         self.H = case.flow.H
         dp = case.numerics.dp
         self.width = 2 * fl.buffer_width_dp * dp
@@ -171,15 +178,22 @@ class DischargeHook:
 
     def on_sample(self, sim: Simulation, sample: Sample) -> None:
         d = self.buffer_depth(sample.snapshot)
-        if not math.isfinite(d) or d <= 0:
-            raise RuntimeError(f"flume.buffer_control = discharge: the buffers hold no water at "
-                               f"t = {sample.time:.4g} s")
+        if not (math.isfinite(d) and 0.5 * self.H < d < 2 * self.H):
+            raise RuntimeError(f"flume.buffer_control = discharge: the buffers hold "
+                               f"{d * 1e3:.4g} mm of water at t = {sample.time:.4g} s, not "
+                               f"within a factor 2 of H = {self.H * 1e3:g} mm")
         if math.isnan(self.depth):
             self.depth = d
         else:
             w = 1.0 - math.exp(-(sample.time - self.last_time) / self.filter)
             self.depth += w * (d - self.depth)
         self.last_time = sample.time
+        sim.set_buffer_velocity(self.unit_velocity * self.H / self.depth)
+
+    def rescale(self, sim: Simulation, factor: float) -> None:
+        """The water was topped up by ``factor`` (LevelHook): the buffers' depth with it at
+        once, not over the filter's time, and U_buf from it."""
+        self.depth *= factor
         sim.set_buffer_velocity(self.unit_velocity * self.H / self.depth)
 
     def results(self) -> dict[str, float]:

@@ -530,8 +530,9 @@ def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet:
     case_toml = case_mod.dumps(case)
     scene = scene_from_case(case)
     # The case's own hook (flume.level_window), checkpointed and resumed with the run's.
-    level = LevelHook(case) if case.flume.level_window else None
     discharge = DischargeHook(case, scene) if case.flume.buffer_control == "discharge" else None
+    level = (LevelHook(case, on_top_up=discharge.rescale if discharge is not None else None)
+             if case.flume.level_window else None)
     hooks = [*hooks, *(hk for hk in (discharge, level) if hk is not None)]
     set_threads(case.run.threads)
     sim = Simulation.from_scene(scene)
