@@ -50,14 +50,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from sphflume import probes
+
 if TYPE_CHECKING:
     from sphflume.case import Case
-    from sphflume.runner import Sample
     from sphflume.simulation import Simulation
+
+
+class Sample(Protocol):
+    """What the hooks read of the runner's sample (sphflume.runner.Sample; not imported:
+    the runner imports this module)."""
+
+    time: float
+    gauges: np.ndarray
+    snapshot: dict[str, np.ndarray]
 
 #: Slack on the window's ends, so that a sample due at t = t1 is not missed by rounding.
 _SLACK = 1e-9
@@ -170,8 +180,6 @@ class DischargeHook:
         self.last_time = math.nan
 
     def buffer_depth(self, snapshot: dict[str, np.ndarray]) -> float:
-        from sphflume import probes
-
         return float(probes.free_surface_elevation(
             snapshot["position"], snapshot["mass"], [0.0], self.h, self.rho0,
             density=snapshot["density"], width=self.width, period=self.length)[0])
