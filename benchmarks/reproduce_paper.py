@@ -238,12 +238,7 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
                    runs_outer_error="", end_time=round(float(res["end_time"]), 3))
         with h5py.File(best_path, "r") as h:
             if "stations" in h:
-                st = {}
-                for g in h["stations"].values():
-                    sp = {k: g[k][()] for k in g}
-                    sp["errors"] = {k: float(g.attrs[f"mre_{k}"]) for k in ("main", "surface")}
-                    st[float(g.attrs["x_H"])] = sp
-                row["stations"] = stations_text(st)
+                row["stations"] = stations_text(read_stations(h))
     folder = args.runs / _safe(label)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "row.json").write_text(json.dumps(row, indent=1))
@@ -277,14 +272,20 @@ def fill_stations(row: dict, source: str, args: argparse.Namespace) -> dict:
         with h5py.File(path, "r") as f:
             if "stations" not in f:
                 continue
-            st = {}
-            for g in f["stations"].values():
-                sp = {k: g[k][()] for k in g}
-                sp["errors"] = {k: float(g.attrs[f"mre_{k}"]) for k in ("main", "surface")}
-                st[float(g.attrs["x_H"])] = sp
+            st = read_stations(f)
         row["stations"] = stations_text(st)
         break
     return row
+
+
+def read_stations(f) -> dict[float, dict]:
+    """The profile stations of an open run file: per centre in H, its arrays and MRE."""
+    st = {}
+    for g in f["stations"].values():
+        sp = {k: g[k][()] for k in g}
+        sp["errors"] = {k: float(g.attrs[f"mre_{k}"]) for k in ("main", "surface")}
+        st[float(g.attrs["x_H"])] = sp
+    return st
 
 
 def refresh_ratios(row: dict, source: str, args: argparse.Namespace) -> dict:
