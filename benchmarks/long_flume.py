@@ -52,12 +52,15 @@ def summarise(run: Path, t_from: float, window: float, bin_H: float) -> list[str
             if fr.attrs["time"] < t_from - 1e-9:
                 continue
             fluid = fr["kind"][:] == 0
-            ids = fr["id"][:][fluid]
-            vol = np.array([mass[i] for i in ids.tolist()]) / fr["density"][:][fluid]
-            if fr.attrs["time"] > res.get("level_time", np.inf):
-                # flume.level_window scaled every fluid mass (a frame at the top-up's own
-                # time was written before it)
-                vol *= res["level_factor"]
+            if "mass" in fr:  # frames carry the masses (after a top-up, the scaled ones)
+                vol = fr["mass"][:][fluid] / fr["density"][:][fluid]
+            else:
+                ids = fr["id"][:][fluid]
+                vol = np.array([mass[i] for i in ids.tolist()]) / fr["density"][:][fluid]
+                if fr.attrs["time"] > res.get("level_time", np.inf):
+                    # flume.level_window scaled every fluid mass (a frame at the top-up's own
+                    # time was written before it)
+                    vol *= res["level_factor"]
             V, _ = np.histogram(fr["position"][:][fluid, 0], edges, weights=vol)
             surf.append(V / np.diff(edges))
         prof = {k: f["profiles"][k][()] for k in ("y", "tau_total", "tau_balance", "tau_theory")}

@@ -70,7 +70,7 @@ SETTINGS = ["flume.mode=buffers", "flume.length_H=6", "numerics.dp=0.005",
 
 
 def test_level_window_tops_up_by_the_gauges_mean_and_resumes_exactly(tmp_path) -> None:
-    case = case_mod.load("H50s2ks10", SETTINGS)
+    case = case_mod.load("H50s2ks10", [*SETTINGS, "output.frames=true", "run.output_interval=0.2"])
     straight = run_case(case, tmp_path / "a", quiet=True)
     lv = straight.extra["level"]
     with h5py.File(straight.path) as f:
@@ -90,6 +90,15 @@ def test_level_window_tops_up_by_the_gauges_mean_and_resumes_exactly(tmp_path) -
     fluid0 = scene.mass[scene.kind == 0].sum()
     np.testing.assert_allclose(sim.field("mass")[sim.is_fluid].sum(), lv["level_factor"] * fluid0,
                                rtol=1e-12)
+    # The frames carry the masses: the original ones before the top-up, scaled after it.
+    with h5py.File(straight.path) as f:
+        frames = sorted((f["frames"][k] for k in f["frames"]), key=lambda g: g.attrs["time"])
+        times = [float(g.attrs["time"]) for g in frames]
+        assert min(times) < lv["level_time"] < max(times)
+        for g, tf in zip(frames, times):
+            fl = g["kind"][()] == 0
+            expect = fluid0 * (lv["level_factor"] if tf > lv["level_time"] else 1.0)
+            assert g["mass"][()][fl].sum() == pytest.approx(expect, rel=1e-12), tf
     # Interrupted before the top-up and after it, the resumed runs end where the straight
     # one does (the hook's sums and its factor are in the checkpoint).
     from sphflume.output import list_checkpoints, read_checkpoint

@@ -34,7 +34,9 @@ import numpy as np
 
 from sphflume.output.xdmf import write_xdmf
 
-FRAME_FIELDS = ("position", "velocity", "density", "pressure", "kind", "id")
+# Mass is written because flume.level_window scales it during a run (a frame's volumes
+# m / rho then need no factor from elsewhere).
+FRAME_FIELDS = ("position", "velocity", "density", "pressure", "mass", "kind", "id")
 
 
 class OutputError(OSError):
