@@ -88,10 +88,17 @@ RUNS = [
       "flume.bed=wall_function", "flume.buffer_velocity=0.3176", "flume.ghost_velocity=0.09",
       "flume.buffer_control=discharge", "flume.level_window=[12,18]", "run.end_time=24",
       "run.spinup=20", "run.stations_H=[10,20,30,40]"]),
+    # The calibrated ghost bed (u_g of the periodic dp = 2 mm secant) with the same two
+    # controls; U_buf is the periodic ghost-bed run's depth mean. One run, built likewise.
+    ("H50s2ks10(2) buffers 50H, ghost calibrated, discharge, level", "H50s2ks10(2)",
+     ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
+      "flume.buffer_velocity=0.3195", "flume.ghost_velocity=0.032",
+      "flume.buffer_control=discharge", "flume.level_window=[12,18]", "run.end_time=24",
+      "run.spinup=20", "run.stations_H=[10,20,30,40]"]),
 ]
 #: Rows built only from finished runs (``sphflume run SOURCE --set ...`` with their settings,
 #: then --row-from-runs): the script keeps their stored or committed row and runs nothing.
-FROM_RUNS = {label for label, _, ov in RUNS if "flume.bed=wall_function" in ov}
+FROM_RUNS = {label for label, _, ov in RUNS if "flume.buffer_control=discharge" in ov}
 
 
 #: Second secant points: the u_g the single-run controller (12 s, control 5-9 s, gain 0.4)
@@ -233,8 +240,12 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
                                      sorted(runs, key=lambda r: r[0])),
     }
     if single:
-        # u_g: the wall function's nodes' mean at the end; the run's own end time and window.
-        row.update(method=f"wall function, {round(float(res['end_time']), 3):g} s",
+        # u_g: the wall function's nodes' mean at the end (or the ghost bed's fixed u_g); the
+        # run's own end time and window.
+        with h5py.File(best_path, "r") as h:
+            bed = case_mod.loads(h.attrs["case_toml"], str(best_path.parent)).flume.bed
+        what = "wall function" if bed == "wall_function" else "u_g of the periodic secant"
+        row.update(method=f"{what}, {round(float(res['end_time']), 3):g} s",
                    runs_outer_error="", end_time=round(float(res["end_time"]), 3))
         with h5py.File(best_path, "r") as h:
             if "stations" in h:
