@@ -88,6 +88,15 @@ RUNS = [
       "flume.bed=wall_function", "flume.buffer_velocity=0.3176", "flume.ghost_velocity=0.09",
       "flume.buffer_control=discharge", "flume.level_window=[12,18]", "run.end_time=24",
       "run.spinup=20", "run.stations_H=[10,20,30,40]"]),
+    # The wall function with the stress form of the SPS term (turbulence.sps_form = stress;
+    # auto picks the eddy-Laplacian form for the wall function); U_buf is the periodic
+    # stress-form wall-function run's depth mean (benchmarks/results/wall_function.md).
+    ("H50s2ks10(2) buffers 50H, wall function, stress SPS, discharge, level", "H50s2ks10(2)",
+     ["flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
+      "flume.bed=wall_function", "turbulence.sps_form=stress", "flume.buffer_velocity=0.3201",
+      "flume.ghost_velocity=0.03", "flume.buffer_control=discharge",
+      "flume.level_window=[12,18]", "run.end_time=24", "run.spinup=20",
+      "run.stations_H=[10,20,30,40]"]),
     # The calibrated ghost bed (u_g of the periodic dp = 2 mm secant) with the same two
     # controls; U_buf is the periodic ghost-bed run's depth mean. One run, built likewise.
     ("H50s2ks10(2) buffers 50H, ghost calibrated, discharge, level", "H50s2ks10(2)",
