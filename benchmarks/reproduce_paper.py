@@ -253,12 +253,11 @@ def row_from_runs(label: str, source: str, paths: list[Path], args: argparse.Nam
         # run's own end time and window.
         with h5py.File(best_path, "r") as h:
             bed = case_mod.loads(h.attrs["case_toml"], str(best_path.parent)).flume.bed
+            if "stations" in h:
+                row["stations"] = stations_text(read_stations(h))
         what = "wall function" if bed == "wall_function" else "u_g of the periodic secant"
         row.update(method=f"{what}, {round(float(res['end_time']), 3):g} s",
                    runs_outer_error="", end_time=round(float(res["end_time"]), 3))
-        with h5py.File(best_path, "r") as h:
-            if "stations" in h:
-                row["stations"] = stations_text(read_stations(h))
     folder = args.runs / _safe(label)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "row.json").write_text(json.dumps(row, indent=1))
