@@ -92,6 +92,39 @@ def test_plot(tmp_path) -> None:
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
 
+def _trapezoid(f: np.ndarray, x: np.ndarray) -> float:
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(x)))
+
+
+def test_buffer_shape_prints_a_runs_profile_as_a_loadable_measured_shape(tmp_path, capsys) -> None:
+    # The averaged profile of a run, printed as the [flume] lines of a buffered case: the
+    # heights are the bin edges 0..H, the values the profile interpolated there (constant
+    # below the lowest bin centre and above the highest), scaled to the engine's depth mean
+    # 1 (trapezoid over the samples, as the engine interpolates them linearly); U_buf is the
+    # run's depth mean.
+    from sphflume.flume import scene_from_case
+
+    assert main(["run", "--out", str(tmp_path), "--quiet", *QUICK]) == 0
+    capsys.readouterr()
+    assert main(["buffer-shape", str(tmp_path)]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if not ln.startswith("#")]
+    run = read_run(tmp_path / "run.h5")
+    y, u = run["profiles"]["y"], run["profiles"]["u"]
+    H = 0.05
+    text = "[flume]\nmode = \"buffers\"\nlength_H = 8\n" + "\n".join(lines) + "\n"
+    case = case_mod.loads(text)
+    assert case.flume.buffer_profile == "measured"
+    assert case.flume.buffer_velocity == pytest.approx(run["results"]["depth_mean_u"], abs=5e-6)
+    shape = np.asarray(case.flume.buffer_shape)
+    heights = np.linspace(0, H, len(y) + 1)
+    expect = np.interp(heights, y, u)
+    expect /= _trapezoid(expect, heights) / H
+    np.testing.assert_allclose(shape, expect, atol=6e-6)  # printed to 5 decimals
+    assert shape[-1] > 1.1 * shape[0]  # a sheared profile, not a plug
+    cfg = scene_from_case(case).params["buffer_profile"]
+    assert _trapezoid(np.asarray(cfg), heights) / H == pytest.approx(1.0, rel=1e-12)
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
@@ -100,6 +133,7 @@ def test_plot(tmp_path) -> None:
         (["run", "--set", "flow.H=-1"], "flow.H = -1.0 is not allowed"),
         (["check", "--set", "flume.wall_layers=2"], "at least 3 layers"),
         (["plot", "/nonexistent/run"], "does not exist"),
+        (["buffer-shape", "/nonexistent/run"], "does not exist"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(argv: list[str], message: str, capsys) -> None:

@@ -121,7 +121,13 @@ def test_level_window_tops_up_by_the_gauges_mean_and_resumes_exactly(tmp_path) -
     (["flume.mode=periodic"], "buffered flume"),
     (["flume.mode=periodic", "flume.level_window=[]", "flume.buffer_control=discharge"],
      "buffered flume"),
-    (["flume.buffer_control=discharge", "flume.buffer_profile=log_law"], "uniform"),
+    (["flume.buffer_profile=measured"], "at least two finite velocities"),
+    (["flume.buffer_profile=measured", "flume.buffer_shape=[1.0]"], "at least two"),
+    (["flume.buffer_profile=measured", "flume.buffer_shape=[1.0, -0.1]"], ">= 0"),
+    (["flume.buffer_profile=measured", "flume.buffer_shape=[0, 0]"], "not all 0"),
+    (["flume.buffer_profile=measured", "flume.buffer_shape=[1, 2]", "flume.mode=periodic",
+      "flume.level_window=[]"], "buffered flume"),
+    (["flume.buffer_shape=[1.0, 1.2]"], "only with flume.buffer_profile = measured"),
     (["flume.buffer_discharge_filter=0"], "must be positive"),
     (["flume.level_window=[0.1, 0.45]"], "run.spinup"),
     (["flume.level_window=[0.1, 0.39]"], "run.spinup"),  # its top-up sample is 0.4 = spinup
@@ -215,6 +221,43 @@ def test_discharge_control_passes_u_buf_h_where_velocity_control_passes_u_buf_h_
     assert flux_q == pytest.approx(U0 * H, rel=tol)
     # ... which the velocity control's flux is not.
     assert abs(flux_v / (U0 * H) - 1) > 2 * tol
+
+
+@pytest.mark.parametrize("shape", [
+    ["flume.buffer_profile=log_law"],
+    # a measured shape far from the plug, fastest at the top: above H, where the outflow
+    # buffer piles the water up, the buffers carry its top value
+    ["flume.buffer_profile=measured", "flume.buffer_shape=[0.5, 0.8, 1.0, 1.2, 1.6]"],
+])
+def test_discharge_control_with_a_shaped_buffer_passes_u_buf_h(tmp_path, shape) -> None:
+    # With a velocity shape f in the buffers, buffers holding h pass U_buf times their
+    # particles' int_0^h f dy (the volume gauge with each volume weighted by f(y)), which is
+    # neither h nor, on the discrete rows, the shape's own integral (the log-law shape's
+    # lowest row, where f ~ ln y, carries 1 % more at dp = 5 mm). The discharge control sets
+    # their velocity to U_buf H over that shaped depth, filtered, and the seam passes U_buf
+    # H, to the tolerance of the plug's test above.
+    base = ["flume.mode=buffers", "flume.length_H=6", "numerics.dp=0.005",
+            "run.end_time=3.5", "run.spinup=3.3", "run.output_interval=0.01",
+            "flume.buffer_velocity=0.25", f"flume.buffer_discharge_filter={FILTER}",
+            "output.frames=true", "flume.buffer_control=discharge", *shape]
+    case = case_mod.load("H50s2ks10", base)
+    scene = scene_from_case(case)
+    U0, H = float(scene.meta["buffer_velocity"]), case.flow.H
+    res = run_case(case, tmp_path, quiet=True)
+    flux, n, t, h = _seam_flux(res, 0.5)
+    assert n > 1200
+    lv = res.extra["level"]
+    assert res.extra["sim"].buffer_velocity == pytest.approx(
+        U0 * H / lv["buffer_shaped_depth"], rel=1e-12)
+    w2 = 2 * res.extra["sim"].config.buffer_width
+    dh = abs(_net_change(t, h))
+    tol = 2.0 / n + (FILTER / H + w2 / (U0 * H)) * dh / T_WINDOW
+    assert flux == pytest.approx(U0 * H, rel=tol)
+    # ... which the plug's rule, U_buf H / h_b, would miss by the shaped depth's excess
+    assert abs(lv["buffer_shaped_depth"] / lv["buffer_depth"] - 1) > 2 * tol
+
+
+T_WINDOW = 3.0  # s: the seam's count runs over 0.5-3.5 s
 
 
 @pytest.mark.slow

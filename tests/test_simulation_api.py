@@ -216,6 +216,39 @@ def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
     np.testing.assert_array_equal(sim.field("velocity")[in_buf, 1], 0.0)
 
 
+def test_measured_buffer_profile_forces_the_given_shape_at_depth_mean_u_buf() -> None:
+    # flume.buffer_profile = "measured": the given velocities at equally spaced heights over
+    # 0..H, scaled so that the engine's shape (linear between them) has depth mean 1, so the
+    # buffer particles move at U_buf times it: here a shape rising linearly from 1 to 3,
+    # whose trapezoid mean is 2, becomes 0.5 to 1.5.
+    from sphflume import case as case_mod
+    from sphflume.flume import measured_shape, scene_from_case, shape_from_profile
+
+    H = 0.05
+    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
+                                          "flume.buffer_profile=measured",
+                                          "flume.buffer_shape=[1, 1.5, 2, 2.5, 3]"])
+    sim = sphflume.Simulation.from_scene(scene_from_case(case))
+    sim.set_buffer_velocity(0.25)
+    sim.step(3)
+    x, y = sim.field("position")[:, 0], sim.field("position")[:, 1]
+    cfg = sim.config
+    np.testing.assert_allclose(cfg.buffer_profile, [0.5, 0.75, 1.0, 1.25, 1.5], rtol=1e-15)
+    in_buf = sim.is_fluid & ((x < cfg.x_min + cfg.buffer_width) | (x >= cfg.x_max - cfg.buffer_width))
+    u = sim.field("velocity")[in_buf, 0]
+    yc = np.clip(y[in_buf], 0, H)  # constant beyond the ends
+    np.testing.assert_allclose(u, 0.25 * (0.5 + yc / H), rtol=1e-12, atol=1e-15)
+    # from a binned profile: interpolated onto the bin edges, constant beyond the centres
+    yb = (np.arange(5) + 0.5) * H / 5
+    shape = shape_from_profile(yb, 1 + yb / H, H)
+    raw = np.interp(np.linspace(0, H, 6), yb, 1 + yb / H)
+    np.testing.assert_allclose(shape, raw / (np.sum(raw[1:] + raw[:-1]) / 10), rtol=1e-14)
+    assert shape[0] / shape[1] == pytest.approx(1.1 / 1.2, rel=1e-14)  # 1.1 below 0.1 H
+    assert shape[-1] / shape[-2] == pytest.approx(1.9 / 1.8, rel=1e-14)  # 1.9 above 0.9 H
+    with pytest.raises(ValueError, match="not all 0"):
+        measured_shape([0.0, 0.0])
+
+
 def test_buffer_profile_is_validated() -> None:
     from sphflume import case as case_mod
     from sphflume.flume import scene_from_case

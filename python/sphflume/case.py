@@ -133,9 +133,15 @@ class Flume:
     buffer_velocity: float | str = _key(AUTO, "U_buf; auto = log-law depth mean; calibrated "
                                               "from the gauges", unit="m/s", kind=float)
     buffer_width_dp: float = _key(3.0, "buffer width in dp (at least the kernel support 2h)")
-    buffer_profile: str = _key("uniform", "velocity in the buffers: uniform (paper) or log_law "
-                                          "(log-law shape, depth mean U_buf)",
-                               choices=("uniform", "log_law"))
+    buffer_profile: str = _key("uniform", "velocity in the buffers: uniform (paper), log_law "
+                                          "(log-law shape, depth mean U_buf) or measured "
+                                          "(flume.buffer_shape, depth mean U_buf)",
+                               choices=("uniform", "log_law", "measured"))
+    buffer_shape: list[float] = _key(
+        [], "buffer_profile = measured: the buffers' velocity at equally spaced heights from "
+            "the bed to H, any scale (normalised to depth mean 1), e.g. the averaged profile "
+            "of a periodic run of the same case, which `sphflume buffer-shape RUN.h5` prints "
+            "(sphflume.flume.measured_shape)", kind=list)
     buffer_bed_ramp_H: float = _key(
         0.0, "buffers: the bed's ghost velocity under the inflow buffer is the buffer's "
              "near-bed velocity, and ramps (cosine) to u_g over this length past it, in H; "
@@ -654,10 +660,19 @@ def validate(case: Case) -> None:
     if fl.buffer_control != "velocity" and fl.mode != "buffers":
         raise _bad("flume.buffer_control", fl.buffer_control, "controls the buffers of a "
                    "buffered flume (flume.mode = buffers)")
-    if fl.buffer_control == "discharge" and fl.buffer_profile != "uniform":
-        raise _bad("flume.buffer_control", fl.buffer_control, "the discharge control sets a "
-                   "uniform buffer velocity from the buffers' depth; with buffer_profile = "
-                   f"{fl.buffer_profile} the shape above H would carry more than U_buf H")
+    shape = fl.buffer_shape
+    if fl.buffer_profile == "measured":
+        if fl.mode != "buffers":
+            raise _bad("flume.buffer_profile", fl.buffer_profile, "shapes the buffers of a "
+                       "buffered flume (flume.mode = buffers)")
+        if (len(shape) < 2 or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                      and v >= 0 for v in shape) or not sum(shape) > 0):
+            raise _bad("flume.buffer_shape", shape, "buffer_profile = measured needs at least "
+                       "two finite velocities >= 0, not all 0, at equally spaced heights from "
+                       "the bed to H (`sphflume buffer-shape RUN.h5` prints a periodic run's)")
+    elif shape:
+        raise _bad("flume.buffer_shape", shape, f"is read only with flume.buffer_profile = "
+                   f"measured (it is {fl.buffer_profile})")
     if not fl.buffer_discharge_filter > 0:
         raise _bad("flume.buffer_discharge_filter", fl.buffer_discharge_filter,
                    "must be positive [s]")

@@ -182,6 +182,24 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_buffer_shape(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sphflume.flume import shape_from_run
+    from sphflume.output.hdf5 import read_run
+
+    path = Path(args.run)
+    shape = shape_from_run(path, args.samples)
+    run = path / "run.h5" if path.is_dir() else path
+    U = float(read_run(run)["results"].get("depth_mean_u", float("nan")))
+    print(f"# the averaged profile of {path} as the buffers' velocity shape (depth mean 1, "
+          f"{len(shape)} heights equally spaced from the bed to H), and its depth mean as U_buf")
+    print('buffer_profile = "measured"')
+    print("buffer_shape = [" + ", ".join(f"{v:.5f}" for v in shape) + "]")
+    print(f"buffer_velocity = {U:.5f}")
+    return EXIT_OK
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -359,13 +377,20 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="PNG figures of a run (profiles, stresses, gauges)")
     pl.add_argument("run", help="run folder or its run.h5")
     pl.add_argument("--out", help="folder for the PNG files (default: beside the run)")
+    bs = sub.add_parser(
+        "buffer-shape", help="print a run's averaged velocity profile as flume.buffer_shape "
+                             "(the [flume] lines of a case with buffer_profile = measured)")
+    bs.add_argument("run", help="run folder or its run.h5 (typically the periodic flume of the "
+                                "same case, bed and dp)")
+    bs.add_argument("--samples", type=int, default=None,
+                    help="heights from the bed to H (default: one per profile bin, plus one)")
     _add_sweep_parsers(sub)
     return p
 
 
 _COMMANDS = {"info": _cmd_info, "run": _cmd_run, "calibrate": _cmd_calibrate,
              "check": _cmd_check, "init": _cmd_init, "plot": _cmd_plot, "sweep": _cmd_sweep,
-             "fit-ghost-velocity": _cmd_fit_ghost_velocity}
+             "fit-ghost-velocity": _cmd_fit_ghost_velocity, "buffer-shape": _cmd_buffer_shape}
 
 
 def exit_code(err: BaseException) -> int:

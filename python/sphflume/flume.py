@@ -21,17 +21,21 @@ Modes:
 * ``buffers``: the paper's flume, inflow and outflow buffers 3 dp wide where the velocity is
   forced to U_buf and the state to hydrostatic; particles leaving the outflow re-enter at the
   inflow. The bed extends one kernel support beyond both ends. ``buffer_profile = "log_law"``
-  forces U_buf u_log(y)/U_log instead of the paper's uniform U_buf.
+  forces U_buf u_log(y)/U_log instead of the paper's uniform U_buf; ``"measured"`` forces
+  U_buf f(y) with f a measured profile of depth mean 1 (``flume.buffer_shape``), typically
+  the periodic flume's, so that the flume receives a developed flow at its inflow.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from sphflume import ghost_formula, theory
 from sphflume.case import (
@@ -42,10 +46,12 @@ from sphflume.case import (
     resolved_sps_form,
     with_resolved_sps_form,
 )
+from sphflume.case import loads as load_case_text
+from sphflume.output.hdf5 import read_run
 from sphflume.scenes import RHO0, Scene, _assemble, hydrostatic_density
 
 MODES = ("periodic", "buffers")
-BUFFER_PROFILES = ("uniform", "log_law")
+BUFFER_PROFILES = ("uniform", "log_law", "measured")
 #: Samples of the buffers' log-law shape over the depth (linear between them in the engine).
 PROFILE_SAMPLES = 101
 
@@ -59,6 +65,57 @@ def log_law_shape(H: float, s: float, ks: float, *, g: float = theory.GRAVITY,
     y[0] = 1e-3 * H  # the law diverges at the bed; no particle sits below dy/2 anyway
     u = np.maximum(theory.log_law(y, H, s, ks, g=g, nu=nu), 0.0)
     return [float(v) for v in u / theory.depth_mean_velocity(H, s, ks, g=g, nu=nu)]
+
+
+def measured_shape(values: Sequence[float]) -> list[float]:
+    """``values``, velocities at equally spaced heights from the bed to H (any scale), scaled
+    so that the engine's shape (linear between the samples) has depth mean 1 over 0..H: the
+    buffers' velocity shape for ``buffer_profile = "measured"``."""
+    v = np.asarray(values, dtype=float)
+    if v.ndim != 1 or v.size < 2 or not np.isfinite(v).all() or (v < 0).any() or not v.sum() > 0:
+        raise ValueError(f"a measured buffer shape needs at least two finite velocities >= 0, "
+                         f"not all 0; got {list(values)!r}")
+    mean = float(np.sum(0.5 * (v[1:] + v[:-1]))) / (v.size - 1)  # trapezoid = the engine's
+    return [float(x) for x in v / mean]
+
+
+def shape_from_profile(y: ArrayLike, u: ArrayLike, H: float,
+                       samples: int | None = None) -> list[float]:
+    """A measured buffer shape from an averaged vertical profile: ``u`` at the bin centres
+    ``y`` (above the numerical bed) interpolated onto ``samples`` equally spaced heights over
+    0..H (default one per bin plus one), constant below the lowest centre and above the
+    highest, and normalised by :func:`measured_shape`. Bins without particles (NaN) are
+    skipped."""
+    y_ = np.asarray(y, dtype=float)
+    u_ = np.asarray(u, dtype=float)
+    ok = np.isfinite(y_) & np.isfinite(u_)
+    if ok.sum() < 2:
+        raise ValueError("the profile has fewer than two bins with a velocity")
+    n = int(samples) if samples is not None else int(y_.size) + 1
+    if n < 2:
+        raise ValueError(f"samples = {samples!r}: at least 2")
+    heights = np.linspace(0.0, H, n)
+    return measured_shape(np.maximum(np.interp(heights, y_[ok], u_[ok]), 0.0))
+
+
+def shape_from_run(path: str | Path, samples: int | None = None) -> list[float]:
+    """The measured buffer shape of a finished run's averaged profile (its folder or run file's
+    ``/profiles``; H from the case it ran): typically the periodic flume of the same case, bed
+    and dp, whose developed profile the buffered flume then receives at its inflow."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "run.h5"
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist (a run folder or its run.h5)")
+    data = read_run(path)
+    prof = data["profiles"]
+    if "u" not in prof or "y" not in prof:
+        raise ValueError(f"{path}: no averaged profile (/profiles/u); did the run reach its "
+                         "spin-up?")
+    case = load_case_text(str(data["attrs"]["case_toml"]), source=str(path))
+    return shape_from_profile(prof["y"], prof["u"], case.flow.H, samples)
+
+
 INITIAL = ("log_law", "uniform", "rest")
 
 
@@ -125,6 +182,7 @@ def build_flume(
     buffer_velocity: float | None = None,
     buffer_width_dp: float = 3.0,
     buffer_profile: str = "uniform",
+    buffer_shape: Sequence[float] | None = None,
     buffer_bed_ramp_H: float = 0.0,
     buffer_bed_hold_H: float = 0.0,
     h_over_dp: float = 1.5,
@@ -166,7 +224,14 @@ def build_flume(
     fluid_velocity = np.column_stack([u0, np.zeros_like(u0)])
     wall_velocity = np.column_stack([np.full(len(walls), ghost_velocity), np.zeros(len(walls))])
     U_buf = d.U_mean if buffer_velocity is None else buffer_velocity
-    shape = log_law_shape(H, s, ks, g=g, nu=nu) if buffer_profile == "log_law" else None
+    if buffer_profile == "log_law":
+        shape: list[float] | None = log_law_shape(H, s, ks, g=g, nu=nu)
+    elif buffer_profile == "measured":
+        if buffer_shape is None:
+            raise ValueError("buffer_profile = 'measured' needs buffer_shape")
+        shape = measured_shape(buffer_shape)
+    else:
+        shape = None
     if mode == "buffers" and buffer_bed_ramp_H > 0:
         # The bed under the inflow buffer shows the shear terms the buffer's near-bed velocity
         # (its lowest row's), and past the buffer it ramps to u_g: the plug's bottom row is
@@ -310,6 +375,7 @@ def scene_from_case(case: Case) -> Scene:
         initial=fl.initial,
         buffer_velocity=None if fl.buffer_velocity == AUTO else float(fl.buffer_velocity),
         buffer_width_dp=fl.buffer_width_dp, buffer_profile=fl.buffer_profile,
+        buffer_shape=fl.buffer_shape or None,
         buffer_bed_ramp_H=fl.buffer_bed_ramp_H if fl.bed == "ghost_velocity" else 0.0,
         buffer_bed_hold_H=fl.buffer_bed_hold_H,
         h_over_dp=n.h_over_dp, c0=None if n.c0 == AUTO else float(n.c0), offset=t.offset,

@@ -41,7 +41,8 @@ buffers' velocity is set at every sample to U_buf H / h_b, h_b the fluid volume 
 unit length in a strip over both buffers (across the seam, the volume gauge of
 :func:`sphflume.probes.free_surface_elevation`), low-pass filtered over
 ``flume.buffer_discharge_filter`` s against the particle-count noise of a strip 6 dp wide
-(its default and why: sphflume.case). U_buf of the case is then the depth-mean velocity of
+(its default and why: sphflume.case); with a velocity shape f in the buffers
+(flume.buffer_profile), U_buf H over the strip's int_0^h_b f dy. U_buf of the case is then the depth-mean velocity of
 the flow the flume is to carry at depth H (the periodic flume's, or the log law's). With
 both, the gauges of that flume read H within 0.08 % (README: The buffered flume's level).
 """
@@ -176,36 +177,67 @@ class DischargeHook:
         self.h = float(scene.params["h"])
         self.rho0 = float(scene.meta["rho0"])
         self.filter = fl.buffer_discharge_filter
+        # The buffers' velocity shape f (None: the plug), sampled over 0..H as the engine
+        # interpolates it: the buffers pass U_buf times the strip's int_0^h f dy, their
+        # "shaped depth", the depth itself for the plug. It is summed over the particles (a
+        # midpoint sum over the rows), not integrated from the shape: for the log-law shape
+        # at dp = 5 mm the two differ by 1 % (the lowest row, where f ~ ln y).
+        shape = scene.params.get("buffer_profile")
+        self.shape = (np.asarray(shape, dtype=float) if shape is not None and len(shape) > 1
+                      else None)
         self.depth = math.nan  # filtered buffers' depth [m]
+        self.shaped_depth = math.nan  # filtered int_0^h f dy [m]
         self.last_time = math.nan
 
-    def buffer_depth(self, snapshot: dict[str, np.ndarray]) -> float:
-        return float(probes.free_surface_elevation(
-            snapshot["position"], snapshot["mass"], [0.0], self.h, self.rho0,
-            density=snapshot["density"], width=self.width, period=self.length)[0])
+    def buffer_depths(self, snapshot: dict[str, np.ndarray]) -> tuple[float, float]:
+        """The strip's depth h_b and its shaped depth int_0^h_b f dy [m] (the same for the
+        plug); the snapshot's positions are above the numerical bed y = 0."""
+        pos, mass, rho = snapshot["position"], snapshot["mass"], snapshot["density"]
+
+        def gauge(weight: np.ndarray | None) -> float:
+            return float(probes.free_surface_elevation(
+                pos, mass, [0.0], self.h, self.rho0, density=rho, width=self.width,
+                period=self.length, weight=weight)[0])
+
+        d = gauge(None)
+        if self.shape is None:
+            return d, d
+        return d, gauge(np.interp(pos[:, 1], np.linspace(0.0, self.H, self.shape.size),
+                                  self.shape))
 
     def on_sample(self, sim: Simulation, sample: Sample) -> None:
-        d = self.buffer_depth(sample.snapshot)
+        d, q = self.buffer_depths(sample.snapshot)
         if not (math.isfinite(d) and 0.5 * self.H < d < 2 * self.H):
             raise RuntimeError(f"flume.buffer_control = discharge: the buffers hold "
                                f"{d * 1e3:.4g} mm of water at t = {sample.time:.4g} s, not "
                                f"within a factor 2 of H = {self.H * 1e3:g} mm")
+        if not (math.isfinite(q) and q > 0):
+            raise RuntimeError(f"flume.buffer_control = discharge: the buffers' shaped depth "
+                               f"(int f dy over their water) is {q!r} m at t = "
+                               f"{sample.time:.4g} s")
         if math.isnan(self.depth):
-            self.depth = d
+            self.depth, self.shaped_depth = d, q
         else:
             w = 1.0 - math.exp(-(sample.time - self.last_time) / self.filter)
             self.depth += w * (d - self.depth)
+            self.shaped_depth += w * (q - self.shaped_depth)
         self.last_time = sample.time
-        sim.set_buffer_velocity(self.unit_velocity * self.H / self.depth)
+        sim.set_buffer_velocity(self.velocity())
+
+    def velocity(self) -> float:
+        """U_buf H / the filtered shaped depth: U_buf H / h_b for the plug."""
+        return self.unit_velocity * self.H / self.shaped_depth
 
     def rescale(self, sim: Simulation, factor: float) -> None:
         """The water was topped up by ``factor`` (LevelHook): the buffers' depth with it at
         once, not over the filter's time, and U_buf from it."""
         self.depth *= factor
-        sim.set_buffer_velocity(self.unit_velocity * self.H / self.depth)
+        self.shaped_depth *= factor  # the heights scale with the volumes: about f for a shape
+        sim.set_buffer_velocity(self.velocity())
 
     def results(self) -> dict[str, float]:
-        return {"buffer_depth": self.depth, "buffer_discharge": self.unit_velocity * self.H}
+        return {"buffer_depth": self.depth, "buffer_shaped_depth": self.shaped_depth,
+                "buffer_discharge": self.unit_velocity * self.H}
 
     def lines(self, sim: Simulation) -> list[str]:
         return [f"buffer control: discharge {self.unit_velocity * self.H * 1e3:.4f} l/s per m; "
@@ -213,8 +245,11 @@ class DischargeHook:
                 f"% of H), U_buf at the end {sim.buffer_velocity:.4f} m/s"]
 
     def state(self) -> dict[str, Any]:
-        return {"depth": self.depth, "last_time": self.last_time}
+        return {"depth": self.depth, "shaped_depth": self.shaped_depth,
+                "last_time": self.last_time}
 
     def load_state(self, state: dict[str, Any]) -> None:
         self.depth = float(state["depth"])
+        # checkpoints written before the shaped depth existed: the plug's, the depth
+        self.shaped_depth = float(state.get("shaped_depth", state["depth"]))
         self.last_time = float(state["last_time"])

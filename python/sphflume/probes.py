@@ -42,7 +42,7 @@ def free_surface_elevation(
     position: np.ndarray, mass: np.ndarray, x_gauges: Sequence[float], h: float, rho0: float,
     *, density: np.ndarray | None = None, width: float | None = None, bed: float = 0.0,
     period: float | None = None, method: str = "volume", threshold: float = 0.5,
-    resolution: float | None = None,
+    resolution: float | None = None, weight: np.ndarray | None = None,
 ) -> np.ndarray:
     """Free-surface elevation at each gauge x.
 
@@ -70,6 +70,10 @@ def free_surface_elevation(
     samples). With a full kernel below and none above, the half-mass point of a flat lattice
     surface is the surface itself.
 
+    ``weight`` (volume method only) multiplies each particle's volume: with the buffers'
+    velocity shape f(y_b) the result less ``bed`` is int_0^h f dy of the strip's particles,
+    the depth that the buffers' discharge is U_buf times (sphflume.level.DischargeHook).
+
     ``period`` makes x periodic. NaN where no fluid is found.
     """
     pos = np.asarray(position, dtype=float)
@@ -81,6 +85,7 @@ def free_surface_elevation(
         rho = np.full(len(m), float(rho0)) if density is None else np.asarray(density, float)
         vol = m / rho
         side = np.sqrt(vol)
+        weighted = vol if weight is None else vol * np.asarray(weight, dtype=float)
         out = np.full(len(x_gauges), np.nan)
         for gi, xg in enumerate(x_gauges):
             dx = pos[:, 0] - float(xg)
@@ -91,10 +96,12 @@ def free_surface_elevation(
                               0.0, None)
             if not overlap.any():
                 continue
-            out[gi] = bed + float(np.sum(vol * overlap / side)) / w
+            out[gi] = bed + float(np.sum(weighted * overlap / side)) / w
         return out
     if method != "threshold":
         raise ValueError(f"method = {method!r} is not allowed: 'volume' or 'threshold'")
+    if weight is not None:
+        raise ValueError("weight is read by method = 'volume' only")
     res = h / 8.0 if resolution is None else resolution
     pts = pos.copy()
     if period is not None:

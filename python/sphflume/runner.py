@@ -293,8 +293,10 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
                          f"(u_g/u* = {u_g / d.u_star:.3f})")
     if case.flume.mode == "buffers":
         ub = scene.meta["buffer_velocity"] if sim is None else sim.buffer_velocity
-        shape = ("uniform" if case.flume.buffer_profile == "uniform"
-                 else "log-law shape, depth mean U_buf")
+        shape = {"uniform": "uniform",
+                 "log_law": "log-law shape, depth mean U_buf",
+                 "measured": f"measured shape (flume.buffer_shape, {len(case.flume.buffer_shape)} "
+                             "heights), depth mean U_buf"}[case.flume.buffer_profile]
         lines.append(f"  buffer velocity U_buf = {ub:.4f} m/s ({shape})")
         if case.flume.buffer_control == "discharge":
             lines.append(f"  buffer control: discharge, the buffers carry U_buf H = "
