@@ -286,3 +286,37 @@ def test_paper_flume_with_discharge_and_level_holds_h_and_its_discharge(tmp_path
     assert res.depth_mean_u == pytest.approx(U_buf, rel=5e-3)
     assert res.extra["level"]["level_factor"] > 1  # the plug's stretch holds more than H
     print(f"gauges {depth * 1e3} mm, depth mean {res.depth_mean_u:.4f} m/s")
+
+
+@pytest.mark.slow
+def test_paper_flume_fed_the_periodic_profile_is_developed_from_10_h(tmp_path) -> None:
+    # The plug leaves the inflow buffer with its upper rows at U_buf, below the law's
+    # 0.39 m/s, and they catch up over the whole flume: with the wall function at dp = 4 mm
+    # the near-surface MRE is 7.1 % at 10 H and 2.0 % at 40 H
+    # (benchmarks/results/long_flume_50H_dp4_measured_shape.md). Fed the periodic flume's
+    # own averaged profile (flume.buffer_profile = measured, the shape from
+    # flume.shape_from_run, U_buf its depth mean), the flow arrives developed: every station
+    # from 10 H holds the paper's 2 % in both zones (measured 1.03-1.23 / 0.58-0.77 %, the
+    # periodic run's 0.99 / 0.69 %), as does the test section, and with the same controls
+    # the gauges read H within the paper's 0.1 % one by one (measured 0.07 % at most).
+    from sphflume.flume import shape_from_run
+
+    periodic = case_mod.load("H50s2ks10(4)", ["flume.bed=wall_function",
+                                              "flume.ghost_velocity=0.09"])
+    pres = run_case(periodic, tmp_path / "periodic", quiet=True)
+    shape = shape_from_run(tmp_path / "periodic")
+    case = case_mod.load("H50s2ks10(4)", [
+        "flume.mode=buffers", "flume.length_H=50", "flume.buffer_bed_hold_H=1",
+        "flume.bed=wall_function", "flume.ghost_velocity=0.09",
+        f"flume.buffer_velocity={pres.depth_mean_u!r}", "flume.buffer_profile=measured",
+        f"flume.buffer_shape=[{', '.join(repr(v) for v in shape)}]",
+        "flume.buffer_control=discharge", "flume.level_window=[12, 18]",
+        "run.end_time=24", "run.spinup=20", "output.frames=false",
+        "run.stations_H=[10, 20, 30, 40]"])
+    res = run_case(case, tmp_path / "buffers", quiet=True)
+    for x_H, st in res.extra["stations"].items():
+        assert st["errors"]["main"] < 0.02 and st["errors"]["surface"] < 0.02, (x_H, st["errors"])
+    assert res.errors["main"] < 0.02 and res.errors["surface"] < 0.02, res.errors
+    depth = np.asarray(res.gauges_mean)
+    assert np.max(np.abs(depth / case.flow.H - 1)) <= 1e-3, depth
+    assert res.depth_mean_u == pytest.approx(pres.depth_mean_u, rel=5e-3)
