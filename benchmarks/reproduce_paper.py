@@ -104,6 +104,12 @@ RUNS = [
       "flume.buffer_velocity=0.3195", "flume.ghost_velocity=0.032",
       "flume.buffer_control=discharge", "flume.level_window=[12,18]", "run.end_time=24",
       "run.spinup=20", "run.stations_H=[10,20,30,40]"]),
+    # The wall function with a developed inflow: the buffers force the periodic
+    # wall-function run's averaged profile (flume.buffer_profile = measured) in place of the
+    # paper's plug; the case file holds the shape and the same two controls.
+    ("H50s2ks10(2) buffers 50H, wall function, periodic profile, discharge, level",
+     str(Path(__file__).parent.parent / "cases" / "H50s2ks10(2)-buffers-wall-function-developed.toml"),
+     ["flume.buffer_control=discharge"]),
 ]
 #: Rows built only from finished runs (``sphflume run SOURCE --set ...`` with their settings,
 #: then --row-from-runs): the script keeps their stored or committed row and runs nothing.
