@@ -185,35 +185,43 @@ def test_buffer_velocity_needs_buffers() -> None:
         sim.set_buffer_velocity(0.3)
 
 
-def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
-    # flume.buffer_profile = "log_law": buffer particles move at U_buf u_log(y)/U_log (the
-    # engine interpolates 101 samples linearly), so their depth mean is U_buf and their
-    # surface speed the log law's u(H); the paper's "uniform" keeps the plug.
+def _buffer_particles(extra: list[str]) -> tuple[sphflume.Simulation, np.ndarray, np.ndarray,
+                                                 np.ndarray]:
+    """A short buffered H50s2ks10(5) flume with ``extra`` case keys, U_buf = 0.25 m/s, after
+    3 steps: the simulation and its buffer particles' y, u and v."""
     from sphflume import case as case_mod
-    from sphflume import theory
     from sphflume.flume import scene_from_case
 
-    H, s, ks = 0.05, 0.002, 0.01
-    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
-                                          "flume.buffer_profile=log_law"])
+    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8", *extra])
     sim = sphflume.Simulation.from_scene(scene_from_case(case))
     sim.set_buffer_velocity(0.25)
     sim.step(3)
     x, y = sim.field("position")[:, 0], sim.field("position")[:, 1]
     cfg = sim.config
     in_buf = sim.is_fluid & ((x < cfg.x_min + cfg.buffer_width) | (x >= cfg.x_max - cfg.buffer_width))
-    u = sim.field("velocity")[in_buf, 0]
-    shape = np.asarray(cfg.buffer_profile)
+    vel = sim.field("velocity")[in_buf]
+    return sim, y[in_buf], vel[:, 0], vel[:, 1]
+
+
+def test_log_law_buffer_profile_forces_the_log_law_in_the_buffers() -> None:
+    # flume.buffer_profile = "log_law": buffer particles move at U_buf u_log(y)/U_log (the
+    # engine interpolates 101 samples linearly), so their depth mean is U_buf and their
+    # surface speed the log law's u(H); the paper's "uniform" keeps the plug.
+    from sphflume import theory
+
+    H, s, ks = 0.05, 0.002, 0.01
+    sim, y, u, v = _buffer_particles(["flume.buffer_profile=log_law"])
+    shape = np.asarray(sim.config.buffer_profile)
     assert len(shape) == 101
-    np.testing.assert_allclose(u, 0.25 * np.interp(y[in_buf], np.linspace(0, H, 101), shape),
+    np.testing.assert_allclose(u, 0.25 * np.interp(y, np.linspace(0, H, 101), shape),
                                rtol=1e-12, atol=1e-15)
     # against the law itself: within 1 % of U_buf above the lowest row
     U = theory.depth_mean_velocity(H, s, ks)
-    exact = 0.25 * theory.log_law(y[in_buf], H, s, ks) / U
+    exact = 0.25 * theory.log_law(y, H, s, ks) / U
     assert np.max(np.abs(u - exact)) < 0.01 * 0.25
-    top = y[in_buf] > 0.9 * H
+    top = y > 0.9 * H
     assert u[top].max() > 1.2 * 0.25  # faster than the plug near the surface
-    np.testing.assert_array_equal(sim.field("velocity")[in_buf, 1], 0.0)
+    np.testing.assert_array_equal(v, 0.0)
 
 
 def test_measured_buffer_profile_forces_the_given_shape_at_depth_mean_u_buf() -> None:
@@ -221,22 +229,14 @@ def test_measured_buffer_profile_forces_the_given_shape_at_depth_mean_u_buf() ->
     # 0..H, scaled so that the engine's shape (linear between them) has depth mean 1, so the
     # buffer particles move at U_buf times it: here a shape rising linearly from 1 to 3,
     # whose trapezoid mean is 2, becomes 0.5 to 1.5.
-    from sphflume import case as case_mod
-    from sphflume.flume import measured_shape, scene_from_case, shape_from_profile
+    from sphflume.flume import measured_shape, shape_from_profile
 
     H = 0.05
-    case = case_mod.load("H50s2ks10(5)", ["flume.mode=buffers", "flume.length_H=8",
-                                          "flume.buffer_profile=measured",
-                                          "flume.buffer_shape=[1, 1.5, 2, 2.5, 3]"])
-    sim = sphflume.Simulation.from_scene(scene_from_case(case))
-    sim.set_buffer_velocity(0.25)
-    sim.step(3)
-    x, y = sim.field("position")[:, 0], sim.field("position")[:, 1]
-    cfg = sim.config
-    np.testing.assert_allclose(cfg.buffer_profile, [0.5, 0.75, 1.0, 1.25, 1.5], rtol=1e-15)
-    in_buf = sim.is_fluid & ((x < cfg.x_min + cfg.buffer_width) | (x >= cfg.x_max - cfg.buffer_width))
-    u = sim.field("velocity")[in_buf, 0]
-    yc = np.clip(y[in_buf], 0, H)  # constant beyond the ends
+    sim, y, u, _ = _buffer_particles(["flume.buffer_profile=measured",
+                                      "flume.buffer_shape=[1, 1.5, 2, 2.5, 3]"])
+    np.testing.assert_allclose(sim.config.buffer_profile, [0.5, 0.75, 1.0, 1.25, 1.5],
+                               rtol=1e-15)
+    yc = np.clip(y, 0, H)  # constant beyond the ends
     np.testing.assert_allclose(u, 0.25 * (0.5 + yc / H), rtol=1e-12, atol=1e-15)
     # from a binned profile: interpolated onto the bin edges, constant beyond the centres
     yb = (np.arange(5) + 0.5) * H / 5
