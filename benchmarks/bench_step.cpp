@@ -59,6 +59,7 @@ struct Options {
   std::string wall_pressure = "dbc";
   std::string no_slip = "prescribed";
   std::string sps_update = "current";
+  std::string pair_loop = "gather";
   std::string sps_form = "stress";
 };
 
@@ -71,7 +72,7 @@ struct Options {
             << "                  [--viscosity none|laminar|artificial]\n"
             << "                  [--turbulence none|smagorinsky|mixing_length]\n"
             << "                  [--wall-pressure dbc|adami] [--no-slip prescribed|adami]\n"
-            << "                  [--sps-update current|lagged]\n"
+            << "                  [--sps-update current|lagged] [--pair-loop gather|symmetric]\n"
             << "                  [--sps-form stress|eddy_laplacian]\n";
   std::exit(2);
 }
@@ -124,6 +125,7 @@ Options parse(int argc, char** argv) {
     else if (key == "--no-slip") o.no_slip = val;
     else if (key == "--sps-update") o.sps_update = val;
     else if (key == "--sps-form") o.sps_form = val;
+    else if (key == "--pair-loop") o.pair_loop = val;
     else usage("unknown option " + key);
   }
   return o;
@@ -158,6 +160,9 @@ Scene build_scene(const Options& o) {
     usage("--sps-update must be current or lagged, got " + o.sps_update);
   c.sps_lagged = o.sps_update == "lagged";
   sphflume::from_string("sps_form", o.sps_form, c.sps_form);
+  if (o.pair_loop != "gather" && o.pair_loop != "symmetric")
+    usage("--pair-loop must be gather or symmetric, got " + o.pair_loop);
+  c.symmetric_pairs = o.pair_loop == "symmetric";
 
   if (!(o.dp > 0)) usage("--dp must be positive");
   const Real dp = o.dp;
@@ -329,6 +334,7 @@ int run(const Options& o) {
     << ", \"wall_pressure\": " << json_string(sphflume::to_string(c.wall_pressure))
     << ", \"no_slip\": " << json_string(sphflume::to_string(c.no_slip))
     << ", \"sps_update\": " << json_string(c.sps_lagged ? "lagged" : "current")
+    << ", \"pair_loop\": " << json_string(c.symmetric_pairs ? "symmetric" : "gather")
     << ", \"sps_form\": " << json_string(sphflume::to_string(c.sps_form))
     << ", \"pressure_form\": " << json_string(sphflume::to_string(c.pressure_form)) << "}"
     << ", \"combination\": " << json_string(sim.combination())

@@ -124,6 +124,7 @@ void register_config(py::module_& m) {
   enum_property(c, keys, "no_slip", &Config::no_slip);
   bool_property(c, keys, "clamp_wall_density", &Config::clamp_wall_density);
   bool_property(c, keys, "sps_lagged", &Config::sps_lagged);
+  bool_property(c, keys, "symmetric_pairs", &Config::symmetric_pairs);
   enum_property(c, keys, "sps_form", &Config::sps_form);
   real_property(c, keys, "wall_average_time", &Config::wall_average_time);
   bool_property(c, keys, "wall_force", &Config::wall_force);

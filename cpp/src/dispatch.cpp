@@ -25,7 +25,7 @@ using Viscosities =
 using Pressures = List<pressure_gradient::OverRhoSquared, pressure_gradient::OverRhoProduct>;
 
 template <class K, class D, class V, class P>
-RatesResult rates(const Config& c, const ParticleView& v, const physics::Prepared& pr,
+RatesResult rates(const Config& c, const ParticleView& v, physics::Prepared& pr,
                   const NeighbourList& nl, bool parallel) {
   PairTerms<K, D, V, P> t(c);
   t.parallel = parallel;

@@ -48,6 +48,7 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
       skin_(list_skin(cfg_)),
       eos_(cfg_.rho0, cfg_.c0, cfg_.gamma),
       passes_(pipeline::find(cfg_)) {
+  nlist_.symmetric = cfg_.symmetric_pairs;
   const std::size_t n = init.kind.size();
   if (n == 0) throw std::invalid_argument("a simulation needs at least one particle");
   check_length(init.position, 2 * n, "position");

@@ -109,7 +109,12 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
     if (!periodic && bed > 0) continue;
     for (auto integ : {sphflume::IntegratorKind::symplectic,
                        sphflume::IntegratorKind::predictor_corrector}) {
+    // Both force loops; the symmetric one writes to both particles of a pair, in coloured
+    // tasks whose order does not depend on the threads.
+    for (bool symmetric : {false, true}) {
       Config cfg = make_config(periodic, integ);
+      cfg.symmetric_pairs = symmetric;
+      CAPTURE(symmetric);
       CAPTURE(bed);
       cfg.sps_lagged = bed == 3;
       if (bed == 1 || bed == 2) {
@@ -180,6 +185,7 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
         CHECK(one.wall_function_state() == two.wall_function_state());
         CHECK(one.wall_function().node_ghost_velocity()[0] != -0.025);
       }
+    }
     }
   }
   }

@@ -254,7 +254,110 @@ void compare_list_with_brute_force(const GridSpec& spec, const std::vector<Real>
   if (spec.periodic_x) CHECK(across > 0);  // the seam is exercised
 }
 
+// The symmetric loop's layout (NeighbourList::symmetric): each fluid row holds the same entries
+// as the plain list, as [fluid b > a][walls][fluid b < a] in the plain list's order; the tasks
+// list every fluid particle once; and two tasks of one colour never write the same particle
+// (a task writes its particles and their fluid b > a).
+void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0, Real radius,
+                            bool indirect) {
+  const std::size_t n = pos0.size() / 2;
+  std::vector<std::int64_t> kind0(n);
+  for (std::size_t i = 0; i < n; ++i) kind0[i] = (i % 5 == 0) ? 1 : 0;
+  CellGrid grid(spec);
+  std::vector<Index> order;
+  grid.build(pos0.data(), static_cast<Index>(n), order);
+  std::vector<Real> pos = pos0;
+  std::vector<std::int64_t> kind = kind0;
+  if (!indirect) {
+    pos = permuted(pos0, order);
+    for (std::size_t i = 0; i < n; ++i) kind[i] = kind0[static_cast<std::size_t>(order[i])];
+  }
+  const Index* ord = indirect ? order.data() : nullptr;
+  sphflume::NeighbourList plain, sym;
+  sym.symmetric = true;
+  plain.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false, ord);
+  sym.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false, ord);
+  using E = sphflume::NeighbourList::Entry;
+  std::size_t bad_rows = 0, fluid = 0, up_pairs = 0;
+  for (Index a = 0; a < static_cast<Index>(n); ++a) {
+    REQUIRE(sym.count(a) == plain.count(a));
+    const E* pr = plain.row(a);
+    const E* sr = sym.row(a);
+    std::vector<E> want;
+    if (kind[a] == 0) {
+      ++fluid;
+      auto part = [&](auto keep) {
+        for (Index j = 0; j < plain.count(a); ++j)
+          if (keep(sphflume::NeighbourList::index(pr[j]))) want.push_back(pr[j]);
+      };
+      part([&](Index b) { return kind[b] == 0 && b > a; });
+      const auto up = static_cast<Index>(want.size());
+      part([&](Index b) { return kind[b] != 0; });
+      const auto walls = static_cast<Index>(want.size()) - up;
+      part([&](Index b) { return kind[b] == 0 && b < a; });
+      if (sym.up_count(a) != up || sym.wall_count(a) != walls) ++bad_rows;
+      up_pairs += static_cast<std::size_t>(up);
+    } else {
+      want.assign(pr, pr + plain.count(a));
+    }
+    if (!std::equal(want.begin(), want.end(), sr)) ++bad_rows;
+  }
+  CHECK(bad_rows == 0);
+  CHECK(up_pairs > fluid);  // pairs to share
+  // Tasks: a permutation of the fluid particles; one colour's write sets disjoint.
+  std::vector<int> seen(n, 0);
+  std::size_t listed = 0, overlaps = 0, tasks = 0;
+  for (Index c = 0; c < sym.colours(); ++c) {
+    std::vector<Index> writer(n, -1);
+    for (Index t = sym.colour_begin(c); t < sym.colour_end(c); ++t) {
+      ++tasks;
+      for (Index k = sym.task_begin(t); k < sym.task_end(t); ++k) {
+        const Index a = sym.task_particles()[k];
+        ++seen[static_cast<std::size_t>(a)];
+        ++listed;
+        auto mark = [&](Index b) {
+          Index& w = writer[static_cast<std::size_t>(b)];
+          if (w >= 0 && w != t) ++overlaps;
+          w = t;
+        };
+        mark(a);
+        for (Index j = 0; j < sym.up_count(a); ++j) mark(sphflume::NeighbourList::index(sym.row(a)[j]));
+      }
+    }
+  }
+  CHECK(listed == fluid);
+  CHECK(std::count(seen.begin(), seen.end(), 1) == static_cast<std::ptrdiff_t>(fluid));
+  CHECK(overlaps == 0);
+  CHECK(tasks > 1);
+}
+
 }  // namespace
+
+TEST_CASE("neighbours: the symmetric layout (rows split at a, tasks of one colour apart)") {
+  const Real cell = 0.03;
+  GridSpec open;
+  open.cell_min = cell;
+  const std::vector<Real> pos = random_points(4242, -0.1, 0.35, 0.02, 0.25, cell);
+  for (bool indirect : {false, true}) {
+    CAPTURE(indirect);
+    check_symmetric_layout(open, pos, cell, indirect);
+  }
+  // Periodic: an even number of block columns (0.45 m: 15 cells, 3 blocks -> 2), a single one
+  // (0.0905 m: 3 cells), and 0.36 m (12 cells, 3 blocks -> 2).
+  for (Real L : {0.45, 0.0905, 0.36, 0.6}) {
+    GridSpec spec;
+    spec.cell_min = cell;
+    spec.periodic_x = true;
+    spec.x_min = -0.1;
+    spec.x_max = -0.1 + L;
+    const std::vector<Real> pp = random_points(99, spec.x_min, spec.x_max, 0.0, 0.2, cell);
+    for (bool indirect : {false, true}) {
+      CAPTURE(L);
+      CAPTURE(indirect);
+      check_symmetric_layout(spec, pp, cell, indirect);
+    }
+  }
+}
 
 TEST_CASE("neighbours: the neighbour list equals brute force (sorted and refresh builds)") {
   const Real cell = 0.03;

@@ -283,14 +283,19 @@ void run_all(const WallMode& mode, bool periodic, Stats& stats) {
     for (auto model : models) {
       for (bool lagged : {false, true}) {
         if (lagged && model == sphflume::TurbulenceKind::none) continue;
-        Config cm = parsed.cfg;
-        cm.turbulence = model;
-        cm.sps_lagged = lagged;
-        CHECK(sphflume::pipeline::combination_name(cm) == name);
-        compare(cm, in,
-                name + " turbulence=" + sphflume::to_string(model) + (lagged ? " lagged" : "") +
-                    " walls=" + mode.name + (periodic ? " periodic" : ""),
-                stats);
+        // Both force loops: the gather loop and the symmetric one (each pair once).
+        for (bool symmetric : {false, true}) {
+          Config cm = parsed.cfg;
+          cm.turbulence = model;
+          cm.sps_lagged = lagged;
+          cm.symmetric_pairs = symmetric;
+          CHECK(sphflume::pipeline::combination_name(cm) == name);
+          compare(cm, in,
+                  name + " turbulence=" + sphflume::to_string(model) + (lagged ? " lagged" : "") +
+                      " walls=" + mode.name + (periodic ? " periodic" : "") +
+                      (symmetric ? " symmetric" : ""),
+                  stats);
+        }
       }
     }
   }
@@ -348,21 +353,21 @@ TEST_CASE("reference: every combination matches the brute-force reference (DBC w
   const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   run_all(kWallModes[0], false, s);
-  CHECK(s.runs == names.size() + 5 * sps_entries(names));
+  CHECK(s.runs == 2 * (names.size() + 5 * sps_entries(names)));
 }
 
 TEST_CASE("reference: every combination matches the reference with Adami walls (physics.md §6.2)") {
   const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   for (int m = 1; m < 4; ++m) run_all(kWallModes[m], false, s);
-  CHECK(s.runs == 3 * (names.size() + 5 * sps_entries(names)));
+  CHECK(s.runs == 2 * 3 * (names.size() + 5 * sps_entries(names)));
 }
 
 TEST_CASE("reference: every combination matches the reference, periodic in x") {
   const auto names = sphflume::pipeline::supported_combinations();
   Stats s;
   for (const auto& mode : kWallModes) run_all(mode, true, s);
-  CHECK(s.runs == 4 * (names.size() + 5 * sps_entries(names)));
+  CHECK(s.runs == 2 * 4 * (names.size() + 5 * sps_entries(names)));
 }
 
 TEST_CASE("reference: the wall function's force form (no wall shear terms, the law-of-the-wall force)") {
@@ -388,9 +393,12 @@ TEST_CASE("reference: the wall function's force form (no wall shear terms, the l
     c.wall_function_spacing = 0.05;
     c.wall_function_offset = 0.0005;
     compare(c, in, std::string(name) + " bed=wall_function", s);
+    c.symmetric_pairs = true;
+    compare(c, in, std::string(name) + " bed=wall_function symmetric", s);
+    c.symmetric_pairs = false;
     // Sensitivity: the bed force is far above the comparison's tolerance (1e-10 of acc).
     const std::vector<Real> ax = ref::wall_function_acceleration(c, in);
     CHECK(max_abs(ax) >= 1e-3 * max_abs(ref::rates(c, in).acc));
   }
-  CHECK(s.runs == 3);
+  CHECK(s.runs == 6);
 }

@@ -60,6 +60,10 @@ struct Config {
   // then uses the tau of the previous one (half a time step old); one pair pass fewer per
   // evaluation, as in DualSPHysics.
   bool sps_lagged = false;
+  // The force pass (pipeline/pair_loop.hpp). false: every particle gathers over all its
+  // neighbours, each pair evaluated twice. true: each fluid pair evaluated once and its terms
+  // added to both particles, in coloured tasks (bitwise the same for any thread count).
+  bool symmetric_pairs = false;
   SpsForm sps_form = SpsForm::stress;
   Real depth = 0;     // flow depth H [m] (mixing length, buffers)
   Real bed_y = 0;     // y of the numerical bed (top of the bed particles' reach) [m]

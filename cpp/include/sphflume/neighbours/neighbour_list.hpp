@@ -52,6 +52,30 @@ class NeighbourList {
   Real radius() const { return radius_; }
   Index size() const { return n_; }
 
+  // Symmetric pair loop (pair_loop.hpp, compute_rates_symmetric): each fluid-fluid pair is
+  // evaluated once, by its lower index, and its terms are added to both particles. With
+  // `symmetric` set before build(), every fluid row is partitioned, each part in the scan's
+  // order: first the fluid b > a (the pairs this row evaluates for both), then its walls (for
+  // a alone), then the fluid b < a (evaluated by b's row; the gather passes still read the
+  // whole row). Rows of walls are left as they are.
+  bool symmetric = false;
+  Index up_count(Index a) const { return up_[static_cast<std::size_t>(a)]; }
+  Index wall_count(Index a) const { return walls_[static_cast<std::size_t>(a)]; }
+
+  // The fluid particles in an order of tasks that can run at once without writing the same
+  // particle (built with `symmetric`). A task is a block of at least 2 x 2 cells of the grid
+  // the list was built from; a pair reaches at most one cell beyond the block of its lower
+  // index, so two blocks of one colour (the parities of their block column and row) never
+  // write the same particle, also across the periodic seam (an even number of block columns,
+  // or a single one). The blocks depend on the grid alone, so the order in which any particle
+  // receives its terms, and hence every sum, is the same for any number of threads.
+  Index colours() const { return 4; }
+  Index colour_begin(Index c) const { return colour_start_[static_cast<std::size_t>(c)]; }
+  Index colour_end(Index c) const { return colour_start_[static_cast<std::size_t>(c) + 1]; }
+  Index task_begin(Index t) const { return task_start_[static_cast<std::size_t>(t)]; }
+  Index task_end(Index t) const { return task_start_[static_cast<std::size_t>(t) + 1]; }
+  const Index* task_particles() const { return task_particles_.data(); }
+
   // With AVX2 the candidate test runs four candidates at a time and their entries are
   // compressed into the row by a shuffle table (same entries, same order as one at a time).
   // Measured on the DualSPHysics-comparable case with callgrind: the list build was 24 % of
@@ -73,24 +97,91 @@ class NeighbourList {
     offsets_[1] = -L;
     offsets_[2] = L;
     count_.assign(static_cast<std::size_t>(n), 0);
+    up_.assign(symmetric ? static_cast<std::size_t>(n) : 0, 0);
+    walls_.assign(symmetric ? static_cast<std::size_t>(n) : 0, 0);
     for (;;) {
-      entries_.resize(static_cast<std::size_t>(n * stride_));
+      // 4 entries of slack: the pair loops read up to 3 past a row's end (and mask them).
+      entries_.resize(static_cast<std::size_t>(n * stride_ + 4));
       Index longest = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) reduction(max : longest) if (parallel)
+#pragma omp parallel if (parallel)
 #endif
-      for (Index a = 0; a < n; ++a) {
-        const Index c = order == nullptr ? scan<false>(grid, pos, kind, a, radius * radius, order)
-                                         : scan<true>(grid, pos, kind, a, radius * radius, order);
-        count_[static_cast<std::size_t>(a)] = c;
-        longest = std::max(longest, c);
+      {
+        std::vector<Entry> tmp;
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static) reduction(max : longest)
+#endif
+        for (Index a = 0; a < n; ++a) {
+          const Index c = order == nullptr
+                              ? scan<false>(grid, pos, kind, a, radius * radius, order)
+                              : scan<true>(grid, pos, kind, a, radius * radius, order);
+          count_[static_cast<std::size_t>(a)] = c;
+          longest = std::max(longest, c);
+          if (symmetric && c <= stride_ && kind[a] == 0) partition(a, c, kind, tmp);
+        }
       }
-      if (longest <= stride_) return;
+      if (longest <= stride_) break;
       stride_ = longest + 8;  // rare: only when the flow packs more neighbours than ever before
     }
+    if (symmetric) build_tasks(grid, kind, n, order);
   }
 
  private:
+  // Row a (fluid) reordered as [fluid b > a][walls][fluid b < a], each part in scan order, in
+  // one pass (the fluid b > a move forward in place; the others wait in tmp).
+  void partition(Index a, Index c, const std::int64_t* kind, std::vector<Entry>& tmp) {
+    Entry* row = entries_.data() + a * stride_;
+    tmp.resize(static_cast<std::size_t>(2 * stride_));
+    Entry* walls = tmp.data();
+    Entry* down = tmp.data() + stride_;
+    Index up = 0, nw = 0, nd = 0;
+    for (Index j = 0; j < c; ++j) {
+      const Entry e = row[j];
+      const Index b = index(e);
+      if (kind[b] != 0) walls[nw++] = e;
+      else if (b > a) row[up++] = e;
+      else down[nd++] = e;
+    }
+    std::copy(walls, walls + nw, row + up);
+    std::copy(down, down + nd, row + up + nw);
+    up_[static_cast<std::size_t>(a)] = up;
+    walls_[static_cast<std::size_t>(a)] = nw;
+  }
+
+  // The tasks of the symmetric loop (see task_particles): blocks of at least 2 x 2 cells,
+  // about 4 cells wide and 2 high, each listing its fluid particles cell by cell in the grid's
+  // order; colour = (block column parity) + 2 (block row parity).
+  void build_tasks(const CellGrid& grid, const std::int64_t* kind, Index n, const Index* order) {
+    const Index nx = grid.nx(), ny = grid.ny();
+    Index bx = std::max<Index>(1, nx / 4);
+    if (grid.spec().periodic_x && bx > 1 && bx % 2 == 1) --bx;
+    const Index by = std::max<Index>(1, ny / 2);
+    const auto& start = grid.cell_start();
+    task_particles_.clear();
+    task_particles_.reserve(static_cast<std::size_t>(n));
+    task_start_.assign(1, 0);
+    colour_start_.assign(1, 0);
+    for (Index colour = 0; colour < 4; ++colour) {
+      for (Index J = colour / 2; J < by; J += 2) {
+        for (Index I = colour % 2; I < bx; I += 2) {
+          const Index x0 = I * nx / bx, x1 = (I + 1) * nx / bx;
+          const Index y0 = J * ny / by, y1 = (J + 1) * ny / by;
+          for (Index y = y0; y < y1; ++y)
+            for (Index x = x0; x < x1; ++x) {
+              const Index cell = y * nx + x;
+              for (Index s = start[static_cast<std::size_t>(cell)];
+                   s < start[static_cast<std::size_t>(cell + 1)]; ++s) {
+                const Index a = order == nullptr ? s : order[s];
+                if (kind[a] == 0) task_particles_.push_back(a);
+              }
+            }
+          task_start_.push_back(static_cast<Index>(task_particles_.size()));
+        }
+      }
+      colour_start_.push_back(static_cast<Index>(task_start_.size()) - 1);
+    }
+  }
+
   // Fills row a (up to stride entries) and returns the number of neighbours found. The 3 cells
   // of a row of the grid are contiguous in the sorted order (x varies fastest), so each row is
   // one or two ranges of candidates; a range across the periodic seam carries the image code of
@@ -247,6 +338,8 @@ class NeighbourList {
   Real offsets_[3] = {0, 0, 0};
   std::vector<Index> count_;
   std::vector<Entry> entries_;
+  std::vector<Index> up_, walls_;  // symmetric: parts of each fluid row
+  std::vector<Index> task_particles_, task_start_, colour_start_;
 };
 
 }  // namespace sphflume

@@ -33,6 +33,8 @@ struct None {
   bool exact() const { return false; }
   template <bool Exact = false>
   Real term(const physics::Pair&) const { return 0; }
+  template <bool Exact = false>
+  void both(const physics::Pair&, Real& da, Real& db) const { da = db = 0; }
 };
 
 struct Molteni2009 {
@@ -46,6 +48,13 @@ struct Molteni2009 {
   template <bool Exact = false>
   Real term(const physics::Pair& q) const {
     return coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta * q.vol_b;
+  }
+  // The pair's terms for both particles per unit volume of the other one (the symmetric pair
+  // loop): D_a = da V_b, D_b = db V_a (r_ba . grad_b W = r_ab . grad_a W).
+  template <bool Exact = false>
+  void both(const physics::Pair& q, Real& da, Real& db) const {
+    da = coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta;
+    db = -da;
   }
 };
 
@@ -103,6 +112,15 @@ struct Fourtakas2019 {
   Real term(const physics::Pair& q) const {
     const Real rho_h_ba = rho0 * hydrostatic<Exact>(g_over_b * q.ry);
     return q.fluid_b * coef * ((q.rho_a - q.rho_b) + rho_h_ba) * q.rdotgrad * q.inv_r2eta * q.vol_b;
+  }
+  // As Molteni2009::both, for a fluid pair; the hydrostatic part of b's term is taken at
+  // y_b - y_a (the series is not odd, so it is evaluated twice).
+  template <bool Exact = false>
+  void both(const physics::Pair& q, Real& da, Real& db) const {
+    const Real x = g_over_b * q.ry;
+    const Real c = coef * q.rdotgrad * q.inv_r2eta;
+    da = c * ((q.rho_a - q.rho_b) + rho0 * hydrostatic<Exact>(x));
+    db = c * ((q.rho_b - q.rho_a) + rho0 * hydrostatic<Exact>(-x));
   }
 };
 

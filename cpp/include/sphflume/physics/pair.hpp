@@ -62,6 +62,9 @@ struct Prepared {
   const Real* row(Index i) const { return base_ + static_cast<std::size_t>(i) * width; }
   const Real* data() const { return base_; }
 
+  // Scratch of the symmetric pair loop: the sums each particle receives (pair_loop.hpp).
+  std::vector<Real> sums;
+
  private:
   std::vector<Real> storage_;
   Real* base_ = nullptr;

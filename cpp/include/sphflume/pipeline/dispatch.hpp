@@ -19,7 +19,7 @@
 
 namespace sphflume::pipeline {
 
-using RatesFn = RatesResult (*)(const Config&, const ParticleView&, const physics::Prepared&,
+using RatesFn = RatesResult (*)(const Config&, const ParticleView&, physics::Prepared&,
                                 const NeighbourList&, bool parallel);
 using SpsFn = Index (*)(const Config&, const ParticleView&, physics::Prepared&,
                         const NeighbourList&, bool parallel);

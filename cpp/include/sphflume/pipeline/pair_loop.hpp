@@ -100,7 +100,9 @@ inline Target target_of(const physics::Prepared& pr, Index a) {
 // Everything a pair term sees of pair (a, b), r_ab given (minimum image). Shared by the rates
 // loop and the stress-flux probe, so both see exactly the same pair. Built field by field
 // inside the loop (no copy of a whole struct), which keeps the loop vectorisable.
-template <class V, class K>
+// kUnit (the symmetric loop): the pair per unit mass of b, m_b = 1 and V_b = 1 / rho_b, so
+// that the same terms serve a (times m_b) and b (times -m_a); b is fluid.
+template <class V, class K, bool kUnit = false>
 inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, Real wall_shear,
                       const Target& a, const Real* base, Index ib, Real rx, Real ry) {
   // rb[c] written as base[ib + c], an offset from one base pointer, which the vectoriser turns
@@ -114,18 +116,18 @@ inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, Real wall_sh
   q.gx = fac * rx;
   q.gy = fac * ry;
   q.rdotgrad = fac * q.r2;
-  q.m_b = rb(Col::m);
+  q.m_b = kUnit ? Real(1) : rb(Col::m);
   q.rho_a = a.rho;
   q.inv_rho_a = a.inv_rho;
   q.p_a = a.p;
   q.p_rho2_a = a.p_rho2;
   q.rho_b = rb(Col::rho);
-  q.vol_b = rb(Col::vol);
+  q.vol_b = kUnit ? rb(Col::inv_rho) : rb(Col::vol);
   q.p_b = rb(Col::p);
   q.p_rho2_b = rb(Col::p_rho2);
-  q.fluid_b = rb(Col::fluid);
+  q.fluid_b = kUnit ? Real(1) : rb(Col::fluid);
   // Exactly m_b for a fluid neighbour, and for a wall unless wall_shear = 0.
-  q.ms_b = q.m_b * (q.fluid_b + (1 - q.fluid_b) * wall_shear);
+  q.ms_b = kUnit ? Real(1) : q.m_b * (q.fluid_b + (1 - q.fluid_b) * wall_shear);
   // One division for both reciprocals: d = 1 / ((rho_a + rho_b)(r^2 + eta^2)).
   const Real rho_sum = q.rho_a + q.rho_b, r2eta = q.r2 + eta2;
   const Real d = 1 / (rho_sum * r2eta);
@@ -155,14 +157,15 @@ struct FluidSums {
 // kGradient it also sums the velocity gradient of the SPS model exactly as
 // compute_sps_stress does (same pair terms, same order): four multiply-adds per pair on
 // quantities the pair already holds, in place of a second pass over the pairs.
+// Entries [first, first + count) of a's row; count < 0: the whole row.
 template <bool kExact, bool kGradient, class K, class D, class V, class P>
 FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
                           const physics::Prepared& pr, const NeighbourList& nl, Index a,
-                          const Target& ta) {
+                          const Target& ta, Index first = 0, Index part = -1) {
   const Real r2max = t.kernel.support * t.kernel.support;
   const Real* offsets = nl.image_offsets();
-  const NeighbourList::Entry* row = nl.row(a);
-  const Index count = nl.count(a);
+  const NeighbourList::Entry* row = nl.row(a) + first;
+  const Index count = part < 0 ? nl.count(a) : part;
   // Everything the loop reads besides the neighbour rows is a local, so that the vectoriser
   // sees plain gathers from one base pointer.
   const Real* base = pr.data();
@@ -223,89 +226,336 @@ FluidSums fluid_sums(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr
                              : sum_fluid_pairs<false, kGradient>(t, pr, nl, a, ta);
 }
 
-template <class K, class D, class V, class P>
-RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
-                          const physics::Prepared& pr, const NeighbourList& nl) {
-  const Index n = v.n;
+// The symmetric loop's per-particle sums (Prepared::sums), kSums to a particle.
+namespace sums {
+enum : std::size_t { ax, ay, drho, diff, visc, dudx, dudy, dvdx, dvdy, wax, way, pad, width };
+}
+
+// A separation beyond any support [m]: the pair terms of a padding lane vanish exactly.
+constexpr Real kFar = 1e10;
+
+// The fluid pairs (a, b > a) of a's row, each evaluated once: a's part is summed and
+// returned, b's part added to b's sums (Prepared::sums). A block of at most kBlock pairs is
+// computed by the vectorised loop into small arrays, then added to the b's one by one.
+template <bool kExact, bool kGradient, class K, class D, class V, class P>
+FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
+                       const NeighbourList& nl, Index a, const Target& ta, Real* out) {
+  constexpr Index kBlock = 32;  // pairs per block (a multiple of kLanes)
+  constexpr Index kLanes = 4;
+  using Entry = NeighbourList::Entry;
   const Real r2max = t.kernel.support * t.kernel.support;
   const Real* offsets = nl.image_offsets();
+  const Entry* row = nl.row(a);
+  const Index count = nl.up_count(a);
+  const Real* base = pr.data();
+  const Target tl = ta;
+  const K kernel = t.kernel;
+  const D diffusion = t.diffusion;
+  const V viscosity = t.viscosity;
+  const P pressure = t.pressure;
+  const Real eta2 = t.eta2;
+  const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
+  const Real* ra = pr.row(a);
+  const Real m_a = ra[Col::m], vol_a = ra[Col::vol];
+  // a's sums, one per lane (added in a fixed order at the end).
+  Real ax0 = 0, ay0 = 0, drho0 = 0, diff0 = 0, visc0 = 0, np0 = 0;
+  Real dudx0 = 0, dudy0 = 0, dvdx0 = 0, dvdy0 = 0;
+  // b's parts of one block.
+  alignas(64) Real bx[kBlock], by[kBlock], bd[kBlock], bf[kBlock], bv[kBlock];
+  alignas(64) Real g0[kBlock], g1[kBlock], g2[kBlock], g3[kBlock];
+  alignas(64) Index ibs[kBlock];
+  alignas(64) Real offs[kBlock];
+  const Entry self = static_cast<Entry>(a);
+  for (Index j0 = 0; j0 < count; j0 += kBlock) {
+    const Index m = std::min(kBlock, count - j0);
+    const Entry* blk = row + j0;
+    // Whole groups of four lanes, each group one vector iteration of a loop of fixed length
+    // (GCC leaves a loop of run-time length with a scalar remainder, which for a row of ten
+    // pairs cost as much as its vector part). A lane past the row's end is a itself at a
+    // distance far beyond the support, whose every term is an exact zero; its entry is read
+    // in bounds (the list keeps slack after its last row) and masked without a branch.
+    const Index m4 = (m + kLanes - 1) / kLanes * kLanes;
+    if (m4 % kLanes != 0) __builtin_unreachable();
+    // The entries decoded first into 64-bit row offsets and image shifts, so that the pair
+    // loop handles doubles and 64-bit indices only and vectorises four lanes wide (with the
+    // 32-bit entries inside, GCC vectorised eight wide and ran rows shorter than eight in
+    // scalar code). A lane past the row's end is a itself shifted far beyond the support,
+    // whose every term is an exact zero; its entry is read in bounds (the list keeps slack
+    // after its last row) and masked without a branch.
+    for (Index j = 0; j < m4; ++j) {
+      const Entry read = blk[j];
+      const Entry keep = Entry(0) - Entry(j < m);
+      const Entry e = (read & keep) | (self & ~keep);
+      const unsigned code = NeighbourList::image(e);
+      ibs[j] = NeighbourList::index(e) * Index(physics::Prepared::width);
+      offs[j] = j < m ? (code == 0 ? off0 : (code == 1 ? off1 : off2)) : kFar;
+    }
+    SPHFLUME_SIMD(reduction(+ : ax0, ay0, drho0, diff0, np0, dudx0, dudy0, dvdx0, dvdy0) \
+                  reduction(max : visc0))
+    for (Index j = 0; j < m4; ++j) {
+      {
+        const Index ib = ibs[j];
+        const Real rx = (tl.x - base[ib + Col::x]) + offs[j];
+        const Real ry = tl.y - base[ib + Col::y];
+        physics::Pair q;
+        fill_pair<V, K, true>(q, kernel, eta2, Real(1), tl, base, ib, rx, ry);
+        const Real m_b = base[ib + Col::m], vol_b = base[ib + Col::vol];
+        const Real inside = q.r2 < r2max ? Real(1) : Real(0);
+        const Real cont = q.uabx * q.gx + q.uaby * q.gy;
+        drho0 += m_b * cont;
+        bd[j] = m_a * cont;
+        if constexpr (D::active) {
+          Real da, db;
+          diffusion.template both<kExact>(q, da, db);
+          diff0 += vol_b * da;
+          bf[j] = vol_a * db;
+        }
+        const Real s = pressure.coef(q);
+        Real dax = s * q.gx, day = s * q.gy;
+        if constexpr (V::active) viscosity.add(q, dax, day);
+        ax0 += m_b * dax;
+        ay0 += m_b * day;
+        bx[j] = -m_a * dax;
+        by[j] = -m_a * day;
+        const Real vis = inside * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta;
+        visc0 = std::max(visc0, vis);
+        bv[j] = vis;
+        if constexpr (kGradient) {
+          // (u_b - u_a) (x) W' r / r: a takes it times V_b, b times V_a.
+          const Real gvx = q.fac * rx, gvy = q.fac * ry;
+          const Real du = -q.usx, dv = -q.usy;
+          const Real G0 = du * gvx, G1 = du * gvy, G2 = dv * gvx, G3 = dv * gvy;
+          dudx0 += vol_b * G0;
+          dudy0 += vol_b * G1;
+          dvdx0 += vol_b * G2;
+          dvdy0 += vol_b * G3;
+          g0[j] = vol_a * G0;
+          g1[j] = vol_a * G1;
+          g2[j] = vol_a * G2;
+          g3[j] = vol_a * G3;
+        }
+        np0 += inside;
+      }
+    }
+    for (Index j = 0; j < m; ++j) {
+      Real* o = out + NeighbourList::index(blk[j]) * Index(sums::width);
+      o[sums::ax] += bx[j];
+      o[sums::ay] += by[j];
+      o[sums::drho] += bd[j];
+      if constexpr (D::active) o[sums::diff] += bf[j];
+      o[sums::visc] = std::max(o[sums::visc], bv[j]);
+      if constexpr (kGradient) {
+        o[sums::dudx] += g0[j];
+        o[sums::dudy] += g1[j];
+        o[sums::dvdx] += g2[j];
+        o[sums::dvdy] += g3[j];
+      }
+    }
+  }
+  FluidSums r;
+  r.ax = ax0;
+  r.ay = ay0;
+  r.drho = drho0;
+  r.diff = diff0;
+  r.visc = visc0;
+  r.dudx = dudx0;
+  r.dudy = dudy0;
+  r.dvdx = dvdx0;
+  r.dvdy = dvdy0;
+  r.np = static_cast<Index>(np0);
+  return r;
+}
+
+// A wall target: zero rates, and with DBC its continuity over its fluid neighbours (the
+// list of a wall holds fluid neighbours only). Returns its pairs within the support.
+template <class K, class D, class V, class P>
+Index wall_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
+                 const physics::Prepared& pr, const NeighbourList& nl, Index a) {
+  const Real r2max = t.kernel.support * t.kernel.support;
+  const Real* offsets = nl.image_offsets();
+  const NeighbourList::Entry* row = nl.row(a);
+  const Index count = nl.count(a);
+  const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
+  const Real uax = v.vel[2 * a], uay = v.vel[2 * a + 1];
+  v.acc[2 * a] = 0;
+  v.acc[2 * a + 1] = 0;
+  if (v.wall_acc != nullptr) v.wall_acc[2 * a] = v.wall_acc[2 * a + 1] = 0;
+  v.visc_dt[a] = 0;
+  if constexpr (V::sps) {
+    if (v.sps_next != nullptr) {
+      v.sps_next[3 * a] = v.sps_next[3 * a + 1] = v.sps_next[3 * a + 2] = 0;
+      v.nu_t[a] = 0;
+    }
+  }
+  Real drho = 0;
+  Index np = 0;
+  if (t.wall_continuity) {
+    const Real* base = pr.data();
+    const K kernel = t.kernel;
+    const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
+    SPHFLUME_SIMD(reduction(+ : drho, np))
+    for (Index j = 0; j < count; ++j) {
+      const NeighbourList::Entry e = row[j];
+      const Index ib = NeighbourList::index(e) * Index(physics::Prepared::width);
+      const unsigned code = NeighbourList::image(e);
+      const Real off = code == 0 ? off0 : (code == 1 ? off1 : off2);
+      const Real rx = (xa - base[ib + Col::x]) + off;
+      const Real ry = ya - base[ib + Col::y];
+      const Real r2 = rx * rx + ry * ry;
+      const Real fac = kernel.fac(std::sqrt(r2));
+      drho += base[ib + Col::m] *
+              ((uax - base[ib + Col::ux]) * rx + (uay - base[ib + Col::uy]) * ry) * fac;
+      np += r2 < r2max ? 1 : 0;
+    }
+  }
+  v.drho[a] = drho;
+  return np;
+}
+
+// A fluid target's rates from its sums; with the lagged SPS stress (gradient summed) the tau
+// of the next evaluation, as compute_sps_stress forms it from the gradient.
+template <class K, class D, class V, class P>
+void fluid_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v, Index a,
+                 const Target& ta, const FluidSums& r) {
+  if constexpr (V::sps) {
+    if (v.sps_next != nullptr) {
+      const Real sxx = r.dudx, syy = r.dvdy, two_sxy = r.dudy + r.dvdx;
+      const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
+      const Real nu_t = t.eddy.nu_t(s_abs, ta.y);
+      v.nu_t[a] = nu_t;
+      turbulence::sps_stress(r.dudx, r.dudy, r.dvdx, r.dvdy, ta.rho, nu_t, t.ci_dl2,
+                             v.sps_next + 3 * a);
+    }
+  }
+  v.acc[2 * a] = t.gx + r.ax;
+  v.acc[2 * a + 1] = t.gy + r.ay;
+  if (v.wall_acc != nullptr) {
+    v.wall_acc[2 * a] = r.wax;
+    v.wall_acc[2 * a + 1] = r.way;
+  }
+  v.drho[a] = r.drho + r.diff;
+  v.visc_dt[a] = r.visc;
+}
+
+// The symmetric loop (NeighbourList::symmetric): each fluid pair once, by its lower index, its
+// terms added to both particles, in tasks of one colour at a time (NeighbourList::
+// task_particles), so that no two threads write one particle and every particle receives its
+// terms in an order fixed by the grid alone: bitwise the same for any thread count. The walls
+// of a fluid row are summed for the fluid alone (as in the gather loop); walls' own continuity
+// is a gather over their fluid neighbours after the colours.
+template <bool kExact, class K, class D, class V, class P>
+RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
+                            physics::Prepared& pr, const NeighbourList& nl) {
+  const Index n = v.n;
+  bool gradient = false;
+  if constexpr (V::sps) gradient = v.sps_next != nullptr;
+  pr.sums.resize(static_cast<std::size_t>(n) * sums::width);
+  Real* out = pr.sums.data();
+  const Index* tp = nl.task_particles();
+  Index fluid_pairs = 0, wall_pairs = 0;
+  [[maybe_unused]] const bool parallel = t.parallel;
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel if (parallel)
+#endif
+  {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static)
+#endif
+    for (Index i = 0; i < n * Index(sums::width); ++i) out[i] = 0;
+    for (Index colour = 0; colour < nl.colours(); ++colour) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs)
+#endif
+      for (Index task = nl.colour_begin(colour); task < nl.colour_end(colour); ++task) {
+        for (Index k = nl.task_begin(task); k < nl.task_end(task); ++k) {
+          const Index a = tp[k];
+          const Target ta = target_of<V>(pr, a);
+          const Index up = nl.up_count(a), walls = nl.wall_count(a);
+          // Most fluid particles have no wall neighbour: no call for an empty part.
+          FluidSums u, w;
+          if constexpr (V::sps) {
+            if (gradient) {
+              u = sum_up_pairs<kExact, true>(t, pr, nl, a, ta, out);
+              if (walls > 0) w = sum_fluid_pairs<kExact, true>(t, pr, nl, a, ta, up, walls);
+            }
+          }
+          if (!gradient) {
+            u = sum_up_pairs<kExact, false>(t, pr, nl, a, ta, out);
+            if (walls > 0) w = sum_fluid_pairs<kExact, false>(t, pr, nl, a, ta, up, walls);
+          }
+          Real* o = out + a * Index(sums::width);
+          o[sums::ax] += u.ax + w.ax;
+          o[sums::ay] += u.ay + w.ay;
+          o[sums::drho] += u.drho + w.drho;
+          o[sums::diff] += u.diff + w.diff;
+          o[sums::visc] = std::max(o[sums::visc], std::max(u.visc, w.visc));
+          o[sums::dudx] += u.dudx + w.dudx;
+          o[sums::dudy] += u.dudy + w.dudy;
+          o[sums::dvdx] += u.dvdx + w.dvdx;
+          o[sums::dvdy] += u.dvdy + w.dvdy;
+          o[sums::wax] = w.wax;
+          o[sums::way] = w.way;
+          fluid_pairs += 2 * u.np + w.np;
+        }
+      }
+    }
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 64) reduction(+ : wall_pairs)
+#endif
+    for (Index a = 0; a < n; ++a) {
+      if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
+        const Index np = wall_rates(t, v, pr, nl, a);
+        if (t.wall_continuity) wall_pairs += np;
+        continue;
+      }
+      const Real* o = out + a * Index(sums::width);
+      FluidSums r;
+      r.ax = o[sums::ax];
+      r.ay = o[sums::ay];
+      r.wax = o[sums::wax];
+      r.way = o[sums::way];
+      r.drho = o[sums::drho];
+      r.diff = o[sums::diff];
+      r.visc = o[sums::visc];
+      r.dudx = o[sums::dudx];
+      r.dudy = o[sums::dudy];
+      r.dvdx = o[sums::dvdx];
+      r.dvdy = o[sums::dvdy];
+      fluid_rates(t, v, a, target_of<V>(pr, a), r);
+    }
+  }
+  return {fluid_pairs, wall_pairs};
+}
+
+template <class K, class D, class V, class P>
+RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
+                          physics::Prepared& pr, const NeighbourList& nl) {
+  if (nl.symmetric) {
+    return t.diffusion.exact() ? symmetric_rates<true>(t, v, pr, nl)
+                               : symmetric_rates<false>(t, v, pr, nl);
+  }
+  const Index n = v.n;
   Index fluid_pairs = 0, wall_pairs = 0;
   [[maybe_unused]] const bool parallel = t.parallel;
   SPHFLUME_OMP_FOR(reduction(+ : fluid_pairs, wall_pairs) if (parallel))
   for (Index a = 0; a < n; ++a) {
-    const NeighbourList::Entry* row = nl.row(a);
-    const Index count = nl.count(a);
-    const Real xa = v.pos[2 * a], ya = v.pos[2 * a + 1];
-    const Real uax = v.vel[2 * a], uay = v.vel[2 * a + 1];
     if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
-      v.acc[2 * a] = 0;
-      v.acc[2 * a + 1] = 0;
-      if (v.wall_acc != nullptr) v.wall_acc[2 * a] = v.wall_acc[2 * a + 1] = 0;
-      v.visc_dt[a] = 0;
-      if constexpr (V::sps) {
-        if (v.sps_next != nullptr) {
-          v.sps_next[3 * a] = v.sps_next[3 * a + 1] = v.sps_next[3 * a + 2] = 0;
-          v.nu_t[a] = 0;
-        }
-      }
-      Real drho = 0;
-      Index np = 0;
-      if (t.wall_continuity) {
-        // The list of a wall holds fluid neighbours only.
-        const Real* base = pr.data();
-        const K kernel = t.kernel;
-        const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
-        SPHFLUME_SIMD(reduction(+ : drho, np))
-        for (Index j = 0; j < count; ++j) {
-          const NeighbourList::Entry e = row[j];
-          const Index ib = NeighbourList::index(e) * Index(physics::Prepared::width);
-          const unsigned code = NeighbourList::image(e);
-          const Real off = code == 0 ? off0 : (code == 1 ? off1 : off2);
-          const Real rx = (xa - base[ib + Col::x]) + off;
-          const Real ry = ya - base[ib + Col::y];
-          const Real r2 = rx * rx + ry * ry;
-          const Real fac = kernel.fac(std::sqrt(r2));
-          drho += base[ib + Col::m] *
-                  ((uax - base[ib + Col::ux]) * rx + (uay - base[ib + Col::uy]) * ry) * fac;
-          np += r2 < r2max ? 1 : 0;
-        }
-        wall_pairs += np;
-      }
-      v.drho[a] = drho;
+      const Index np = wall_rates(t, v, pr, nl, a);
+      if (t.wall_continuity) wall_pairs += np;
       continue;
     }
     const Target ta = target_of<V>(pr, a);
     // The diffusion's two forms (density_diffusion.hpp) are chosen in fluid_sums, outside
     // the loop, so that the loop itself has no branch.
     FluidSums r;
+    bool gradient = false;
     if constexpr (V::sps) {
-      if (v.sps_next != nullptr) {
-        r = fluid_sums<true>(t, pr, nl, a, ta);
-        // tau of the next evaluation, as compute_sps_stress forms it from the gradient.
-        const Real sxx = r.dudx, syy = r.dvdy, two_sxy = r.dudy + r.dvdx;
-        const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
-        const Real nu_t = t.eddy.nu_t(s_abs, ta.y);
-        v.nu_t[a] = nu_t;
-        turbulence::sps_stress(r.dudx, r.dudy, r.dvdx, r.dvdy, ta.rho, nu_t, t.ci_dl2,
-                               v.sps_next + 3 * a);
-      } else {
-        r = fluid_sums<false>(t, pr, nl, a, ta);
-      }
-    } else {
-      r = fluid_sums<false>(t, pr, nl, a, ta);
+      gradient = v.sps_next != nullptr;
+      if (gradient) r = fluid_sums<true>(t, pr, nl, a, ta);
     }
-    const Index np = r.np;
-    const Real ax = r.ax, ay = r.ay, wax = r.wax, way = r.way, drho = r.drho, diff = r.diff,
-               visc = r.visc;
-    fluid_pairs += np;
-    v.acc[2 * a] = t.gx + ax;
-    v.acc[2 * a + 1] = t.gy + ay;
-    if (v.wall_acc != nullptr) {
-      v.wall_acc[2 * a] = wax;
-      v.wall_acc[2 * a + 1] = way;
-    }
-    v.drho[a] = drho + diff;
-    v.visc_dt[a] = visc;
+    if (!gradient) r = fluid_sums<false>(t, pr, nl, a, ta);
+    fluid_pairs += r.np;
+    fluid_rates(t, v, a, ta, r);
   }
   return {fluid_pairs, wall_pairs};
 }
