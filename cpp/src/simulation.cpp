@@ -45,10 +45,14 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
     : cfg_(validated(config)),
       grid_(grid_spec(cfg_)),
       refresh_grid_(grid_spec(cfg_)),
+      whole_grid_(grid_spec(cfg_)),
       skin_(list_skin(cfg_)),
       eos_(cfg_.rho0, cfg_.c0, cfg_.gamma),
       passes_(pipeline::find(cfg_)) {
   nlist_.symmetric = cfg_.symmetric_pairs;
+  // Half rows unless a pass gathers over whole fluid rows at every evaluation (the SPS stress
+  // from the current strain rate).
+  nlist_.half = !(cfg_.turbulence != TurbulenceKind::none && !cfg_.sps_lagged);
   const std::size_t n = init.kind.size();
   if (n == 0) throw std::invalid_argument("a simulation needs at least one particle");
   check_length(init.position, 2 * n, "position");
@@ -178,6 +182,14 @@ void Simulation::refresh_list_if_needed() {
   ++refreshes_;
 }
 
+const NeighbourList& Simulation::whole_list() {
+  if (!nlist_.is_half()) return nlist_;
+  whole_grid_.build(view_.pos, view_.n, whole_order_);
+  whole_nlist_.build(whole_grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_,
+                     parallel(), whole_order_.data());
+  return whole_nlist_;
+}
+
 void Simulation::build_plan() {
   using pipeline::Stage;
   const bool dbc = cfg_.wall_pressure == WallPressureKind::dbc;
@@ -203,7 +215,7 @@ void Simulation::build_plan() {
   }
   if (cfg_.turbulence != TurbulenceKind::none && !lagged) {
     rates.push_back(Stage{"sps_strain_rate", [this] {
-                            return passes_.sps(cfg_, view_, prepared_, nlist_, parallel());
+                            return passes_.sps(cfg_, view_, prepared_, whole_list(), parallel());
                           }});
   }
   if (lagged) {
@@ -213,7 +225,7 @@ void Simulation::build_plan() {
     rates.push_back(Stage{"sps_start", [this] {
                             if (sps_started_ || steps_ > 0) return Index(0);
                             sps_started_ = true;
-                            return passes_.sps(cfg_, view_, prepared_, nlist_, parallel());
+                            return passes_.sps(cfg_, view_, prepared_, whole_list(), parallel());
                           }});
   }
   const bool diffusion = cfg_.diffusion != DiffusionKind::none;
@@ -351,7 +363,7 @@ std::vector<Real> Simulation::shear_flux(const std::vector<Real>& edges, Real x_
   for (const auto& s : rates_plan_)
     if (s.name != "pair_forces" && s.name != "bed_shear") pipeline::run_stage(s, counters_);
   std::vector<Real> out;
-  passes_.flux(cfg_, view_, prepared_, nlist_, edges, x_lo, x_hi, out);
+  passes_.flux(cfg_, view_, prepared_, whole_list(), edges, x_lo, x_hi, out);
   if (wall_function_ && !wall_function_->ghost_form()) {
     // The bed's force on a fluid particle crosses every plane between the bed and it.
     wall_function_->accelerations(view_, bed_ax_);

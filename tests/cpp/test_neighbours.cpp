@@ -258,11 +258,17 @@ void compare_list_with_brute_force(const GridSpec& spec, const std::vector<Real>
 // as the plain list, as [fluid b > a][walls][fluid b < a] in the plain list's order; the tasks
 // list every fluid particle once; and two tasks of one colour never write the same particle
 // (a task writes its particles and their fluid b > a).
+// With `half`, fluid rows keep the first two parts only.
 void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0, Real radius,
-                            bool indirect) {
+                            bool indirect, bool half) {
   const std::size_t n = pos0.size() / 2;
+  // Walls (a fifth of the points) only in the lowest 5 cm, as a bed: the rows of cells above
+  // hold none, so a half row skips the row below it there.
+  Real y_min = pos0[1];
+  for (std::size_t i = 0; i < n; ++i) y_min = std::min(y_min, pos0[2 * i + 1]);
   std::vector<std::int64_t> kind0(n);
-  for (std::size_t i = 0; i < n; ++i) kind0[i] = (i % 5 == 0) ? 1 : 0;
+  for (std::size_t i = 0; i < n; ++i)
+    kind0[i] = (i % 5 == 0 && pos0[2 * i + 1] < y_min + 0.05) ? 1 : 0;
   CellGrid grid(spec);
   std::vector<Index> order;
   grid.build(pos0.data(), static_cast<Index>(n), order);
@@ -275,12 +281,12 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
   const Index* ord = indirect ? order.data() : nullptr;
   sphflume::NeighbourList plain, sym;
   sym.symmetric = true;
+  sym.half = half;
   plain.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false, ord);
   sym.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false, ord);
   using E = sphflume::NeighbourList::Entry;
   std::size_t bad_rows = 0, fluid = 0, up_pairs = 0;
   for (Index a = 0; a < static_cast<Index>(n); ++a) {
-    REQUIRE(sym.count(a) == plain.count(a));
     const E* pr = plain.row(a);
     const E* sr = sym.row(a);
     std::vector<E> want;
@@ -294,13 +300,15 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
       const auto up = static_cast<Index>(want.size());
       part([&](Index b) { return kind[b] != 0; });
       const auto walls = static_cast<Index>(want.size()) - up;
-      part([&](Index b) { return kind[b] == 0 && b < a; });
+      if (!half) part([&](Index b) { return kind[b] == 0 && b < a; });
       if (sym.up_count(a) != up || sym.wall_count(a) != walls) ++bad_rows;
       up_pairs += static_cast<std::size_t>(up);
     } else {
       want.assign(pr, pr + plain.count(a));
     }
-    if (!std::equal(want.begin(), want.end(), sr)) ++bad_rows;
+    if (sym.count(a) != static_cast<Index>(want.size()) ||
+        !std::equal(want.begin(), want.end(), sr))
+      ++bad_rows;
   }
   CHECK(bad_rows == 0);
   CHECK(up_pairs > fluid);  // pairs to share
@@ -338,10 +346,12 @@ TEST_CASE("neighbours: the symmetric layout (rows split at a, tasks of one colou
   GridSpec open;
   open.cell_min = cell;
   const std::vector<Real> pos = random_points(4242, -0.1, 0.35, 0.02, 0.25, cell);
-  for (bool indirect : {false, true}) {
-    CAPTURE(indirect);
-    check_symmetric_layout(open, pos, cell, indirect);
-  }
+  for (bool indirect : {false, true})
+    for (bool half : {false, true}) {
+      CAPTURE(indirect);
+      CAPTURE(half);
+      check_symmetric_layout(open, pos, cell, indirect, half);
+    }
   // Periodic: an even number of block columns (0.45 m: 15 cells, 3 blocks -> 2), a single one
   // (0.0905 m: 3 cells), and 0.36 m (12 cells, 3 blocks -> 2).
   for (Real L : {0.45, 0.0905, 0.36, 0.6}) {
@@ -351,11 +361,13 @@ TEST_CASE("neighbours: the symmetric layout (rows split at a, tasks of one colou
     spec.x_min = -0.1;
     spec.x_max = -0.1 + L;
     const std::vector<Real> pp = random_points(99, spec.x_min, spec.x_max, 0.0, 0.2, cell);
-    for (bool indirect : {false, true}) {
-      CAPTURE(L);
-      CAPTURE(indirect);
-      check_symmetric_layout(spec, pp, cell, indirect);
-    }
+    for (bool indirect : {false, true})
+      for (bool half : {false, true}) {
+        CAPTURE(L);
+        CAPTURE(indirect);
+        CAPTURE(half);
+        check_symmetric_layout(spec, pp, cell, indirect, half);
+      }
   }
 }
 

@@ -78,6 +78,10 @@ class Simulation {
   void build_plan();
   void search();
   void refresh_list_if_needed();
+  // The step's list when its fluid rows are whole, else a whole list built for the current
+  // positions (NeighbourList::half: for the passes that gather over whole rows, which then run
+  // once, at the first evaluation or at sampling times).
+  const NeighbourList& whole_list();
   integrators::StateArrays state_arrays();
   bool parallel() const { return parts_.size() >= cfg_.min_parallel_particles; }
 
@@ -87,6 +91,9 @@ class Simulation {
   CellGrid grid_;
   CellGrid refresh_grid_;
   NeighbourList nlist_;
+  CellGrid whole_grid_;         // whole_list()
+  NeighbourList whole_nlist_;
+  std::vector<Index> whole_order_;
   Real skin_ = 0;  // list radius - support
   physics::Prepared prepared_;
   physics::Tait eos_;

@@ -52,13 +52,21 @@ class NeighbourList {
   Real radius() const { return radius_; }
   Index size() const { return n_; }
 
-  // Symmetric pair loop (pair_loop.hpp, compute_rates_symmetric): each fluid-fluid pair is
+  // Symmetric pair loop (pair_loop.hpp, symmetric_rates): each fluid-fluid pair is
   // evaluated once, by its lower index, and its terms are added to both particles. With
   // `symmetric` set before build(), every fluid row is partitioned, each part in the scan's
   // order: first the fluid b > a (the pairs this row evaluates for both), then its walls (for
   // a alone), then the fluid b < a (evaluated by b's row; the gather passes still read the
   // whole row). Rows of walls are left as they are.
+  //
+  // With `half` as well, fluid rows keep only their first two parts (count = up + walls): the
+  // scan drops the fluid b < a and, in a sorted build, skips the row of cells below a when it
+  // holds no wall (all its particles have lower indices). The list build then tests a third
+  // fewer candidates. Passes that need whole fluid rows (the SPS strain-rate pass, the shear-
+  // flux probe) must be given a list built without it (they refuse a half list).
   bool symmetric = false;
+  bool half = false;
+  bool is_half() const { return symmetric && half; }
   Index up_count(Index a) const { return up_[static_cast<std::size_t>(a)]; }
   Index wall_count(Index a) const { return walls_[static_cast<std::size_t>(a)]; }
 
@@ -99,6 +107,7 @@ class NeighbourList {
     count_.assign(static_cast<std::size_t>(n), 0);
     up_.assign(symmetric ? static_cast<std::size_t>(n) : 0, 0);
     walls_.assign(symmetric ? static_cast<std::size_t>(n) : 0, 0);
+    if (is_half()) mark_wall_rows(grid, kind, order);
     for (;;) {
       // 4 entries of slack: the pair loops read up to 3 past a row's end (and mask them).
       entries_.resize(static_cast<std::size_t>(n * stride_ + 4));
@@ -112,12 +121,20 @@ class NeighbourList {
 #pragma omp for schedule(static) reduction(max : longest)
 #endif
         for (Index a = 0; a < n; ++a) {
+          bool walls_seen = false;
           const Index c = order == nullptr
-                              ? scan<false>(grid, pos, kind, a, radius * radius, order)
-                              : scan<true>(grid, pos, kind, a, radius * radius, order);
+                              ? scan<false>(grid, pos, kind, a, radius * radius, order, walls_seen)
+                              : scan<true>(grid, pos, kind, a, radius * radius, order, walls_seen);
           count_[static_cast<std::size_t>(a)] = c;
           longest = std::max(longest, c);
-          if (symmetric && c <= stride_ && kind[a] == 0) partition(a, c, kind, tmp);
+          if (symmetric && c <= stride_ && kind[a] == 0) {
+            if (is_half() && !walls_seen) {  // only fluid b > a: nothing to move
+              up_[static_cast<std::size_t>(a)] = c;
+              walls_[static_cast<std::size_t>(a)] = 0;
+            } else {
+              partition(a, c, kind, tmp);
+            }
+          }
         }
       }
       if (longest <= stride_) break;
@@ -146,6 +163,19 @@ class NeighbourList {
     std::copy(down, down + nd, row + up + nw);
     up_[static_cast<std::size_t>(a)] = up;
     walls_[static_cast<std::size_t>(a)] = nw;
+  }
+
+  // wall_row_[y]: row y of the grid holds a wall particle.
+  void mark_wall_rows(const CellGrid& grid, const std::int64_t* kind, const Index* order) {
+    const Index nx = grid.nx(), ny = grid.ny();
+    const auto& start = grid.cell_start();
+    wall_row_.assign(static_cast<std::size_t>(ny), 0);
+    for (Index y = 0; y < ny; ++y) {
+      const Index s0 = start[static_cast<std::size_t>(y * nx)];
+      const Index s1 = start[static_cast<std::size_t>((y + 1) * nx)];
+      for (Index s = s0; s < s1 && !wall_row_[static_cast<std::size_t>(y)]; ++s)
+        if (kind[order == nullptr ? s : order[s]] != 0) wall_row_[static_cast<std::size_t>(y)] = 1;
+    }
   }
 
   // The tasks of the symmetric loop (see task_particles): blocks of at least 2 x 2 cells,
@@ -188,13 +218,15 @@ class NeighbourList {
   // its cell, which for any pair within the radius (< L/3) is the minimum image.
   template <bool kIndirect>
   Index scan(const CellGrid& grid, const Real* pos, const std::int64_t* kind, Index a, Real r2max,
-             const Index* order) {
+             const Index* order, bool& walls_seen) {
     const Index nx = grid.nx(), ny = grid.ny();
     const bool periodic = grid.spec().periodic_x;
     const auto& start = grid.cell_start();
     const Index cell = kIndirect ? grid.cell_of_input(a) : grid.cell_of(a);
     const Index cx = cell % nx, cy = cell / nx;
     const bool a_wall = kind[a] != 0;
+    // Half rows (is_half): a fluid target keeps only fluid b > a and walls.
+    const bool a_half = is_half() && !a_wall;
     const Real xa = pos[2 * a], ya = pos[2 * a + 1];
     Entry* out = entries_.data() + a * stride_;
     const Index last = stride_ - 1;  // a row that overflows keeps writing its last entry
@@ -208,7 +240,9 @@ class NeighbourList {
       if constexpr (!kIndirect) {
         // Four candidates b = slot..slot+3 (contiguous: positions and kinds load as vectors)
         // while the row has room for a whole store of four; the rest one at a time below.
-        if (simd) slot = scan4(pos, kind, a, xa, ya, off, tag, r2max, a_wall, s0, s1, out, k);
+        if (simd)
+          slot = scan4(pos, kind, a, xa, ya, off, tag, r2max, a_wall, a_half, s0, s1, out, k,
+                       walls_seen);
       }
 #endif
       for (; slot < s1; ++slot) {
@@ -217,9 +251,12 @@ class NeighbourList {
         const Real ry = ya - pos[2 * b + 1];
         // Appended without a branch (a third of the candidates are neighbours, so a branch
         // here mispredicts often); a rejected candidate is overwritten by the next one.
-        const bool keep = rx * rx + ry * ry < r2max && b != a && !(a_wall && kind[b] != 0);
+        const bool b_wall = kind[b] != 0;
+        const bool keep = rx * rx + ry * ry < r2max && b != a && !(a_wall && b_wall) &&
+                          (!a_half || b > a || b_wall);
         out[std::min(k, last)] = static_cast<Entry>(b) | tag;
         k += keep ? 1 : 0;
+        walls_seen = walls_seen || (keep && b_wall);
       }
     };
     auto cells = [&](Index row, Index x0, Index x1, unsigned code) {  // cells x0..x1 of a row
@@ -229,6 +266,8 @@ class NeighbourList {
     for (Index dy = -1; dy <= 1; ++dy) {
       const Index y = cy + dy;
       if (y < 0 || y >= ny) continue;
+      // A sorted build's row below holds lower indices only: nothing for a half row but walls.
+      if (!kIndirect && a_half && dy == -1 && !wall_row_[static_cast<std::size_t>(y)]) continue;
       if (!periodic) {
         cells(y, std::max<Index>(cx - 1, 0), std::min(cx + 1, nx - 1), 0);
       } else if (cx == 0) {
@@ -269,14 +308,15 @@ class NeighbourList {
   // rx = (x_a - x_b) + off, ry = y_a - y_b, r^2 < r2max, b != a, not wall-wall. Returns the
   // first slot it did not take; k advances by the number kept.
   Index scan4(const Real* pos, const std::int64_t* kind, Index a, Real xa, Real ya, Real off,
-              Entry tag, Real r2max, bool a_wall, Index s0, Index s1, Entry* out,
-              Index& k) const {
+              Entry tag, Real r2max, bool a_wall, bool a_half, Index s0, Index s1, Entry* out,
+              Index& k, bool& walls_seen) const {
     const auto& table = compress_table();
     const __m256d vxa = _mm256_set1_pd(xa), vya = _mm256_set1_pd(ya);
     const __m256d voff = _mm256_set1_pd(off), vr2 = _mm256_set1_pd(r2max);
     const __m256i va = _mm256_set1_epi64x(static_cast<long long>(a));
     const __m256i vzero = _mm256_setzero_si256();
     const __m256i vawall = _mm256_set1_epi64x(a_wall ? -1 : 0);
+    const __m256i vhalf = _mm256_set1_epi64x(a_half ? -1 : 0);
     const __m128i vtag = _mm_set1_epi32(static_cast<int>(tag));
     const __m128i step = _mm_setr_epi32(0, 1, 2, 3);
     const __m256i lanes = _mm256_setr_epi64x(0, 1, 2, 3);
@@ -317,8 +357,13 @@ class NeighbourList {
       const __m256i self = _mm256_cmpeq_epi64(b, va);
       const __m256i b_wall = _mm256_xor_si256(_mm256_cmpeq_epi64(kb, vzero),
                                               _mm256_set1_epi64x(-1));
-      const __m256i drop = _mm256_or_si256(self, _mm256_and_si256(vawall, b_wall));
+      // A half row also drops fluid b < a (b > a or a wall is kept).
+      const __m256i lower = _mm256_andnot_si256(
+          _mm256_or_si256(_mm256_cmpgt_epi64(b, va), b_wall), vhalf);
+      const __m256i drop =
+          _mm256_or_si256(_mm256_or_si256(self, _mm256_and_si256(vawall, b_wall)), lower);
       const __m256i keep = _mm256_and_si256(_mm256_andnot_si256(drop, near), valid);
+      walls_seen = walls_seen || !_mm256_testz_si256(keep, b_wall);
       const unsigned mask =
           static_cast<unsigned>(_mm256_movemask_pd(_mm256_castsi256_pd(keep)));
       const __m128i entries = _mm_or_si128(
@@ -339,6 +384,7 @@ class NeighbourList {
   std::vector<Index> count_;
   std::vector<Entry> entries_;
   std::vector<Index> up_, walls_;  // symmetric: parts of each fluid row
+  std::vector<char> wall_row_;     // half: rows of the grid that hold walls
   std::vector<Index> task_particles_, task_start_, colour_start_;
 };
 

@@ -28,6 +28,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <type_traits>
 
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -572,6 +573,7 @@ template <class K, class V, class P>
 void shear_flux(const K& kernel, const V& viscosity, const P& pressure, Real eta2,
                 Real wall_shear, const ParticleView& v, const physics::Prepared& pr, const NeighbourList& nl,
                 const std::vector<Real>& edges, Real x_lo, Real x_hi, std::vector<Real>& flux) {
+  if (nl.is_half()) throw std::logic_error("shear_flux needs whole rows (NeighbourList::half)");
   flux.assign(edges.size(), Real(0));
   const Real r2max = kernel.support * kernel.support;
   const Real* offsets = nl.image_offsets();
@@ -612,6 +614,8 @@ Index compute_sps_stress(const K& kernel, const turbulence::EddyViscosity& eddy,
                          const ParticleView& v, physics::Prepared& pr,
                          const NeighbourList& nl, [[maybe_unused]] bool parallel,
                          bool eddy_form = false) {
+  if (nl.is_half())
+    throw std::logic_error("compute_sps_stress needs whole rows (NeighbourList::half)");
   const Index n = v.n;
   const Real r2max = kernel.support * kernel.support;
   const Real* offsets = nl.image_offsets();
