@@ -59,7 +59,7 @@ struct Options {
   std::string wall_pressure = "dbc";
   std::string no_slip = "prescribed";
   std::string sps_update = "current";
-  std::string pair_loop = "gather";
+  std::string pair_loop = "symmetric";
   std::string sps_form = "stress";
 };
 

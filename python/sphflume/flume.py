@@ -349,6 +349,7 @@ def scene_from_case(case: Case) -> Scene:
         "wall_pressure": n.wall_pressure, "no_slip": n.no_slip,
         "viscosity": n.viscosity, "alpha": n.alpha,
         "wall_average_time": n.wall_average_time,
+        "symmetric_pairs": n.pair_loop == "symmetric",
         "turbulence": t.model, "cs": t.cs, "ci": t.ci, "coles_pi": t.coles_pi,
         "sps_lagged": t.stress_update == "lagged", "sps_form": resolved_sps_form(case),
         "wall_force": True,

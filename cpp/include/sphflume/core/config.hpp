@@ -61,9 +61,10 @@ struct Config {
   // evaluation, as in DualSPHysics.
   bool sps_lagged = false;
   // The force pass (pipeline/pair_loop.hpp). false: every particle gathers over all its
-  // neighbours, each pair evaluated twice. true: each fluid pair evaluated once and its terms
-  // added to both particles, in coloured tasks (bitwise the same for any thread count).
-  bool symmetric_pairs = false;
+  // neighbours, each pair evaluated twice. true (default): each fluid pair evaluated once and
+  // its terms added to both particles, in coloured tasks (bitwise the same for any thread
+  // count); the two agree to round-off.
+  bool symmetric_pairs = true;
   SpsForm sps_form = SpsForm::stress;
   Real depth = 0;     // flow depth H [m] (mixing length, buffers)
   Real bed_y = 0;     // y of the numerical bed (top of the bed particles' reach) [m]
