@@ -236,8 +236,11 @@ enum : std::size_t { ax, ay, drho, diff, visc, dudx, dudy, dvdx, dvdy, wax, way,
 constexpr Real kFar = 1e10;
 
 // The fluid pairs (a, b > a) of a's row, each evaluated once: a's part is summed and
-// returned, b's part added to b's sums (Prepared::sums). A block of at most kBlock pairs is
-// computed by the vectorised loop into small arrays, then added to the b's one by one.
+// returned, b's part added to b's sums (Prepared::sums). A block of at most kBlock pairs
+// runs in three loops: the pair terms per unit mass / volume of the other particle into small
+// arrays (vectorised, nothing summed: with a's ten sums live as well the loop spilled a third
+// of its instructions to the stack), a's sums over them (vectorised), and b's shares added
+// one pair at a time.
 template <bool kExact, bool kGradient, class K, class D, class V, class P>
 FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
                        const NeighbourList& nl, Index a, const Target& ta, Real* out) {
@@ -258,31 +261,29 @@ FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& 
   const Real off0 = offsets[0], off1 = offsets[1], off2 = offsets[2];
   const Real* ra = pr.row(a);
   const Real m_a = ra[Col::m], vol_a = ra[Col::vol];
-  // a's sums, one per lane (added in a fixed order at the end).
-  Real ax0 = 0, ay0 = 0, drho0 = 0, diff0 = 0, visc0 = 0, np0 = 0;
-  Real dudx0 = 0, dudy0 = 0, dvdx0 = 0, dvdy0 = 0;
-  // b's parts of one block.
-  alignas(64) Real bx[kBlock], by[kBlock], bd[kBlock], bf[kBlock], bv[kBlock];
-  alignas(64) Real g0[kBlock], g1[kBlock], g2[kBlock], g3[kBlock];
+  Real ax = 0, ay = 0, drho = 0, diff = 0, visc = 0, np = 0;
+  Real dudx = 0, dudy = 0, dvdx = 0, dvdy = 0;
+  // Per pair: the terms per unit mass (acceleration, continuity) or volume (diffusion, the
+  // velocity gradient) of the other particle, b's mass and volume, and the pair's own values.
+  alignas(64) Real fx[kBlock], fy[kBlock], fc[kBlock], fda[kBlock], fdb[kBlock], fv[kBlock];
+  alignas(64) Real f0[kBlock], f1[kBlock], f2[kBlock], f3[kBlock], fm[kBlock], fvol[kBlock];
+  alignas(64) Real fin[kBlock];
   alignas(64) Index ibs[kBlock];
   alignas(64) Real offs[kBlock];
   const Entry self = static_cast<Entry>(a);
   for (Index j0 = 0; j0 < count; j0 += kBlock) {
     const Index m = std::min(kBlock, count - j0);
     const Entry* blk = row + j0;
-    // Whole groups of four lanes, each group one vector iteration of a loop of fixed length
-    // (GCC leaves a loop of run-time length with a scalar remainder, which for a row of ten
-    // pairs cost as much as its vector part). A lane past the row's end is a itself at a
-    // distance far beyond the support, whose every term is an exact zero; its entry is read
-    // in bounds (the list keeps slack after its last row) and masked without a branch.
+    // Whole vectors: a lane past the row's end is a itself shifted far beyond the support,
+    // whose every term is an exact zero (GCC leaves a loop of run-time length with a scalar
+    // remainder, which for a row of ten pairs cost as much as its vector part). The entries
+    // are decoded first into 64-bit row offsets and image shifts, so that the pair loop
+    // handles doubles and 64-bit indices only and vectorises four lanes wide (with the 32-bit
+    // entries inside, GCC vectorised eight wide and ran rows shorter than eight in scalar
+    // code). A padding lane's entry is read in bounds (the list keeps slack after its last
+    // row) and masked without a branch.
     const Index m4 = (m + kLanes - 1) / kLanes * kLanes;
     if (m4 % kLanes != 0) __builtin_unreachable();
-    // The entries decoded first into 64-bit row offsets and image shifts, so that the pair
-    // loop handles doubles and 64-bit indices only and vectorises four lanes wide (with the
-    // 32-bit entries inside, GCC vectorised eight wide and ran rows shorter than eight in
-    // scalar code). A lane past the row's end is a itself shifted far beyond the support,
-    // whose every term is an exact zero; its entry is read in bounds (the list keeps slack
-    // after its last row) and masked without a branch.
     for (Index j = 0; j < m4; ++j) {
       const Entry read = blk[j];
       const Entry keep = Entry(0) - Entry(j < m);
@@ -291,79 +292,82 @@ FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& 
       ibs[j] = NeighbourList::index(e) * Index(physics::Prepared::width);
       offs[j] = j < m ? (code == 0 ? off0 : (code == 1 ? off1 : off2)) : kFar;
     }
-    SPHFLUME_SIMD(reduction(+ : ax0, ay0, drho0, diff0, np0, dudx0, dudy0, dvdx0, dvdy0) \
-                  reduction(max : visc0))
+    SPHFLUME_SIMD()
     for (Index j = 0; j < m4; ++j) {
-      {
-        const Index ib = ibs[j];
-        const Real rx = (tl.x - base[ib + Col::x]) + offs[j];
-        const Real ry = tl.y - base[ib + Col::y];
-        physics::Pair q;
-        fill_pair<V, K, true>(q, kernel, eta2, Real(1), tl, base, ib, rx, ry);
-        const Real m_b = base[ib + Col::m], vol_b = base[ib + Col::vol];
-        const Real inside = q.r2 < r2max ? Real(1) : Real(0);
-        const Real cont = q.uabx * q.gx + q.uaby * q.gy;
-        drho0 += m_b * cont;
-        bd[j] = m_a * cont;
-        if constexpr (D::active) {
-          Real da, db;
-          diffusion.template both<kExact>(q, da, db);
-          diff0 += vol_b * da;
-          bf[j] = vol_a * db;
-        }
-        const Real s = pressure.coef(q);
-        Real dax = s * q.gx, day = s * q.gy;
-        if constexpr (V::active) viscosity.add(q, dax, day);
-        ax0 += m_b * dax;
-        ay0 += m_b * day;
-        bx[j] = -m_a * dax;
-        by[j] = -m_a * day;
-        const Real vis = inside * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta;
-        visc0 = std::max(visc0, vis);
-        bv[j] = vis;
-        if constexpr (kGradient) {
-          // (u_b - u_a) (x) W' r / r: a takes it times V_b, b times V_a.
-          const Real gvx = q.fac * rx, gvy = q.fac * ry;
-          const Real du = -q.usx, dv = -q.usy;
-          const Real G0 = du * gvx, G1 = du * gvy, G2 = dv * gvx, G3 = dv * gvy;
-          dudx0 += vol_b * G0;
-          dudy0 += vol_b * G1;
-          dvdx0 += vol_b * G2;
-          dvdy0 += vol_b * G3;
-          g0[j] = vol_a * G0;
-          g1[j] = vol_a * G1;
-          g2[j] = vol_a * G2;
-          g3[j] = vol_a * G3;
-        }
-        np0 += inside;
+      const Index ib = ibs[j];
+      const Real rx = (tl.x - base[ib + Col::x]) + offs[j];
+      const Real ry = tl.y - base[ib + Col::y];
+      physics::Pair q;
+      fill_pair<V, K, true>(q, kernel, eta2, Real(1), tl, base, ib, rx, ry);
+      fm[j] = base[ib + Col::m];
+      fvol[j] = base[ib + Col::vol];
+      fin[j] = q.r2 < r2max ? Real(1) : Real(0);
+      fc[j] = q.uabx * q.gx + q.uaby * q.gy;
+      if constexpr (D::active) {
+        Real da, db;
+        diffusion.template both<kExact>(q, da, db);
+        fda[j] = da;
+        fdb[j] = db;
       }
+      const Real s = pressure.coef(q);
+      Real dax = s * q.gx, day = s * q.gy;
+      if constexpr (V::active) viscosity.add(q, dax, day);
+      fx[j] = dax;
+      fy[j] = day;
+      fv[j] = fin[j] * std::abs(q.uabx * rx + q.uaby * ry) * q.inv_r2eta;
+      if constexpr (kGradient) {
+        // (u_b - u_a) (x) W' r / r: a takes it times V_b, b times V_a.
+        const Real gvx = q.fac * rx, gvy = q.fac * ry;
+        const Real du = -q.usx, dv = -q.usy;
+        f0[j] = du * gvx;
+        f1[j] = du * gvy;
+        f2[j] = dv * gvx;
+        f3[j] = dv * gvy;
+      }
+    }
+    SPHFLUME_SIMD(reduction(+ : ax, ay, drho, diff, np, dudx, dudy, dvdx, dvdy) \
+                  reduction(max : visc))
+    for (Index j = 0; j < m4; ++j) {
+      const Real mb = fm[j], vb = fvol[j];
+      ax += mb * fx[j];
+      ay += mb * fy[j];
+      drho += mb * fc[j];
+      if constexpr (D::active) diff += vb * fda[j];
+      visc = std::max(visc, fv[j]);
+      if constexpr (kGradient) {
+        dudx += vb * f0[j];
+        dudy += vb * f1[j];
+        dvdx += vb * f2[j];
+        dvdy += vb * f3[j];
+      }
+      np += fin[j];
     }
     for (Index j = 0; j < m; ++j) {
       Real* o = out + NeighbourList::index(blk[j]) * Index(sums::width);
-      o[sums::ax] += bx[j];
-      o[sums::ay] += by[j];
-      o[sums::drho] += bd[j];
-      if constexpr (D::active) o[sums::diff] += bf[j];
-      o[sums::visc] = std::max(o[sums::visc], bv[j]);
+      o[sums::ax] += -m_a * fx[j];
+      o[sums::ay] += -m_a * fy[j];
+      o[sums::drho] += m_a * fc[j];
+      if constexpr (D::active) o[sums::diff] += vol_a * fdb[j];
+      o[sums::visc] = std::max(o[sums::visc], fv[j]);
       if constexpr (kGradient) {
-        o[sums::dudx] += g0[j];
-        o[sums::dudy] += g1[j];
-        o[sums::dvdx] += g2[j];
-        o[sums::dvdy] += g3[j];
+        o[sums::dudx] += vol_a * f0[j];
+        o[sums::dudy] += vol_a * f1[j];
+        o[sums::dvdx] += vol_a * f2[j];
+        o[sums::dvdy] += vol_a * f3[j];
       }
     }
   }
   FluidSums r;
-  r.ax = ax0;
-  r.ay = ay0;
-  r.drho = drho0;
-  r.diff = diff0;
-  r.visc = visc0;
-  r.dudx = dudx0;
-  r.dudy = dudy0;
-  r.dvdx = dvdx0;
-  r.dvdy = dvdy0;
-  r.np = static_cast<Index>(np0);
+  r.ax = ax;
+  r.ay = ay;
+  r.drho = drho;
+  r.diff = diff;
+  r.visc = visc;
+  r.dudx = dudx;
+  r.dudy = dudy;
+  r.dvdx = dvdx;
+  r.dvdy = dvdy;
+  r.np = static_cast<Index>(np);
   return r;
 }
 
