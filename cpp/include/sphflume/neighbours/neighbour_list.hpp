@@ -259,9 +259,14 @@ class NeighbourList {
         walls_seen = walls_seen || (keep && b_wall);
       }
     };
+    // A half row in a sorted build whose own row of cells holds no wall: candidates up to a
+    // have lower indices, none of them is kept, so its ranges there start after a.
+    const bool from_a = !kIndirect && a_half && !wall_row_[static_cast<std::size_t>(cy)];
     auto cells = [&](Index row, Index x0, Index x1, unsigned code) {  // cells x0..x1 of a row
-      range(start[static_cast<std::size_t>(row * nx + x0)],
-            start[static_cast<std::size_t>(row * nx + x1 + 1)], code);
+      Index s0 = start[static_cast<std::size_t>(row * nx + x0)];
+      const Index s1 = start[static_cast<std::size_t>(row * nx + x1 + 1)];
+      if (from_a && row == cy) s0 = std::max(s0, a + 1);
+      if (s0 < s1) range(s0, s1, code);
     };
     for (Index dy = -1; dy <= 1; ++dy) {
       const Index y = cy + dy;
@@ -317,6 +322,7 @@ class NeighbourList {
     const __m256i vzero = _mm256_setzero_si256();
     const __m256i vawall = _mm256_set1_epi64x(a_wall ? -1 : 0);
     const __m256i vhalf = _mm256_set1_epi64x(a_half ? -1 : 0);
+    __m256i kept_walls = _mm256_setzero_si256();
     const __m128i vtag = _mm_set1_epi32(static_cast<int>(tag));
     const __m128i step = _mm_setr_epi32(0, 1, 2, 3);
     const __m256i lanes = _mm256_setr_epi64x(0, 1, 2, 3);
@@ -363,7 +369,7 @@ class NeighbourList {
       const __m256i drop =
           _mm256_or_si256(_mm256_or_si256(self, _mm256_and_si256(vawall, b_wall)), lower);
       const __m256i keep = _mm256_and_si256(_mm256_andnot_si256(drop, near), valid);
-      walls_seen = walls_seen || !_mm256_testz_si256(keep, b_wall);
+      kept_walls = _mm256_or_si256(kept_walls, _mm256_and_si256(keep, b_wall));
       const unsigned mask =
           static_cast<unsigned>(_mm256_movemask_pd(_mm256_castsi256_pd(keep)));
       const __m128i entries = _mm_or_si128(
@@ -373,6 +379,7 @@ class NeighbourList {
       _mm_storeu_si128(reinterpret_cast<__m128i*>(out + k), _mm_shuffle_epi8(entries, shuffle));
       k += static_cast<Index>(__builtin_popcount(mask));
     }
+    walls_seen = walls_seen || !_mm256_testz_si256(kept_walls, kept_walls);
     return std::min(slot, s1);
   }
 #endif
