@@ -337,6 +337,10 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
   CHECK(std::count(seen.begin(), seen.end(), 1) == static_cast<std::ptrdiff_t>(fluid));
   CHECK(overlaps == 0);
   CHECK(tasks > 1);
+  const Index nx = grid.nx();
+  Index bx = std::max<Index>(1, nx / 4);
+  if (spec.periodic_x && bx > 1 && bx % 2 == 1) --bx;
+  CHECK(sym.colours() == (bx >= 8 ? 2 : 4));
 }
 
 }  // namespace
@@ -354,7 +358,9 @@ TEST_CASE("neighbours: the symmetric layout (rows split at a, tasks of one colou
     }
   // Periodic: an even number of block columns (0.45 m: 15 cells, 3 blocks -> 2), a single one
   // (0.0905 m: 3 cells), and 0.36 m (12 cells, 3 blocks -> 2).
-  for (Real L : {0.45, 0.0905, 0.36, 0.6}) {
+  // 1.05 and 1.2 m (35 and 40 cells): 8 and 10 block columns, whole-height blocks and two
+  // colours.
+  for (Real L : {0.45, 0.0905, 0.36, 0.6, 1.05, 1.2}) {
     GridSpec spec;
     spec.cell_min = cell;
     spec.periodic_x = true;

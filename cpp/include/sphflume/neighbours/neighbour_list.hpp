@@ -71,13 +71,12 @@ class NeighbourList {
   Index wall_count(Index a) const { return walls_[static_cast<std::size_t>(a)]; }
 
   // The fluid particles in an order of tasks that can run at once without writing the same
-  // particle (built with `symmetric`). A task is a block of at least 2 x 2 cells of the grid
-  // the list was built from; a pair reaches at most one cell beyond the block of its lower
-  // index, so two blocks of one colour (the parities of their block column and row) never
-  // write the same particle, also across the periodic seam (an even number of block columns,
-  // or a single one). The blocks depend on the grid alone, so the order in which any particle
+  // particle (built with `symmetric`). A task is a block of cells of the grid the list was
+  // built from (build_tasks); a pair reaches at most one cell beyond the block of its lower
+  // index, so two blocks of one colour never write the same particle, also across the
+  // periodic seam (an even number of block columns, or a single one). The blocks depend on the grid alone, so the order in which any particle
   // receives its terms, and hence every sum, is the same for any number of threads.
-  Index colours() const { return 4; }
+  Index colours() const { return static_cast<Index>(colour_start_.size()) - 1; }
   Index colour_begin(Index c) const { return colour_start_[static_cast<std::size_t>(c)]; }
   Index colour_end(Index c) const { return colour_start_[static_cast<std::size_t>(c) + 1]; }
   Index task_begin(Index t) const { return task_start_[static_cast<std::size_t>(t)]; }
@@ -178,20 +177,25 @@ class NeighbourList {
     }
   }
 
-  // The tasks of the symmetric loop (see task_particles): blocks of at least 2 x 2 cells,
-  // about 4 cells wide and 2 high, each listing its fluid particles cell by cell in the grid's
-  // order; colour = (block column parity) + 2 (block row parity).
+  // The tasks of the symmetric loop (see task_particles). With at least 8 blocks of about 4
+  // cell columns, each block is a whole column of the grid and the colour its parity: two
+  // colours, so two barriers per evaluation (a thread the OS deschedules holds the others at
+  // every barrier). Otherwise blocks of about 4 x 2 cells, colour = (block column parity) +
+  // 2 (block row parity). Every block is at least 2 cells wide (and high, unless it is the
+  // whole height), so two blocks of one colour are a block apart.
   void build_tasks(const CellGrid& grid, const std::int64_t* kind, Index n, const Index* order) {
     const Index nx = grid.nx(), ny = grid.ny();
     Index bx = std::max<Index>(1, nx / 4);
     if (grid.spec().periodic_x && bx > 1 && bx % 2 == 1) --bx;
-    const Index by = std::max<Index>(1, ny / 2);
+    const bool columns = bx >= 8;
+    const Index by = columns ? 1 : std::max<Index>(1, ny / 2);
+    const Index ncolours = columns ? 2 : 4;
     const auto& start = grid.cell_start();
     task_particles_.clear();
     task_particles_.reserve(static_cast<std::size_t>(n));
     task_start_.assign(1, 0);
     colour_start_.assign(1, 0);
-    for (Index colour = 0; colour < 4; ++colour) {
+    for (Index colour = 0; colour < ncolours; ++colour) {
       for (Index J = colour / 2; J < by; J += 2) {
         for (Index I = colour % 2; I < bx; I += 2) {
           const Index x0 = I * nx / bx, x1 = (I + 1) * nx / bx;

@@ -62,8 +62,10 @@ struct Prepared {
   const Real* row(Index i) const { return base_ + static_cast<std::size_t>(i) * width; }
   const Real* data() const { return base_; }
 
-  // Scratch of the symmetric pair loop: the sums each particle receives (pair_loop.hpp).
+  // Scratch of the symmetric pair loop: the sums each particle receives (pair_loop.hpp),
+  // left at zero by the loop itself (sums_zero) for the next evaluation.
   std::vector<Real> sums;
+  bool sums_zero = false;
 
  private:
   std::vector<Real> storage_;

@@ -454,7 +454,12 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   const Index n = v.n;
   bool gradient = false;
   if constexpr (V::sps) gradient = v.sps_next != nullptr;
-  pr.sums.resize(static_cast<std::size_t>(n) * sums::width);
+  // The finishing loop below zeroes each particle's sums after reading them, so the next
+  // evaluation starts from zeros without a pass (and a barrier) of its own.
+  const std::size_t size = static_cast<std::size_t>(n) * sums::width;
+  const bool zero = pr.sums_zero && pr.sums.size() == size;
+  pr.sums.resize(size);
+  pr.sums_zero = false;
   Real* out = pr.sums.data();
   const Index* tp = nl.task_particles();
   Index fluid_pairs = 0, wall_pairs = 0;
@@ -463,10 +468,12 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
 #pragma omp parallel if (parallel)
 #endif
   {
+    if (!zero) {  // the same for every thread: all or none of them meet this loop's barrier
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp for schedule(static)
 #endif
-    for (Index i = 0; i < n * Index(sums::width); ++i) out[i] = 0;
+      for (Index i = 0; i < n * Index(sums::width); ++i) out[i] = 0;
+    }
     for (Index colour = 0; colour < nl.colours(); ++colour) {
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs)
@@ -513,7 +520,7 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
         if (t.wall_continuity) wall_pairs += np;
         continue;
       }
-      const Real* o = out + a * Index(sums::width);
+      Real* o = out + a * Index(sums::width);
       FluidSums r;
       r.ax = o[sums::ax];
       r.ay = o[sums::ay];
@@ -526,9 +533,11 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
       r.dudy = o[sums::dudy];
       r.dvdx = o[sums::dvdx];
       r.dvdy = o[sums::dvdy];
+      std::fill(o, o + sums::width, Real(0));
       fluid_rates(t, v, a, target_of<V>(pr, a), r);
     }
   }
+  pr.sums_zero = true;
   return {fluid_pairs, wall_pairs};
 }
 
