@@ -3,8 +3,10 @@
 #include <doctest/doctest.h>
 
 #include <sphflume/core/config.hpp>
+#include <sphflume/physics/density_diffusion.hpp>
 #include <sphflume/physics/equation_of_state.hpp>
 
+#include <algorithm>
 #include <cmath>
 
 using sphflume::Real;
@@ -59,4 +61,35 @@ TEST_CASE("eos: round trip density(pressure(rho)) == rho to 1e-12 over [950, 105
     CAPTURE(c0);
     CHECK(worst <= 1e-12);
   }
+}
+
+TEST_CASE("Fourtakas diffusion: the hydrostatic series at +x and -x equals pow to round-off") {
+  // The flume's values: H = 5 cm, c0 = 10 sqrt(g H), h = 1.5 dp with dp = 2 mm. Within the
+  // support, |x| = rho0 g |y_ab| / B <= rho0 g 2h / B.
+  sphflume::Config c;
+  c.h = 0.003;
+  c.c0 = 10 * std::sqrt(9.81 * 0.05);
+  c.gravity = {0.0, -9.81};
+  c.diffusion = sphflume::DiffusionKind::fourtakas;
+  const sphflume::density_diffusion::Fourtakas2019 f(c);
+  REQUIRE(!f.exact());  // the series is used
+  const Real x_max = c.rho0 * 9.81 * 2 * c.h / c.tait_b();
+  Real worst = 0;
+  for (int i = -50; i <= 50; ++i) {
+    const Real x = x_max * i / 50.0;
+    Real hp = 0, hm = 0;
+    f.hydrostatic_pm<false>(x, hp, hm);
+    // (1 + x)^a - 1 without the cancellation of pow(1 + x, a) - 1.
+    const Real ep = std::expm1(f.inv_gamma * std::log1p(x));
+    const Real em = std::expm1(f.inv_gamma * std::log1p(-x));
+    // Relative to |x| / gamma, the size of H: 2e-15 is a few ulps of the sum.
+    const Real scale = std::max(std::abs(x) * f.inv_gamma, Real(1e-300));
+    worst = std::max({worst, std::abs(hp - ep) / scale, std::abs(hm - em) / scale});
+  }
+  CHECK(worst < 2e-15);
+  // The one-sided form is the same series.
+  Real hp = 0, hm = 0;
+  f.hydrostatic_pm<false>(0.7 * x_max, hp, hm);
+  CHECK(f.hydrostatic<false>(0.7 * x_max) == hp);
+  CHECK(f.hydrostatic<false>(-0.7 * x_max) == hm);
 }

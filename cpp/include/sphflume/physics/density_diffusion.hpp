@@ -97,14 +97,36 @@ struct Fourtakas2019 {
   bool exact() const { return terms == 0; }
 
   // rho^H_ba / rho0 = (1 + x)^(1/gamma) - 1.
+  // H(x) and H(-x) from the odd and even parts of the series, eight terms each in x^2:
+  //   H(+-x) = +-x sum_j C(a, 2j+1) x^2j + x^2 sum_j C(a, 2j+2) x^2j,
+  // two Horner chains half as long as the whole series', and both signs from them.
+  template <bool Exact>
+  void hydrostatic_pm(Real x, Real& hp, Real& hm) const {
+    if constexpr (Exact) {
+      hp = std::pow(1 + x, inv_gamma) - 1;
+      hm = std::pow(1 - x, inv_gamma) - 1;
+    } else {
+      static_assert(kMaxTerms % 2 == 0, "odd and even parts of equal length");
+      const Real y = x * x;
+      Real od = series[kMaxTerms - 2], ev = series[kMaxTerms - 1];
+      for (int j = kMaxTerms / 2 - 2; j >= 0; --j) {
+        od = series[2 * j] + y * od;       // C(a, 2j+1)
+        ev = series[2 * j + 1] + y * ev;   // C(a, 2j+2)
+      }
+      const Real xo = x * od, ye = y * ev;
+      hp = ye + xo;
+      hm = ye - xo;
+    }
+  }
+
   template <bool Exact>
   Real hydrostatic(Real x) const {
     if constexpr (Exact) {
       return std::pow(1 + x, inv_gamma) - 1;
     } else {
-      Real s = series[kMaxTerms - 1];
-      for (int k = kMaxTerms - 2; k >= 0; --k) s = series[k] + x * s;
-      return x * s;
+      Real hp, hm;
+      hydrostatic_pm<false>(x, hp, hm);
+      return hp;
     }
   }
 
@@ -114,13 +136,15 @@ struct Fourtakas2019 {
     return q.fluid_b * coef * ((q.rho_a - q.rho_b) + rho_h_ba) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
   // As Molteni2009::both, for a fluid pair; the hydrostatic part of b's term is taken at
-  // y_b - y_a (the series is not odd, so it is evaluated twice).
+  // y_b - y_a (the series is not odd: H(-x) from the same two parts).
   template <bool Exact = false>
   void both(const physics::Pair& q, Real& da, Real& db) const {
     const Real x = g_over_b * q.ry;
     const Real c = coef * q.rdotgrad * q.inv_r2eta;
-    da = c * ((q.rho_a - q.rho_b) + rho0 * hydrostatic<Exact>(x));
-    db = c * ((q.rho_b - q.rho_a) + rho0 * hydrostatic<Exact>(-x));
+    Real hp, hm;
+    hydrostatic_pm<Exact>(x, hp, hm);
+    da = c * ((q.rho_a - q.rho_b) + rho0 * hp);
+    db = c * ((q.rho_b - q.rho_a) + rho0 * hm);
   }
 };
 
