@@ -355,3 +355,34 @@ def test_a_state_written_into_the_views_is_checked_naming_the_field() -> None:
             sim.advance(0.001)
         with pytest.raises(ValueError, match=message):
             sim.step()
+
+
+def test_pair_loops_agree_on_the_flume() -> None:
+    """numerics.pair_loop: the symmetric loop (each fluid pair once, the default) and the
+    gather loop (each pair twice) give the same rates on the paper's flume, with its bed, the
+    mixing-length SPS stress and Fourtakas diffusion, to round-off; after 20 steps the states
+    still agree far below the flow's scales. A word outside the two is refused."""
+    from sphflume import case as case_mod
+    from sphflume.flume import scene_from_case
+
+    sims = {}
+    for loop in ("symmetric", "gather"):
+        case = case_mod.load("H50s2ks10(5)", [f"numerics.pair_loop={loop}"])
+        sims[loop] = sphflume.Simulation.from_scene(scene_from_case(case))
+        assert sims[loop].config.symmetric_pairs == (loop == "symmetric")
+    a, b = sims["symmetric"], sims["gather"]
+    g = 9.81
+    acc_a, acc_b = a.field("acceleration"), b.field("acceleration")
+    # Accelerations are sums of terms of order g: 1e-12 g is some thousand ulps of them.
+    assert np.max(np.abs(acc_a - acc_b)) < 1e-12 * g
+    # The pair sums themselves are of order g (the pressure gradient holds the water up).
+    grav = np.asarray(a.config.gravity)
+    assert np.max(np.abs(acc_a - grav)) > 0.5 * g
+    drho_a, drho_b = a.field("density_rate"), b.field("density_rate")
+    assert np.max(np.abs(drho_a - drho_b)) < 1e-10 * max(1.0, float(np.max(np.abs(drho_b))))
+    a.step(20)
+    b.step(20)
+    u_scale = 0.3  # m/s, the flow's depth mean
+    assert np.max(np.abs(a.field("velocity") - b.field("velocity"))) < 1e-9 * u_scale
+    with pytest.raises(ValueError, match="pair_loop"):
+        case_mod.load("H50s2ks10(5)", ["numerics.pair_loop=scatter"])

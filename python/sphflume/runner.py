@@ -323,6 +323,10 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
                 else "nu_t in the laminar term's compact operator")
         how = f"{t.sps_form} -> {sps_form}" if t.sps_form != sps_form else sps_form
         lines.append(f"  SPS momentum term: {form} (turbulence.sps_form = {how})")
+    loop = ("symmetric: each fluid pair once, its terms to both particles"
+            if case.numerics.pair_loop == "symmetric"
+            else "gather: every particle over all its neighbours, each pair twice")
+    lines.append(f"  force loop: {loop} (numerics.pair_loop)")
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")
