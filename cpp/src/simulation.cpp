@@ -164,7 +164,7 @@ integrators::StateArrays Simulation::state_arrays() {
 }
 
 void Simulation::search() {
-  grid_.build(view_.pos, view_.n, order_);
+  grid_.build(view_.pos, view_.n, order_, parallel());
   parts_.fields.permute(order_, parallel());
   nlist_.build(grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_, parallel());
 }
@@ -176,7 +176,7 @@ void Simulation::refresh_list_if_needed() {
   if (2 * moved < skin_ * (1 - Real(1e-9))) return;
   // The fields keep their order (the corrector needs the integrator's copies where they are):
   // a second grid sorts indices only.
-  refresh_grid_.build(view_.pos, view_.n, order_);
+  refresh_grid_.build(view_.pos, view_.n, order_, parallel());
   nlist_.build(refresh_grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_,
                parallel(), order_.data());
   ++refreshes_;
@@ -184,7 +184,7 @@ void Simulation::refresh_list_if_needed() {
 
 const NeighbourList& Simulation::whole_list() {
   if (!nlist_.is_half()) return nlist_;
-  whole_grid_.build(view_.pos, view_.n, whole_order_);
+  whole_grid_.build(view_.pos, view_.n, whole_order_, parallel());
   whole_nlist_.build(whole_grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_,
                      parallel(), whole_order_.data());
   return whole_nlist_;

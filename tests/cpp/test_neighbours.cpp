@@ -9,6 +9,10 @@
 
 #include <Eigen/Dense>
 
+#if defined(SPHFLUME_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -502,4 +506,62 @@ TEST_CASE_TEMPLATE("neighbours: SPH gradient of a linear field on a lattice (fir
       CHECK(interior >= 9);
     }
   }
+}
+
+TEST_CASE("neighbours: the threaded cell sort gives the serial sort's order and cells") {
+  // Every particle's cell and the stable order must not depend on the thread count: the
+  // per-thread counts are merged cell by cell in thread order (CellGrid::build).
+  for (const bool periodic : {false, true}) {
+    const Real cell = 0.1;
+    std::vector<Real> pos = random_points(7, 0.0, 2.0, -0.3, 0.5, cell);
+    std::mt19937_64 gen(11);
+    std::uniform_real_distribution<Real> u(0.0, 2.0), v(-0.3, 0.5);
+    for (int i = 0; i < 5000; ++i) {  // enough that each thread's share spans many cells
+      pos.push_back(u(gen));
+      pos.push_back(v(gen));
+    }
+    GridSpec spec;
+    spec.cell_min = cell;
+    spec.periodic_x = periodic;
+    spec.x_min = 0.0;
+    spec.x_max = 2.0;
+    const auto n = static_cast<Index>(pos.size() / 2);
+    CellGrid serial(spec), threaded(spec);
+    std::vector<Index> order_serial, order_threaded;
+    serial.build(pos.data(), n, order_serial, false);
+#if defined(SPHFLUME_HAVE_OPENMP)
+    omp_set_num_threads(2);
+#endif
+    threaded.build(pos.data(), n, order_threaded, true);
+    CAPTURE(periodic);
+    CHECK(order_threaded == order_serial);
+    CHECK(threaded.cell_start() == serial.cell_start());
+    bool same_cells = true;
+    for (Index i = 0; i < n; ++i) {
+      same_cells = same_cells && threaded.cell_of(i) == serial.cell_of(i) &&
+                   threaded.cell_of_input(i) == serial.cell_of_input(i);
+    }
+    CHECK(same_cells);
+    // Stable: within a cell the input order is kept.
+    bool stable = true;
+    for (Index i = 1; i < n; ++i) {
+      if (serial.cell_of(i) == serial.cell_of(i - 1)) {
+        stable = stable && order_serial[static_cast<std::size_t>(i)] >
+                               order_serial[static_cast<std::size_t>(i - 1)];
+      }
+    }
+    CHECK(stable);
+  }
+}
+
+TEST_CASE("neighbours: a non-finite position stops the threaded cell sort with a clear error") {
+  std::vector<Real> pos = random_points(3, 0.0, 1.0, 0.0, 1.0, 0.1);
+  pos[17] = std::nan("");
+  GridSpec spec;
+  spec.cell_min = 0.1;
+  CellGrid grid(spec);
+  std::vector<Index> order;
+  CHECK_THROWS_WITH_AS(grid.build(pos.data(), static_cast<Index>(pos.size() / 2), order, true),
+                       "particle position is not finite; the run has diverged",
+                       std::runtime_error);
 }

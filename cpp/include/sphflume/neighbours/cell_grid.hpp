@@ -26,8 +26,9 @@ class CellGrid {
   explicit CellGrid(GridSpec spec = {});
   const GridSpec& spec() const { return spec_; }
 
-  // Bins n positions (n x 2 row-major); fills order (new[i] = old[order[i]]).
-  void build(const Real* pos, Index n, std::vector<Index>& order);
+  // Bins n positions (n x 2 row-major); fills order (new[i] = old[order[i]]). With
+  // parallel, on the OpenMP threads: the same order for any thread count.
+  void build(const Real* pos, Index n, std::vector<Index>& order, bool parallel = false);
 
   Index nx() const { return nx_; }
   Index ny() const { return ny_; }
@@ -88,6 +89,7 @@ class CellGrid {
   std::vector<Index> cell_of_;      // cell of each particle in input order
   std::vector<Index> cell_sorted_;  // cell of each particle in sorted order
   std::vector<Index> cell_start_;
+  std::vector<Index> thread_counts_;  // the sort's counts per thread and cell (scratch)
 };
 
 }  // namespace sphflume
