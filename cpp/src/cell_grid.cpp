@@ -33,106 +33,128 @@ CellGrid::CellGrid(GridSpec spec) : spec_(spec) {
 
 void CellGrid::build(const Real* pos, Index n, std::vector<Index>& order,
                      [[maybe_unused]] bool parallel) {
+  // One parallel region for the whole build (every region costs the threads a wake-up): the
+  // bounds, the grid's size (one thread), then a stable counting sort by cell in which each
+  // thread bins a contiguous share of the particles into counts of its own, the counts are
+  // turned into each thread's first slot per cell (cell by cell, thread by thread: the
+  // shares in index order), and each thread places its share. The order is the serial
+  // sort's for any thread count. A grid with far more cells than particles (a spreading
+  // run) is sorted by one thread, so that the per-thread counts stay small. Errors are
+  // raised after the region (an exception must not leave it).
   Real xmin = std::numeric_limits<Real>::infinity(), xmax = -xmin;
   Real ymin = xmin, ymax = -xmin;
   int bad = 0;
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) if (parallel) \
-    reduction(min : xmin, ymin) reduction(max : xmax, ymax) reduction(| : bad)
-#endif
-  for (Index i = 0; i < n; ++i) {
-    const Real x = pos[2 * i], y = pos[2 * i + 1];
-    if (!std::isfinite(x) || !std::isfinite(y)) bad = 1;
-    xmin = std::min(xmin, x);
-    xmax = std::max(xmax, x);
-    ymin = std::min(ymin, y);
-    ymax = std::max(ymax, y);
-  }
-  if (bad != 0) throw std::runtime_error("particle position is not finite; the run has diverged");
-  if (n == 0) xmin = xmax = ymin = ymax = 0;
-  const Real cell = spec_.cell_min;
-  cell_y_ = cell;
-  y0_ = ymin;
-  ny_ = static_cast<Index>(std::floor((ymax - ymin) / cell)) + 1;
-  if (!spec_.periodic_x) {
-    cell_x_ = cell;
-    x0_ = xmin;
-    nx_ = static_cast<Index>(std::floor((xmax - xmin) / cell)) + 1;
-  }
-  const double ncells = static_cast<double>(nx_) * static_cast<double>(ny_);
-  if (ncells > 4e8) {
-    throw std::runtime_error("particles spread over " + std::to_string(ncells) +
-                             " grid cells; the run has diverged");
-  }
-  const auto nc = static_cast<std::size_t>(nx_ * ny_);
+  std::string error;
+  bool threaded = false;
+  std::size_t nc = 0;
   cell_of_.resize(static_cast<std::size_t>(n));
   order.resize(static_cast<std::size_t>(n));
   cell_sorted_.resize(static_cast<std::size_t>(n));
-  cell_start_.assign(nc + 1, 0);
-  // A stable counting sort by cell, in one parallel region: each thread bins a contiguous
-  // share of the particles into counts of its own, the counts are turned into each
-  // thread's first slot per cell (cell by cell, thread by thread: the shares in index order),
-  // and each thread places its share. The order is that of the serial sort for any thread
-  // count. A grid with far more cells than particles (a spreading run) sorts on one thread,
-  // so that the per-thread counts stay small.
-  const bool threaded = parallel && nc <= 4 * static_cast<std::size_t>(n) + 64;
-  Index* start = cell_start_.data();
   Index* cells = cell_of_.data();
   Index* sorted = cell_sorted_.data();
   Index* ord = order.data();
 #if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel if (threaded)
+#pragma omp parallel if (parallel)
 #endif
   {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(static) reduction(min : xmin, ymin) reduction(max : xmax, ymax) \
+    reduction(| : bad)
+#endif
+    for (Index i = 0; i < n; ++i) {
+      const Real x = pos[2 * i], y = pos[2 * i + 1];
+      if (!std::isfinite(x) || !std::isfinite(y)) bad = 1;
+      xmin = std::min(xmin, x);
+      xmax = std::max(xmax, x);
+      ymin = std::min(ymin, y);
+      ymax = std::max(ymax, y);
+    }
     Index team = 1, me = 0;
 #if defined(SPHFLUME_HAVE_OPENMP)
     team = omp_get_num_threads();
     me = omp_get_thread_num();
 #pragma omp single
 #endif
-    thread_counts_.assign(static_cast<std::size_t>(team) * nc, 0);
-    const Index lo = n * me / team, hi = n * (me + 1) / team;
-    Index* count = thread_counts_.data() + static_cast<std::size_t>(me) * nc;
-    const Real L = period();
-    for (Index i = lo; i < hi; ++i) {
-      const Real x = pos[2 * i];
-      Index cx;
-      if (spec_.periodic_x) {
-        Real xr = x - x0_;
-        xr -= L * std::floor(xr / L);
-        cx = std::min(static_cast<Index>(xr / cell_x_), nx_ - 1);
+    {
+      if (bad != 0) {
+        error = "particle position is not finite; the run has diverged";
       } else {
-        cx = std::min(static_cast<Index>((x - x0_) / cell_x_), nx_ - 1);
+        if (n == 0) xmin = xmax = ymin = ymax = 0;
+        const Real cell = spec_.cell_min;
+        cell_y_ = cell;
+        y0_ = ymin;
+        ny_ = static_cast<Index>(std::floor((ymax - ymin) / cell)) + 1;
+        if (!spec_.periodic_x) {
+          cell_x_ = cell;
+          x0_ = xmin;
+          nx_ = static_cast<Index>(std::floor((xmax - xmin) / cell)) + 1;
+        }
+        const double ncells = static_cast<double>(nx_) * static_cast<double>(ny_);
+        if (ncells > 4e8) {
+          error = "particles spread over " + std::to_string(ncells) +
+                  " grid cells; the run has diverged";
+        } else {
+          nc = static_cast<std::size_t>(nx_ * ny_);
+          threaded = nc <= 4 * static_cast<std::size_t>(n) + 64;
+          cell_start_.assign(nc + 1, 0);
+          thread_counts_.assign((threaded ? static_cast<std::size_t>(team) : 1) * nc, 0);
+        }
       }
-      const Index cy = std::min(static_cast<Index>((pos[2 * i + 1] - y0_) / cell_y_), ny_ - 1);
-      const Index c = cy * nx_ + cx;
-      cells[i] = c;
-      ++count[c];
     }
+    if (error.empty()) {
+      const bool mine = threaded || me == 0;  // unthreaded: thread 0 sorts everything
+      if (!threaded) team = 1;
+      const Index lo = n * me / team, hi = n * (me + 1) / team;
+      Index* count =
+          mine ? thread_counts_.data() + static_cast<std::size_t>(me) * nc : nullptr;
+      const Real L = period();
+      if (mine) {
+        for (Index i = lo; i < hi; ++i) {
+          const Real x = pos[2 * i];
+          Index cx;
+          if (spec_.periodic_x) {
+            Real xr = x - x0_;
+            xr -= L * std::floor(xr / L);
+            cx = std::min(static_cast<Index>(xr / cell_x_), nx_ - 1);
+          } else {
+            cx = std::min(static_cast<Index>((x - x0_) / cell_x_), nx_ - 1);
+          }
+          const Index cy =
+              std::min(static_cast<Index>((pos[2 * i + 1] - y0_) / cell_y_), ny_ - 1);
+          const Index c = cy * nx_ + cx;
+          cells[i] = c;
+          ++count[c];
+        }
+      }
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp barrier
 #pragma omp single
 #endif
-    {
-      Index running = 0;
-      for (std::size_t c = 0; c < nc; ++c) {
-        start[c] = running;
-        for (Index t = 0; t < team; ++t) {
-          Index& slot = thread_counts_[static_cast<std::size_t>(t) * nc + c];
-          const Index k = slot;
-          slot = running;
-          running += k;
+      {
+        Index* start = cell_start_.data();
+        Index running = 0;
+        for (std::size_t c = 0; c < nc; ++c) {
+          start[c] = running;
+          for (Index t = 0; t < team; ++t) {
+            Index& slot = thread_counts_[static_cast<std::size_t>(t) * nc + c];
+            const Index k = slot;
+            slot = running;
+            running += k;
+          }
+        }
+        start[nc] = running;
+      }
+      if (mine) {
+        for (Index i = lo; i < hi; ++i) {
+          const Index c = cells[i];
+          const Index dst = count[c]++;
+          ord[dst] = i;
+          sorted[dst] = c;
         }
       }
-      start[nc] = running;
-    }
-    for (Index i = lo; i < hi; ++i) {
-      const Index c = cells[i];
-      const Index dst = count[c]++;
-      ord[dst] = i;
-      sorted[dst] = c;
     }
   }
+  if (!error.empty()) throw std::runtime_error(error);
 }
 
 }  // namespace sphflume

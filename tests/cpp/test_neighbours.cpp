@@ -554,6 +554,27 @@ TEST_CASE("neighbours: the threaded cell sort gives the serial sort's order and 
   }
 }
 
+TEST_CASE("neighbours: a sparse grid (far more cells than particles) sorts as the serial sort") {
+  // More than 4 cells per particle: the threaded build sorts on one thread (CellGrid::build).
+  std::mt19937_64 gen(5);
+  std::uniform_real_distribution<Real> u(0.0, 30.0), v(0.0, 3.0);
+  std::vector<Real> pos;
+  for (int i = 0; i < 400; ++i) {
+    pos.push_back(u(gen));
+    pos.push_back(v(gen));
+  }
+  GridSpec spec;
+  spec.cell_min = 0.05;  // 600 x 60 cells for 400 particles
+  CellGrid serial(spec), threaded(spec);
+  std::vector<Index> order_serial, order_threaded;
+  const auto n = static_cast<Index>(pos.size() / 2);
+  serial.build(pos.data(), n, order_serial, false);
+  threaded.build(pos.data(), n, order_threaded, true);
+  REQUIRE(static_cast<double>(serial.nx() * serial.ny()) > 4.0 * static_cast<double>(n) + 64);
+  CHECK(order_threaded == order_serial);
+  CHECK(threaded.cell_start() == serial.cell_start());
+}
+
 TEST_CASE("neighbours: a non-finite position stops the threaded cell sort with a clear error") {
   std::vector<Real> pos = random_points(3, 0.0, 1.0, 0.0, 1.0, 0.1);
   pos[17] = std::nan("");

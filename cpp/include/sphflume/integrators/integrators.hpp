@@ -34,7 +34,15 @@ struct StateArrays {
 
 inline bool moves(const StateArrays& s, Index i) { return s.kind == nullptr || s.kind[i] == 0; }
 
-inline void save_state(const StateArrays& s) {
+inline void clamp_wall(const StateArrays& s, Index i) {
+  if (s.clamp_wall_density && s.rho[i] < s.rho0) s.rho[i] = s.rho0;
+}
+
+// Both predictors are the same half step from t^n with the rates at t^n.
+// The state at t^n is saved in the same loop (one parallel region per predictor: every
+// region costs the threads a wake-up).
+inline void predict(const StateArrays& s, Real dt) {
+  const Real hdt = dt / 2;
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (s.parallel)
 #endif
@@ -44,21 +52,6 @@ inline void save_state(const StateArrays& s) {
     s.vel_n[2 * i] = s.vel[2 * i];
     s.vel_n[2 * i + 1] = s.vel[2 * i + 1];
     s.rho_n[i] = s.rho[i];
-  }
-}
-
-inline void clamp_wall(const StateArrays& s, Index i) {
-  if (s.clamp_wall_density && s.rho[i] < s.rho0) s.rho[i] = s.rho0;
-}
-
-// Both predictors are the same half step from t^n with the rates at t^n.
-inline void predict(const StateArrays& s, Real dt) {
-  save_state(s);
-  const Real hdt = dt / 2;
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp parallel for schedule(static) if (s.parallel)
-#endif
-  for (Index i = 0; i < s.n; ++i) {
     if (moves(s, i)) {
       for (int k = 0; k < 2; ++k) {
         s.pos[2 * i + k] = s.pos_n[2 * i + k] + hdt * s.vel_n[2 * i + k];
