@@ -169,8 +169,16 @@ void compare(const Config& c, const ref::Input& in, const std::string& label, St
     e_drho = std::max(e_drho, std::abs(drho[i] - r.drho[o]));
     e_p = std::max(e_p, std::abs(p[i] - r.p[o]));
     e_rho = std::max(e_rho, std::abs(rho[i] - r.rho[o]) / r.rho[o]);
-    e_vdt = std::max(e_vdt, std::abs(vdt[i] - r.visc_dt[o]));
+    if (c.symmetric_pairs) {
+      // The symmetric loop keeps a pair's bound at its lower index only (pair_loop.hpp,
+      // namespace own): a particle's value is the maximum over a subset of its pairs.
+      e_vdt = std::max(e_vdt, vdt[i] - r.visc_dt[o]);
+    } else {
+      e_vdt = std::max(e_vdt, std::abs(vdt[i] - r.visc_dt[o]));
+    }
   }
+  // What the time step reads, the maximum over all particles, is every pair's either way.
+  CHECK(std::abs(max_abs(vdt) - vdt_scale) <= tol * vdt_scale);
   CHECK(std::all_of(seen.begin(), seen.end(), [](int s) { return s == 1; }));
   CAPTURE(acc_scale);
   CAPTURE(drho_scale);

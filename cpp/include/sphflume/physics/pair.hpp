@@ -62,14 +62,31 @@ struct Prepared {
   const Real* row(Index i) const { return base_ + static_cast<std::size_t>(i) * width; }
   const Real* data() const { return base_; }
 
-  // Scratch of the symmetric pair loop: the sums each particle receives (pair_loop.hpp),
-  // left at zero by the loop itself (sums_zero) for the next evaluation.
-  std::vector<Real> sums;
+  // Scratch of the symmetric pair loop (pair_loop.hpp): the sums each particle receives from
+  // its own pairs and from those of lower index, `size` reals, 64-byte aligned (a particle's
+  // eight sums are one cache line), left at zero by the loop itself (sums_zero) for the next
+  // evaluation; `kept` tells whether the buffer kept its size and so its contents.
+  Real* sums(std::size_t size, bool& kept) {
+    kept = size == sums_size_ && sums_ != nullptr;
+    if (!kept) {
+      sums_storage_.assign(size + kAlign / sizeof(Real), Real(0));
+      auto addr = reinterpret_cast<std::uintptr_t>(sums_storage_.data());
+      sums_ = sums_storage_.data() + ((kAlign - addr % kAlign) % kAlign) / sizeof(Real);
+      sums_size_ = size;
+    }
+    return sums_;
+  }
   bool sums_zero = false;
+  // What only a particle's own pairs give it (the viscous time-step bound, the wall part of
+  // the acceleration), written by its own task.
+  std::vector<Real> own;
 
  private:
   std::vector<Real> storage_;
   Real* base_ = nullptr;
+  std::vector<Real> sums_storage_;
+  Real* sums_ = nullptr;
+  std::size_t sums_size_ = 0;
 };
 
 }  // namespace sphflume::physics

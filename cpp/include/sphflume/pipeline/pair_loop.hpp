@@ -227,9 +227,18 @@ FluidSums fluid_sums(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr
                              : sum_fluid_pairs<false, kGradient>(t, pr, nl, a, ta);
 }
 
-// The symmetric loop's per-particle sums (Prepared::sums), kSums to a particle.
+// The symmetric loop's per-particle sums (Prepared::sums): what a particle receives from its
+// own pairs and from those of lower index, eight to a particle (one cache line), and what it
+// receives from its own pairs alone (Prepared::own). The viscous time-step bound of a pair,
+// max |u_ab . r_ab| / (r^2 + eta^2), is kept by the lower index alone: the time step takes
+// the maximum over all particles, which is the maximum over all pairs either way, so a
+// particle's visc_dt is the maximum over its own pairs (fluid b > a and walls) and the step
+// is unchanged (tested).
 namespace sums {
-enum : std::size_t { ax, ay, drho, diff, visc, dudx, dudy, dvdx, dvdy, wax, way, pad, width };
+enum : std::size_t { ax, ay, drho, diff, dudx, dudy, dvdx, dvdy, width };
+}
+namespace own {
+enum : std::size_t { visc, wax, way, width };
 }
 
 // A separation beyond any support [m]: the pair terms of a padding lane vanish exactly.
@@ -348,7 +357,6 @@ FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& 
       o[sums::ay] += -m_a * fy[j];
       o[sums::drho] += m_a * fc[j];
       if constexpr (D::active) o[sums::diff] += vol_a * fdb[j];
-      o[sums::visc] = std::max(o[sums::visc], fv[j]);
       if constexpr (kGradient) {
         o[sums::dudx] += vol_a * f0[j];
         o[sums::dudy] += vol_a * f1[j];
@@ -457,10 +465,12 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   // The finishing loop below zeroes each particle's sums after reading them, so the next
   // evaluation starts from zeros without a pass (and a barrier) of its own.
   const std::size_t size = static_cast<std::size_t>(n) * sums::width;
-  const bool zero = pr.sums_zero && pr.sums.size() == size;
-  pr.sums.resize(size);
+  bool kept = false;
+  Real* out = pr.sums(size, kept);
+  const bool zero = pr.sums_zero && kept;
   pr.sums_zero = false;
-  Real* out = pr.sums.data();
+  pr.own.resize(static_cast<std::size_t>(n) * own::width);
+  Real* mine = pr.own.data();
   const Index* tp = nl.task_particles();
   Index fluid_pairs = 0, wall_pairs = 0;
   [[maybe_unused]] const bool parallel = t.parallel;
@@ -500,13 +510,14 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
           o[sums::ay] += u.ay + w.ay;
           o[sums::drho] += u.drho + w.drho;
           o[sums::diff] += u.diff + w.diff;
-          o[sums::visc] = std::max(o[sums::visc], std::max(u.visc, w.visc));
           o[sums::dudx] += u.dudx + w.dudx;
           o[sums::dudy] += u.dudy + w.dudy;
           o[sums::dvdx] += u.dvdx + w.dvdx;
           o[sums::dvdy] += u.dvdy + w.dvdy;
-          o[sums::wax] = w.wax;
-          o[sums::way] = w.way;
+          Real* m = mine + a * Index(own::width);
+          m[own::visc] = std::max(u.visc, w.visc);
+          m[own::wax] = w.wax;
+          m[own::way] = w.way;
           fluid_pairs += 2 * u.np + w.np;
         }
       }
@@ -521,14 +532,15 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
         continue;
       }
       Real* o = out + a * Index(sums::width);
+      const Real* m = mine + a * Index(own::width);
       FluidSums r;
       r.ax = o[sums::ax];
       r.ay = o[sums::ay];
-      r.wax = o[sums::wax];
-      r.way = o[sums::way];
+      r.wax = m[own::wax];
+      r.way = m[own::way];
       r.drho = o[sums::drho];
       r.diff = o[sums::diff];
-      r.visc = o[sums::visc];
+      r.visc = m[own::visc];
       r.dudx = o[sums::dudx];
       r.dudy = o[sums::dudy];
       r.dvdx = o[sums::dvdx];
