@@ -315,8 +315,13 @@ void Simulation::build_plan() {
                             return Index(0);
                           }});
   }
-  // Pressure consistent with the new density for output and probes.
-  plan_.push_back(eos_stage);
+  // Pressure consistent with the new density for output and probes; the packed rows wait for
+  // the next search (which reorders the particles) and its equation-of-state stage.
+  plan_.push_back(Stage{"equation_of_state", [this, dbc] {
+                          physics::update_pressure(eos_, dbc, view_, prepared_, parallel(),
+                                                   false, false, /*pack=*/false);
+                          return Index(0);
+                        }});
   if (cfg_.periodic_x || cfg_.buffers) {
     plan_.push_back(Stage{cfg_.buffers ? "buffer_recycling" : "periodic_wrap", [this] {
                             boundaries::wrap_x(cfg_.x_min, cfg_.x_max, view_, parallel());

@@ -38,10 +38,23 @@ struct Tait {
 // With `eddy_form` (turbulence.sps_form = "eddy_laplacian") the pair terms read the carried
 // eddy viscosity (ParticleView::nu_t_lagged) instead, in the txy column (viscosity.hpp,
 // LaminarEddy).
+// With `pack` false only the pressure is computed: the end of a step, whose packed rows the
+// next step's search makes stale before any pass reads them (every pass runs after a search
+// and this stage with `pack`).
 inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleView& v,
                             Prepared& pr, [[maybe_unused]] bool parallel,
-                            bool carried_sps = false, bool eddy_form = false) {
+                            bool carried_sps = false, bool eddy_form = false, bool pack = true) {
   using C = Prepared::Col;
+  if (!pack) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) if (parallel)
+#endif
+    for (Index i = 0; i < v.n; ++i) {
+      const bool fluid = v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
+      if (fluid || wall_pressure) v.p[i] = eos.pressure(v.rho[i]);
+    }
+    return;
+  }
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
 #endif
