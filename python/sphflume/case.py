@@ -200,7 +200,7 @@ class Numerics:
     no_slip: str = _key("prescribed", "bed velocity in the shear terms", engine="no_slip")
     pair_loop: str = _key(
         "symmetric", "force loop: symmetric = each fluid pair evaluated once and its terms "
-        "added to both particles (faster: README, Performance); gather = every particle sums "
+        "added to both particles (faster: README, Step cost); gather = every particle sums "
         "over all its neighbours, each pair evaluated twice; the two agree to round-off",
         choices=("symmetric", "gather"))
     wall_average_time: float = _key(0.0, "time-average the bed particles' density over this; "

@@ -44,8 +44,8 @@ unit length in a strip over both buffers (across the seam, the volume gauge of
 (its default and why: sphflume.case); with a velocity shape f in the buffers
 (flume.buffer_profile), U_buf H over the strip's int_0^h_b f dy. U_buf of the case is then
 the depth-mean velocity of the flow the flume is to carry at depth H (the periodic
-flume's, or the log law's). With
-both, the gauges of that flume read H within 0.08 % (README: The buffered flume's level).
+flume's, or the log law's). With both, the gauges of that flume read H within 0.08 %
+(README: The buffered flume's level).
 """
 
 from __future__ import annotations

@@ -74,8 +74,9 @@ class NeighbourList {
   // particle (built with `symmetric`). A task is a block of cells of the grid the list was
   // built from (build_tasks); a pair reaches at most one cell beyond the block of its lower
   // index, so two blocks of one colour never write the same particle, also across the
-  // periodic seam (an even number of block columns, or a single one). The blocks depend on the grid alone, so the order in which any particle
-  // receives its terms, and hence every sum, is the same for any number of threads.
+  // periodic seam (an even number of block columns, or a single one). The blocks depend on
+  // the grid alone, so the order in which any particle receives its terms, and hence every
+  // sum, is the same for any number of threads.
   Index colours() const { return static_cast<Index>(colour_start_.size()) - 1; }
   Index colour_begin(Index c) const { return colour_start_[static_cast<std::size_t>(c)]; }
   Index colour_end(Index c) const { return colour_start_[static_cast<std::size_t>(c) + 1]; }
