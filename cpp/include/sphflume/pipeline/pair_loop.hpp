@@ -251,8 +251,10 @@ constexpr Real kFar = 1e10;
 // of its instructions to the stack), a's sums over them (vectorised), and b's shares added
 // one pair at a time.
 template <bool kExact, bool kGradient, class K, class D, class V, class P>
-FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
-                       const NeighbourList& nl, Index a, const Target& ta, Real* out) {
+[[gnu::always_inline]] inline FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t,
+                                                     const physics::Prepared& pr,
+                                                     const NeighbourList& nl, Index a,
+                                                     const Target& ta, Real* out) {
   constexpr Index kBlock = 32;  // pairs per block (a multiple of kLanes)
   constexpr Index kLanes = 4;
   using Entry = NeighbourList::Entry;
@@ -379,6 +381,43 @@ FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t, const physics::Prepared& 
   return r;
 }
 
+// One task of the symmetric loop: its particles' rows in order (see symmetric_rates), in a
+// function of its own with sum_up_pairs inlined into it. Measured against the rows called
+// one by one from the OpenMP region (A/B, 6 rounds, 2026-12-22): 1.04 times on the
+// comparable case at 1 and 2 threads, 1.01 on the flume set; inlined into the region's
+// outlined body instead, sum_up_pairs lost its vectorisation (1.4 times slower).
+// Returns the pair evaluations within the support.
+template <bool kExact, bool kGradient, class K, class D, class V, class P>
+Index symmetric_task(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
+                     const NeighbourList& nl, const Index* tp, Index k0, Index k1, Real* out,
+                     Real* mine) {
+  Index fluid_pairs = 0;
+  for (Index k = k0; k < k1; ++k) {
+    const Index a = tp[k];
+    const Target ta = target_of<V>(pr, a);
+    const Index up = nl.up_count(a), walls = nl.wall_count(a);
+    // Most fluid particles have no wall neighbour: no call for an empty part.
+    const FluidSums u = sum_up_pairs<kExact, kGradient>(t, pr, nl, a, ta, out);
+    FluidSums w;
+    if (walls > 0) w = sum_fluid_pairs<kExact, kGradient>(t, pr, nl, a, ta, up, walls);
+    Real* o = out + a * Index(sums::width);
+    o[sums::ax] += u.ax + w.ax;
+    o[sums::ay] += u.ay + w.ay;
+    o[sums::drho] += u.drho + w.drho;
+    o[sums::diff] += u.diff + w.diff;
+    o[sums::dudx] += u.dudx + w.dudx;
+    o[sums::dudy] += u.dudy + w.dudy;
+    o[sums::dvdx] += u.dvdx + w.dvdx;
+    o[sums::dvdy] += u.dvdy + w.dvdy;
+    Real* m = mine + a * Index(own::width);
+    m[own::visc] = std::max(u.visc, w.visc);
+    m[own::wax] = w.wax;
+    m[own::way] = w.way;
+    fluid_pairs += 2 * u.np + w.np;
+  }
+  return fluid_pairs;
+}
+
 // A wall target: zero rates, and with DBC its continuity over its fluid neighbours (the
 // list of a wall holds fluid neighbours only). Returns its pairs within the support.
 template <class K, class D, class V, class P>
@@ -489,36 +528,13 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
 #pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs)
 #endif
       for (Index task = nl.colour_begin(colour); task < nl.colour_end(colour); ++task) {
-        for (Index k = nl.task_begin(task); k < nl.task_end(task); ++k) {
-          const Index a = tp[k];
-          const Target ta = target_of<V>(pr, a);
-          const Index up = nl.up_count(a), walls = nl.wall_count(a);
-          // Most fluid particles have no wall neighbour: no call for an empty part.
-          FluidSums u, w;
-          if constexpr (V::sps) {
-            if (gradient) {
-              u = sum_up_pairs<kExact, true>(t, pr, nl, a, ta, out);
-              if (walls > 0) w = sum_fluid_pairs<kExact, true>(t, pr, nl, a, ta, up, walls);
-            }
-          }
-          if (!gradient) {
-            u = sum_up_pairs<kExact, false>(t, pr, nl, a, ta, out);
-            if (walls > 0) w = sum_fluid_pairs<kExact, false>(t, pr, nl, a, ta, up, walls);
-          }
-          Real* o = out + a * Index(sums::width);
-          o[sums::ax] += u.ax + w.ax;
-          o[sums::ay] += u.ay + w.ay;
-          o[sums::drho] += u.drho + w.drho;
-          o[sums::diff] += u.diff + w.diff;
-          o[sums::dudx] += u.dudx + w.dudx;
-          o[sums::dudy] += u.dudy + w.dudy;
-          o[sums::dvdx] += u.dvdx + w.dvdx;
-          o[sums::dvdy] += u.dvdy + w.dvdy;
-          Real* m = mine + a * Index(own::width);
-          m[own::visc] = std::max(u.visc, w.visc);
-          m[own::wax] = w.wax;
-          m[own::way] = w.way;
-          fluid_pairs += 2 * u.np + w.np;
+        if (gradient) {
+          if constexpr (V::sps)
+            fluid_pairs += symmetric_task<kExact, true>(t, pr, nl, tp, nl.task_begin(task),
+                                                        nl.task_end(task), out, mine);
+        } else {
+          fluid_pairs += symmetric_task<kExact, false>(t, pr, nl, tp, nl.task_begin(task),
+                                                       nl.task_end(task), out, mine);
         }
       }
     }
