@@ -237,7 +237,9 @@ class NeighbourList {
     const Index last = stride_ - 1;  // a row that overflows keeps writing its last entry
     Index k = 0;
     // Candidates [s0, s1) of the sorted order, image code `code`.
-    auto range = [&](Index s0, Index s1, unsigned code) {
+    // plain: every candidate of the range is a fluid b > a (a half row's range after a, in
+    // rows of the grid without walls), so the distance alone decides.
+    auto range = [&](Index s0, Index s1, unsigned code, bool plain) {
       const Real off = offsets_[code];
       const Entry tag = Entry(code) << kShiftBits;
       Index slot = s0;
@@ -245,10 +247,15 @@ class NeighbourList {
       if constexpr (!kIndirect) {
         // Four candidates b = slot..slot+3 (contiguous: positions and kinds load as vectors)
         // while the row has room for a whole store of four; the rest one at a time below.
-        if (simd)
-          slot = scan4(pos, kind, a, xa, ya, off, tag, r2max, a_wall, a_half, s0, s1, out, k,
-                       walls_seen);
+        if (simd && plain)
+          slot = scan4<true>(pos, kind, a, xa, ya, off, tag, r2max, a_wall, a_half, s0, s1,
+                             out, k, walls_seen);
+        else if (simd)
+          slot = scan4<false>(pos, kind, a, xa, ya, off, tag, r2max, a_wall, a_half, s0, s1,
+                              out, k, walls_seen);
       }
+#else
+      (void)plain;
 #endif
       for (; slot < s1; ++slot) {
         const Index b = kIndirect ? order[slot] : slot;
@@ -271,7 +278,11 @@ class NeighbourList {
       Index s0 = start[static_cast<std::size_t>(row * nx + x0)];
       const Index s1 = start[static_cast<std::size_t>(row * nx + x1 + 1)];
       if (from_a && row == cy) s0 = std::max(s0, a + 1);
-      if (s0 < s1) range(s0, s1, code);
+      // A sorted half row: the rows above a hold higher indices only, and its own row is
+      // scanned from a + 1 (from_a); without walls in the row, every candidate is fluid b > a.
+      const bool plain = !kIndirect && a_half && !wall_row_[static_cast<std::size_t>(row)] &&
+                         (row > cy || (row == cy && from_a));
+      if (s0 < s1) range(s0, s1, code, plain);
     };
     for (Index dy = -1; dy <= 1; ++dy) {
       const Index y = cy + dy;
@@ -317,6 +328,9 @@ class NeighbourList {
   // The four-at-a-time part of a candidate range: the same test as the scalar loop,
   // rx = (x_a - x_b) + off, ry = y_a - y_b, r^2 < r2max, b != a, not wall-wall. Returns the
   // first slot it did not take; k advances by the number kept.
+  // kPlain: every candidate is a fluid b > a (see scan's `plain`): no kinds are loaded and no
+  // index is tested.
+  template <bool kPlain>
   Index scan4(const Real* pos, const std::int64_t* kind, Index a, Real xa, Real ya, Real off,
               Entry tag, Real r2max, bool a_wall, bool a_half, Index s0, Index s1, Entry* out,
               Index& k, bool& walls_seen) const {
@@ -338,11 +352,11 @@ class NeighbourList {
     for (; slot < s1 && k + 4 <= stride_; slot += 4) {
       const Index left = s1 - slot;
       __m256d p01, p23;
-      __m256i kb, valid;
+      __m256i kb = vzero, valid;
       if (left >= 4) {
         p01 = _mm256_loadu_pd(pos + 2 * slot);
         p23 = _mm256_loadu_pd(pos + 2 * slot + 4);
-        kb = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kind + slot));
+        if constexpr (!kPlain) kb = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kind + slot));
         valid = _mm256_set1_epi64x(-1);
       } else {
         const __m256i vleft = _mm256_set1_epi64x(static_cast<long long>(left));
@@ -352,7 +366,8 @@ class NeighbourList {
             vleft, _mm256_add_epi64(pair_lanes, _mm256_set1_epi64x(2)));
         p01 = _mm256_maskload_pd(pos + 2 * slot, m01);
         p23 = _mm256_maskload_pd(pos + 2 * slot + 4, m23);
-        kb = _mm256_maskload_epi64(reinterpret_cast<const long long*>(kind + slot), valid);
+        if constexpr (!kPlain)
+          kb = _mm256_maskload_epi64(reinterpret_cast<const long long*>(kind + slot), valid);
       }
       // (x0 y0 x1 y1), (x2 y2 x3 y3) -> x = (x0 x1 x2 x3), y = (y0 y1 y2 y3)
       const __m256d lo = _mm256_unpacklo_pd(p01, p23);  // x0 x2 x1 x3
@@ -363,18 +378,23 @@ class NeighbourList {
       const __m256d ry = _mm256_sub_pd(vya, yb);
       const __m256d r2 = _mm256_add_pd(_mm256_mul_pd(rx, rx), _mm256_mul_pd(ry, ry));
       const __m256i near = _mm256_castpd_si256(_mm256_cmp_pd(r2, vr2, _CMP_LT_OQ));
-      const __m256i b = _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(slot)),
-                                         lanes);
-      const __m256i self = _mm256_cmpeq_epi64(b, va);
-      const __m256i b_wall = _mm256_xor_si256(_mm256_cmpeq_epi64(kb, vzero),
-                                              _mm256_set1_epi64x(-1));
-      // A half row also drops fluid b < a (b > a or a wall is kept).
-      const __m256i lower = _mm256_andnot_si256(
-          _mm256_or_si256(_mm256_cmpgt_epi64(b, va), b_wall), vhalf);
-      const __m256i drop =
-          _mm256_or_si256(_mm256_or_si256(self, _mm256_and_si256(vawall, b_wall)), lower);
-      const __m256i keep = _mm256_and_si256(_mm256_andnot_si256(drop, near), valid);
-      kept_walls = _mm256_or_si256(kept_walls, _mm256_and_si256(keep, b_wall));
+      __m256i keep;
+      if constexpr (kPlain) {
+        keep = _mm256_and_si256(near, valid);
+      } else {
+        const __m256i b = _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(slot)),
+                                           lanes);
+        const __m256i self = _mm256_cmpeq_epi64(b, va);
+        const __m256i b_wall = _mm256_xor_si256(_mm256_cmpeq_epi64(kb, vzero),
+                                                _mm256_set1_epi64x(-1));
+        // A half row also drops fluid b < a (b > a or a wall is kept).
+        const __m256i lower = _mm256_andnot_si256(
+            _mm256_or_si256(_mm256_cmpgt_epi64(b, va), b_wall), vhalf);
+        const __m256i drop =
+            _mm256_or_si256(_mm256_or_si256(self, _mm256_and_si256(vawall, b_wall)), lower);
+        keep = _mm256_and_si256(_mm256_andnot_si256(drop, near), valid);
+        kept_walls = _mm256_or_si256(kept_walls, _mm256_and_si256(keep, b_wall));
+      }
       const unsigned mask =
           static_cast<unsigned>(_mm256_movemask_pd(_mm256_castsi256_pd(keep)));
       const __m128i entries = _mm_or_si128(
