@@ -356,7 +356,8 @@ class NeighbourList {
       if (left >= 4) {
         p01 = _mm256_loadu_pd(pos + 2 * slot);
         p23 = _mm256_loadu_pd(pos + 2 * slot + 4);
-        if constexpr (!kPlain) kb = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kind + slot));
+        if constexpr (!kPlain)
+          kb = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kind + slot));
         valid = _mm256_set1_epi64x(-1);
       } else {
         const __m256i vleft = _mm256_set1_epi64x(static_cast<long long>(left));

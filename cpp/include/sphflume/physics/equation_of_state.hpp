@@ -41,6 +41,12 @@ struct Tait {
 // With `pack` false only the pressure is computed: the end of a step, whose packed rows the
 // next step's search makes stale before any pass reads them (every pass runs after a search
 // and this stage with `pack`).
+// The pressure of particle i from its density (fluid, and walls with DBC).
+inline void pressure_of(const Tait& eos, bool wall_pressure, const ParticleView& v, Index i) {
+  const bool fluid = v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
+  if (fluid || wall_pressure) v.p[i] = eos.pressure(v.rho[i]);
+}
+
 inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleView& v,
                             Prepared& pr, [[maybe_unused]] bool parallel,
                             bool carried_sps = false, bool eddy_form = false, bool pack = true) {
@@ -49,10 +55,7 @@ inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleV
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel for schedule(static) if (parallel)
 #endif
-    for (Index i = 0; i < v.n; ++i) {
-      const bool fluid = v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
-      if (fluid || wall_pressure) v.p[i] = eos.pressure(v.rho[i]);
-    }
+    for (Index i = 0; i < v.n; ++i) pressure_of(eos, wall_pressure, v, i);
     return;
   }
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -61,7 +64,7 @@ inline void update_pressure(const Tait& eos, bool wall_pressure, const ParticleV
   for (Index i = 0; i < v.n; ++i) {
     Real* r = pr.row(i);
     const bool fluid = v.kind[i] == static_cast<std::int64_t>(Kind::fluid);
-    if (fluid || wall_pressure) v.p[i] = eos.pressure(v.rho[i]);
+    pressure_of(eos, wall_pressure, v, i);
     const Real inv_rho = 1 / v.rho[i];
     r[C::x] = v.pos[2 * i];
     r[C::y] = v.pos[2 * i + 1];

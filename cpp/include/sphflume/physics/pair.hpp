@@ -52,12 +52,7 @@ struct Prepared {
   };
   static constexpr std::size_t kAlign = 64;
 
-  void resize(std::size_t n) {
-    storage_.assign(n * width + kAlign / sizeof(Real), Real(0));
-    auto addr = reinterpret_cast<std::uintptr_t>(storage_.data());
-    const std::size_t skip = ((kAlign - addr % kAlign) % kAlign) / sizeof(Real);
-    base_ = storage_.data() + skip;
-  }
+  void resize(std::size_t n) { base_ = aligned(storage_, n * width); }
   Real* row(Index i) { return base_ + static_cast<std::size_t>(i) * width; }
   const Real* row(Index i) const { return base_ + static_cast<std::size_t>(i) * width; }
   const Real* data() const { return base_; }
@@ -69,9 +64,7 @@ struct Prepared {
   Real* sums(std::size_t size, bool& kept) {
     kept = size == sums_size_ && sums_ != nullptr;
     if (!kept) {
-      sums_storage_.assign(size + kAlign / sizeof(Real), Real(0));
-      auto addr = reinterpret_cast<std::uintptr_t>(sums_storage_.data());
-      sums_ = sums_storage_.data() + ((kAlign - addr % kAlign) % kAlign) / sizeof(Real);
+      sums_ = aligned(sums_storage_, size);
       sums_size_ = size;
     }
     return sums_;
@@ -82,6 +75,13 @@ struct Prepared {
   std::vector<Real> own;
 
  private:
+  // `size` zeroed reals in `storage`, the first on a kAlign-byte boundary.
+  static Real* aligned(std::vector<Real>& storage, std::size_t size) {
+    storage.assign(size + kAlign / sizeof(Real), Real(0));
+    const auto addr = reinterpret_cast<std::uintptr_t>(storage.data());
+    return storage.data() + ((kAlign - addr % kAlign) % kAlign) / sizeof(Real);
+  }
+
   std::vector<Real> storage_;
   Real* base_ = nullptr;
   std::vector<Real> sums_storage_;
