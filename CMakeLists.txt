@@ -27,6 +27,7 @@ add_library(sphflume_physics STATIC
   cpp/src/config.cpp
   cpp/src/dispatch.cpp
   cpp/src/simulation.cpp
+  cpp/src/thread_governor.cpp
   cpp/src/wall_function.cpp
 )
 target_include_directories(sphflume_physics PUBLIC cpp/include)
@@ -75,6 +76,7 @@ if(SPHFLUME_BUILD_TESTS)
     tests/cpp/test_reference.cpp
     tests/cpp/test_determinism.cpp
     tests/cpp/test_wall_function.cpp
+    tests/cpp/test_thread_governor.cpp
   )
   target_include_directories(sphflume_cpp_tests PRIVATE ${DOCTEST_INCLUDE_DIR} tests/cpp)
   target_link_libraries(sphflume_cpp_tests PRIVATE sphflume_physics)

@@ -61,6 +61,7 @@ struct Options {
   std::string sps_update = "current";
   std::string pair_loop = "symmetric";
   std::string sps_form = "stress";
+  bool adaptive_threads = true;  // the engine's run-time thread count (thread_governor.hpp)
 };
 
 [[noreturn]] void usage(const std::string& msg) {
@@ -73,7 +74,9 @@ struct Options {
             << "                  [--turbulence none|smagorinsky|mixing_length]\n"
             << "                  [--wall-pressure dbc|adami] [--no-slip prescribed|adami]\n"
             << "                  [--sps-update current|lagged] [--pair-loop gather|symmetric]\n"
-            << "                  [--sps-form stress|eddy_laplacian]\n";
+            << "                  [--sps-form stress|eddy_laplacian]\n"
+            << "                  [--adaptive-threads on|off]  (default on, as the engine runs:\n"
+            << "                   fewer threads while that is measured to be faster)\n";
   std::exit(2);
 }
 
@@ -126,6 +129,10 @@ Options parse(int argc, char** argv) {
     else if (key == "--sps-update") o.sps_update = val;
     else if (key == "--sps-form") o.sps_form = val;
     else if (key == "--pair-loop") o.pair_loop = val;
+    else if (key == "--adaptive-threads") {
+      if (val != "on" && val != "off") usage("--adaptive-threads needs on or off, got '" + val + "'");
+      o.adaptive_threads = val == "on";
+    }
     else usage("unknown option " + key);
   }
   return o;
@@ -279,6 +286,7 @@ int run(const Options& o) {
   sphflume::Simulation sim(scene.cfg, scene.init);
   const auto tb1 = std::chrono::steady_clock::now();
   scene.init = sphflume::ParticleInit{};  // free the copy
+  sim.set_adaptive_threads(o.adaptive_threads);
   const Index n = sim.particles().size();
 
   for (Index k = 0; k < o.warmup; ++k) sim.step();
@@ -295,6 +303,10 @@ int run(const Options& o) {
     per_step.push_back(sec / static_cast<double>(o.steps));
   }
   const double med = median(per_step);
+  const auto& gov = sim.thread_governor();
+  std::ostringstream team_steps;  // steps at each team size, warm-up included
+  for (std::size_t t = 1; t < gov.steps_at().size(); ++t)
+    team_steps << (t > 1 ? ", " : "") << gov.steps_at()[t];
   const bool finite = state_finite(sim);
 
   const auto& all = sim.counters().all();
@@ -351,6 +363,9 @@ int run(const Options& o) {
     << ", \"dt\": " << num(sim.dt())
     << ", \"omp_wait_policy\": " << json_string(std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "")
     << ", \"list_refreshes\": " << sim.list_refreshes()
+    << ", \"adaptive_threads\": " << (sim.adaptive_threads() ? "true" : "false")
+    << ", \"steps_at_threads\": [" << team_steps.str() << "]"
+    << ", \"thread_probes\": " << gov.probes() << ", \"thread_switches\": " << gov.switches()
     << ", \"setup_seconds\": " << num(std::chrono::duration<double>(tb1 - tb0).count())
     << ", \"state_finite\": " << (finite ? "true" : "false")
     << ", \"stage_seconds_fraction\": {" << stages.str() << "}}";

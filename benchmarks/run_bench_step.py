@@ -370,14 +370,22 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
     if busy:
         out.append("## (e) A busy second core\n")
         out.append("Another process spins on one core during each run (a Python busy loop). "
-                   "OpenMP threads wait passively (OMP_WAIT_POLICY=PASSIVE, the engine's "
-                   "default) and the pair loops are scheduled dynamically; ACTIVE is the "
-                   "spinning wait for comparison.\n")
-        out.append("| case | wait policy | 1 thread [M/s] | 2 threads [M/s] | 2 / 1 |")
-        out.append("|---|---|---:|---:|---:|")
+                   "The engine as it runs: OpenMP threads wait passively "
+                   "(OMP_WAIT_POLICY=PASSIVE, the engine's default) and the run-time thread "
+                   "count (thread_governor.hpp, `--adaptive-threads on`, the default) runs a "
+                   "step on fewer threads while that is measured to be faster. For comparison "
+                   "the fixed thread count (`--adaptive-threads off`), with passive and with "
+                   "spinning (ACTIVE) waits. `steps at 1 / 2 threads`: the 2-thread run's "
+                   "steps, warm-up included.\n")
+        out.append("| case | wait policy | run-time thread count | 1 thread [M/s] | "
+                   "2 threads [M/s] | 2 / 1 | steps at 1 / 2 threads |")
+        out.append("|---|---|---|---:|---:|---:|---|")
         for row in busy:
-            out.append(f"| {row['label']} | {row['policy']} | {row['one'] / 1e6:.3f} | "
-                       f"{row['two'] / 1e6:.3f} | {row['two'] / row['one']:.2f} |")
+            at = row.get("two_steps_at_threads") or []
+            at_text = " / ".join(str(x) for x in at) if len(at) > 1 else "–"
+            out.append(f"| {row['label']} | {row['policy']} | {row.get('adaptive', 'off')} | "
+                       f"{row['one'] / 1e6:.3f} | {row['two'] / 1e6:.3f} | "
+                       f"{row['two'] / row['one']:.2f} | {at_text} |")
         out.append("")
 
     out.append("## Stage fractions of the step time\n")
@@ -448,15 +456,21 @@ def busy_core(exe: Path, timing) -> list[dict]:
         for label, n, eff, hdp, t in [
                 ("DualSPHysics-comparable (dp = 4 mm)", 14_000, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
                 ("flume effect set, 1e5 particles", 100_000, FULL_EFFECTS, 1.5, SIZES[100_000])]:
-            for policy in ("PASSIVE", "ACTIVE"):
+            # The engine as it runs (passive waits, the run-time thread count), then with a
+            # fixed thread count, passive and spinning, for comparison.
+            for policy, adaptive in (("PASSIVE", "on"), ("PASSIVE", "off"), ("ACTIVE", "off")):
                 os.environ["OMP_WAIT_POLICY"] = policy
-                one = _run_cmd(bench_cmd(exe, n, 1, timing(t), eff, hdp), wait=False)
-                two = _run_cmd(bench_cmd(exe, n, 2, timing(t), eff, hdp), wait=False)
-                out.append({"label": label, "policy": policy,
+                e = dict(eff, **{"adaptive-threads": adaptive})
+                one = _run_cmd(bench_cmd(exe, n, 1, timing(t), e, hdp), wait=False)
+                two = _run_cmd(bench_cmd(exe, n, 2, timing(t), e, hdp), wait=False)
+                at = two.get("steps_at_threads", [])
+                out.append({"label": label, "policy": policy, "adaptive": adaptive,
                             "one": one["particle_steps_per_second"],
-                            "two": two["particle_steps_per_second"]})
-                log(f"  busy core {label} {policy}: 1 thread {out[-1]['one'] / 1e6:.3f}, "
-                    f"2 threads {out[-1]['two'] / 1e6:.3f} M/s")
+                            "two": two["particle_steps_per_second"],
+                            "two_steps_at_threads": at})
+                log(f"  busy core {label} {policy} adaptive {adaptive}: 1 thread "
+                    f"{out[-1]['one'] / 1e6:.3f}, 2 threads {out[-1]['two'] / 1e6:.3f} M/s "
+                    f"(steps at 1 / 2 threads: {at})")
     finally:
         os.environ.pop("OMP_WAIT_POLICY", None)
         spin.kill()

@@ -281,6 +281,31 @@ def test_set_threads_is_process_wide_and_zero_means_the_default() -> None:
         sphflume.set_threads(0)
 
 
+def test_the_run_time_thread_count_is_on_by_default_and_does_not_change_the_result() -> None:
+    from sphflume import case as case_mod
+    from sphflume.runner import case_hash
+
+    sim = _tank()
+    assert sim.adaptive_threads is True
+    sim.step(2)
+    use = sim.thread_use()
+    assert set(use) == {"steps_at", "probes", "switches", "others"}
+    # A 121-particle tank runs serially (min_parallel_particles): no team, nothing recorded.
+    assert sum(use["steps_at"]) == 0
+    sim.adaptive_threads = False
+    assert sim.adaptive_threads is False
+    for bad in (1, "yes", None):
+        with pytest.raises(ValueError, match="adaptive_threads"):
+            sim.adaptive_threads = bad  # type: ignore[assignment]
+    # The case key exists, is documented, and leaves the case's hash (checkpoints, run files)
+    # alone, like run.threads.
+    on = case_mod.load("H50s2ks10(5)")
+    off = case_mod.load("H50s2ks10(5)", ["run.adaptive_threads=false"])
+    assert on.run.adaptive_threads is True and off.run.adaptive_threads is False
+    assert case_hash(on) == case_hash(off)
+    assert "adaptive_threads" in case_mod.template()
+
+
 def test_a_run_with_threads_0_does_not_inherit_an_earlier_setting(tmp_path) -> None:
     from sphflume import case as case_mod
     from sphflume.runner import run_case

@@ -158,6 +158,22 @@ void register_simulation(py::module_& m) {
               "and the filtered stress the bed transmits [Pa]; None without a wall function.")
       .def_property_readonly("list_refreshes", &Simulation::list_refreshes,
            "Neighbour-list rebuilds before a half step (the skin bound failed).")
+      .def_property("adaptive_threads", &Simulation::adaptive_threads,
+           &Simulation::set_adaptive_threads,
+           "Run-time thread count (on by default): a step runs on at most the OpenMP "
+           "maximum, on fewer while that is measured to be faster (a busy core). Results are "
+           "the same either way.")
+      .def("thread_use", [](const Simulation& s) {
+             const auto& g = s.thread_governor();
+             py::dict d;
+             d["steps_at"] = g.steps_at();
+             d["probes"] = g.probes();
+             d["switches"] = g.switches();
+             d["others"] = g.others();
+             return d;
+           }, "The run-time thread count's record: steps at each team size (index = "
+              "threads), probes, switches kept, other processes' load in the last window "
+              "[cores] (-1 unknown).")
       .def("shear_flux", &Simulation::shear_flux, py::arg("edges"), py::arg("x_lo"),
            py::arg("x_hi"), py::call_guard<py::gil_scoped_release>(),
            "Streamwise pair force across each horizontal plane y = edges[k] [N/m].")

@@ -8,6 +8,10 @@
 #include <limits>
 #include <stdexcept>
 
+#if defined(SPHFLUME_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
 namespace sphflume {
 namespace {
 
@@ -401,9 +405,27 @@ void Simulation::evaluate_rates_now() {
 }
 
 void Simulation::step() {
+#if defined(SPHFLUME_HAVE_OPENMP)
+  // The governor's team for this step; the OpenMP maximum is restored after it (also when a
+  // stage throws), so that the caller's setting stays the caller's.
+  struct Team {
+    int saved = 0;
+    ~Team() {
+      if (saved > 0) omp_set_num_threads(saved);
+    }
+  } team;
+  const bool govern = adaptive_threads_ && parallel();
+  if (govern) {
+    team.saved = omp_get_max_threads();
+    omp_set_num_threads(governor_.team(team.saved));
+  }
+#endif
   for (const auto& s : plan_) pipeline::run_stage(s, counters_);
   time_ += dt_;
   ++steps_;
+#if defined(SPHFLUME_HAVE_OPENMP)
+  if (govern) governor_.stepped(GovernorClocks::now());
+#endif
 }
 
 Index Simulation::advance(Real until, Index max_steps) {

@@ -246,6 +246,9 @@ class Run:
     gauges_H: list[float] | str = _key(AUTO, "gauge x positions in H; auto = 4 evenly spaced",
                                        kind=list)
     threads: int = _key(0, "OpenMP threads; 0 = all cores")
+    adaptive_threads: bool = _key(True, "run on fewer threads while that is measured to be "
+                                        "faster (another job holding a core); the results "
+                                        "are the same either way")
     checkpoint_interval: float = _key(1.0, "checkpoint every this much simulated time",
                                       unit="s")
     checkpoint_wall_seconds: float = _key(300.0, "and at least this often in wall time",

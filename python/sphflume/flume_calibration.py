@@ -113,10 +113,11 @@ def _with_ug(case: Case, u_g: float) -> Case:
 
 
 def _comparable(case: Case) -> Case:
-    """A case with what does not change a run's result left out: run.threads (results are
-    bitwise identical for any thread count) and output.folder (where it was written), with
+    """A case with what does not change a run's result left out: run.threads and
+    run.adaptive_threads (results are bitwise identical for any thread count) and output.folder (where it was written), with
     turbulence.sps_form resolved (case.with_resolved_sps_form)."""
-    return case_mod.with_resolved_sps_form(case).replace(run={"threads": 0}, output={"folder": ""})
+    return case_mod.with_resolved_sps_form(case).replace(
+        run={"threads": 0, "adaptive_threads": True}, output={"folder": ""})
 
 
 def _stored_case(text: Any) -> Case | None:

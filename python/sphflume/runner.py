@@ -27,7 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from sphflume import __version__, diagnostics, probes, theory
+from sphflume import __version__, _core, diagnostics, probes, theory
 from sphflume import case as case_mod
 from sphflume.case import Case
 from sphflume.flume import (
@@ -69,11 +69,15 @@ class RunInterrupted(RuntimeError):
 
 
 def case_hash(case: Case) -> str:
-    """SHA-256 of a case's TOML with run.threads left out (the thread count does not change
-    the result) and turbulence.sps_form resolved (case.with_resolved_sps_form): what
-    checkpoints and run files carry to tell their case."""
-    same = case_mod.with_resolved_sps_form(case).replace(run={"threads": 0})
-    return hashlib.sha256(case_mod.dumps(same).encode()).hexdigest()
+    """SHA-256 of a case's TOML with run.threads and run.adaptive_threads left out (the
+    thread count does not change the result; the key adaptive_threads is dropped, so that
+    the runs made before it existed keep their hash) and turbulence.sps_form resolved
+    (case.with_resolved_sps_form): what checkpoints and run files carry to tell their case."""
+    import tomli_w
+
+    same = case_mod.with_resolved_sps_form(case).replace(run={"threads": 0}).to_dict()
+    same["run"].pop("adaptive_threads", None)
+    return hashlib.sha256(tomli_w.dumps(same).encode()).hexdigest()
 
 
 class _FolderLock:
@@ -330,6 +334,10 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")
+    adapt = ("fewer while that is measured to be faster" if case.run.adaptive_threads
+             else "fixed")
+    lines.append(f"  threads: {_core.max_threads()} ({adapt}; run.threads, "
+                 "run.adaptive_threads)")
     for w in case_mod.warnings_for(case):
         lines.append(f"  warning: {w}")
     return lines
@@ -542,6 +550,7 @@ def _run(case: Case, folder: Path | None, ckpt: dict[str, Any] | None, *, quiet:
     hooks = [*hooks, *(hk for hk in (discharge, level) if hk is not None)]
     set_threads(case.run.threads)
     sim = Simulation.from_scene(scene)
+    sim.adaptive_threads = case.run.adaptive_threads
     prb = _Probes(case, scene)
     loop = _Loop()
     if ckpt is not None:

@@ -314,3 +314,23 @@ class Simulation:
 
     def params(self) -> dict[str, Any]:
         return config_dict(self.config)
+
+    @property
+    def adaptive_threads(self) -> bool:
+        """The run-time thread count (on by default): each step runs on at most the
+        :func:`set_threads` count, on fewer while that is measured to be faster, as when
+        another process holds a core. Results are bitwise the same either way; off, every
+        step runs on the full count."""
+        return bool(self._sim.adaptive_threads)
+
+    @adaptive_threads.setter
+    def adaptive_threads(self, on: bool) -> None:
+        if not isinstance(on, (bool, np.bool_)):
+            raise ValueError(f"adaptive_threads = {on!r}: must be true or false")
+        self._sim.adaptive_threads = bool(on)
+
+    def thread_use(self) -> dict[str, Any]:
+        """What the run-time thread count did: ``steps_at`` (steps run at each team size,
+        index = threads), ``probes``, ``switches`` (probes kept) and ``others`` (the other
+        processes' load over the last window, in cores; -1 where unknown)."""
+        return dict(self._sim.thread_use())

@@ -97,6 +97,44 @@ bool bitwise_equal(const std::vector<Real>& a, const std::vector<Real>& b) {
 
 }  // namespace
 
+TEST_CASE("determinism: a run whose thread count changes at every step is bitwise the fixed run") {
+  // The run-time thread count (core/thread_governor.hpp) may change the team between any two
+  // steps. A governor told that the machine is always busy, that every probe pays and that
+  // probes need no wait changes between 1 and 2 threads every second step.
+  Config cfg = make_config(true, sphflume::IntegratorKind::symplectic);
+  cfg.symmetric_pairs = true;
+  cfg.sps_lagged = true;
+  const sphflume::ParticleInit init = make_block(true, 77);
+  set_threads(2);
+  sphflume::Simulation fixed(cfg, init);
+  fixed.set_adaptive_threads(false);
+  fixed.advance(1e9, 30);
+  sphflume::Simulation changing(cfg, init);
+  sphflume::ThreadGovernor::Settings s;
+  s.window = 0;
+  s.busy_cores = -1;
+  s.gain = -1e9;
+  s.first_wait = s.longest_wait = 0;
+  changing.set_thread_governor(s);
+  changing.advance(1e9, 30);
+  set_threads(1);
+#if defined(SPHFLUME_HAVE_OPENMP)
+  const auto& at = changing.thread_governor().steps_at();
+  REQUIRE(at.size() == 3);
+  CHECK(at[1] >= 12);
+  CHECK(at[2] >= 12);
+  CHECK(changing.thread_governor().switches() >= 12);  // a switch every second step
+#endif
+  const auto& f1 = fixed.particles().fields;
+  const auto& f2 = changing.particles().fields;
+  REQUIRE(f1.real_fields().size() == f2.real_fields().size());
+  for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
+    CAPTURE(f1.real_fields()[k].name);
+    CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
+  }
+  CHECK(fixed.time() == changing.time());
+}
+
 TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identical") {
 #if !defined(SPHFLUME_HAVE_OPENMP)
   MESSAGE("built without OpenMP: the two runs are both serial");

@@ -15,6 +15,7 @@
 #include <sphflume/boundaries/wall_function.hpp>
 #include <sphflume/core/config.hpp>
 #include <sphflume/core/particles.hpp>
+#include <sphflume/core/thread_governor.hpp>
 #include <sphflume/integrators/integrators.hpp>
 #include <sphflume/neighbours/cell_grid.hpp>
 #include <sphflume/neighbours/neighbour_list.hpp>
@@ -73,6 +74,14 @@ class Simulation {
   bool has_wall_function() const { return wall_function_.has_value(); }
   // Neighbour-list rebuilds before a half step (the skin bound failed); 0 in normal runs.
   Index list_refreshes() const { return refreshes_; }
+  // The run-time thread count (core/thread_governor.hpp): on by default; a step then runs on
+  // at most the OpenMP maximum, on fewer while that is measured to be faster (a busy core).
+  // Off, every step runs on the maximum. Results are the same either way.
+  void set_adaptive_threads(bool on) { adaptive_threads_ = on; }
+  bool adaptive_threads() const { return adaptive_threads_; }
+  const ThreadGovernor& thread_governor() const { return governor_; }
+  // A governor with other settings (tests: one that changes the team at every step).
+  void set_thread_governor(const ThreadGovernor::Settings& s) { governor_ = ThreadGovernor(s); }
 
  private:
   void build_plan();
@@ -109,7 +118,9 @@ class Simulation {
   Real max_speed_ = 0;  // of the fluid at t^n, from the time-step stage
   Index steps_ = 0;
   Index refreshes_ = 0;
-  bool sps_started_ = false;  // Config::sps_lagged: the first tau has been computed
+  bool sps_started_ = false;
+  bool adaptive_threads_ = true;
+  ThreadGovernor governor_;  // Config::sps_lagged: the first tau has been computed
 };
 
 }  // namespace sphflume

@@ -1,0 +1,92 @@
+// The run-time thread count (issue 12, a busy second core).
+//
+// A step runs on the OpenMP maximum unless fewer threads have been measured to be faster.
+// That happens when other processes hold a core: every barrier of a step then waits for a
+// descheduled thread, and a 2-thread run fell to 0.82 of a 1-thread run with passive waits
+// (0.39 with spinning ones; benchmarks/results/bench_step.md (e)). Results do not depend on
+// the thread count (bitwise the same for any count, tests/cpp/test_determinism.cpp), so the
+// count can change between any two steps: only the speed changes.
+//
+// The governor times the steps in windows of at least `window` seconds of wall time and
+// watches the CPU time that other processes (and, in a virtual machine, its host: steal
+// time) take from the machine: the busy time of all CPUs (Linux /proc/stat) minus this
+// process's own CPU time. While they take more than `busy_cores` (two windows in a row), it
+// probes: one window on one
+// thread fewer (one more once on a single thread), kept when its time per step is at least
+// `gain` below that of the window before it. A window `slow` times slower than the best
+// recent one on the same count starts the probes too: on a virtual machine the host's other
+// guests can slow both threads without showing in /proc/stat (measured here: 2-thread steps
+// at 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does not pay doubles the wait before
+// the next one (from `first_wait` up to `longest_wait`). When the others leave, it probes one
+// thread more at once. On a quiet machine it never probes; it then costs two clock reads per
+// step and one read of /proc/stat per window. Without /proc/stat it probes on the doubling
+// schedule alone.
+#pragma once
+
+#include <sphflume/core/real.hpp>
+
+#include <vector>
+
+namespace sphflume {
+
+// Cumulative clock readings [s].
+struct GovernorClocks {
+  double wall = 0;         // monotonic wall clock
+  double own_cpu = 0;      // CPU time of this process, all threads
+  double machine_busy = 0; // busy time of all CPUs of the machine (steal included)
+  bool have_machine = false;
+
+  static GovernorClocks now();  // reads the clocks (thread_governor.cpp)
+};
+
+class ThreadGovernor {
+ public:
+  struct Settings {
+    double window = 0.25;       // [s] of wall time per measurement window (at least a step)
+    double busy_cores = 0.3;    // other processes' load that starts the probes [cores]
+    double gain = 0.03;         // a probe is kept when this much faster per step
+    double first_wait = 1.0;    // [s] after a probe that did not pay, doubled each time
+    double longest_wait = 64.0; // [s]
+    double slow = 1.25;         // a window this much slower than the best recent one at the
+                                // same count is contention too
+    double forget = 0.01;       // the best recent window's time per step rises by this
+                                // fraction per window (the flow's own cost drifts)
+  };
+
+  ThreadGovernor() = default;
+  explicit ThreadGovernor(Settings s) : set_(s) {}
+
+  // The team for the next step, at most max_threads (the OpenMP maximum; a new maximum
+  // restarts the governor at it).
+  int team(int max_threads);
+  // After the step, with the clocks read then (the first call only opens a window).
+  void stepped(const GovernorClocks& now);
+
+  // Steps run at each team size (index = threads), probes made and switches kept.
+  const std::vector<Index>& steps_at() const { return steps_at_; }
+  Index probes() const { return probes_; }
+  Index switches() const { return switches_; }
+  // Other processes' load measured over the last window [cores], -1 without /proc/stat.
+  double others() const { return others_; }
+
+ private:
+  void open(const GovernorClocks& now);
+
+  Settings set_;
+  int max_ = 0, cur_ = 0;
+  bool opened_ = false;
+  GovernorClocks t0_;
+  Index window_steps_ = 0;
+  bool probing_ = false;
+  int probe_team_ = 0;
+  double ref_cost_ = 0;  // time per step of the last window at cur_ [s]
+  bool contended_ = false;
+  bool signaled_ = false;  // the last window showed contention
+  double wait_ = 0, next_probe_ = 0;
+  double others_ = -1;
+  std::vector<double> best_cost_;  // per team size [s per step]
+  std::vector<Index> steps_at_;
+  Index probes_ = 0, switches_ = 0;
+};
+
+}  // namespace sphflume
