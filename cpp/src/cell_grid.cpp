@@ -121,7 +121,7 @@ void CellGrid::build(const Real* pos, Index n, std::vector<Index>& order,
           }
           const Index cy =
               std::min(static_cast<Index>((pos[2 * i + 1] - y0_) / cell_y_), ny_ - 1);
-          const Index c = cy * nx_ + cx;
+          const Index c = cx * ny_ + cy;  // y fastest (cell_grid.hpp)
           cells[i] = c;
           ++count[c];
         }

@@ -2,8 +2,16 @@
 //
 // Cell size >= kernel support, so all neighbours of a particle lie in its own and the 8
 // surrounding cells. build() computes each particle's cell, then a stable counting sort gives
-// the permutation that groups particles by cell (x fastest); the caller permutes every field
-// with it, after which cell_start() indexes the sorted arrays. Periodicity in x wraps the cell
+// the permutation that groups particles by cell, column by column (y fastest, cell =
+// x ny + y); the caller permutes every field with it, after which cell_start() indexes the
+// sorted arrays.
+//
+// Columns, not rows: a flume is long in x and shallow, so a column of cells holds a few
+// dozen particles and the three columns around a particle lie within a few hundred
+// particles of it in memory. With rows (x fastest, before) the rows above and below were a
+// whole flume length of particles away (about 111,000 particles at 1e6, 3,900 in the 50 H
+// validation flume), and each particle's data was fetched again from L3 or memory when the
+// row above it was swept. Measured in benchmarks/results/bench_step.md (a): ... Periodicity in x wraps the cell
 // index and uses the minimum-image pair vector, with no ghost copies; it needs at least 3 cells
 // across the period so that a pair is never visited twice.
 #pragma once
@@ -56,8 +64,8 @@ class CellGrid {
   void for_each_neighbour(const Real* pos, Index a, Real radius, F&& f) const {
     const Real r2max = radius * radius;
     const Index c = cell_sorted_[static_cast<std::size_t>(a)];
-    const Index cx = c % nx_;
-    const Index cy = c / nx_;
+    const Index cx = c / ny_;
+    const Index cy = c % ny_;
     const Real* pa = pos + 2 * a;
     for (Index dy = -1; dy <= 1; ++dy) {
       const Index y = cy + dy;
@@ -70,7 +78,7 @@ class CellGrid {
         } else if (x < 0 || x >= nx_) {
           continue;
         }
-        const Index cell = y * nx_ + x;
+        const Index cell = x * ny_ + y;
         const Index end = cell_start_[static_cast<std::size_t>(cell + 1)];
         for (Index b = cell_start_[static_cast<std::size_t>(cell)]; b < end; ++b) {
           if (b == a) continue;

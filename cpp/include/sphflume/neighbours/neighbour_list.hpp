@@ -60,9 +60,9 @@ class NeighbourList {
   // whole row). Rows of walls are left as they are.
   //
   // With `half` as well, fluid rows keep only their first two parts (count = up + walls): the
-  // scan drops the fluid b < a and, in a sorted build, skips the row of cells below a when it
-  // holds no wall (all its particles have lower indices). The list build then tests a third
-  // fewer candidates. Passes that need whole fluid rows (the SPS strain-rate pass, the shear-
+  // scan drops the fluid b < a and, in a sorted build, skips the cells of the column left of
+  // a when they hold no wall (all their particles have lower indices). The list build then
+  // tests a third fewer candidates. Passes that need whole fluid rows (the SPS strain-rate pass, the shear-
   // flux probe) must be given a list built without it (they refuse a half list).
   bool symmetric = false;
   bool half = false;
@@ -107,7 +107,7 @@ class NeighbourList {
     count_.assign(static_cast<std::size_t>(n), 0);
     up_.assign(symmetric ? static_cast<std::size_t>(n) : 0, 0);
     walls_.assign(symmetric ? static_cast<std::size_t>(n) : 0, 0);
-    if (is_half()) mark_wall_rows(grid, kind, order);
+    if (is_half() && order == nullptr) mark_wall_cells(grid, kind);
     for (;;) {
       // 4 entries of slack: the pair loops read up to 3 past a row's end (and mask them).
       entries_.resize(static_cast<std::size_t>(n * stride_ + 4));
@@ -165,17 +165,18 @@ class NeighbourList {
     walls_[static_cast<std::size_t>(a)] = nw;
   }
 
-  // wall_row_[y]: row y of the grid holds a wall particle.
-  void mark_wall_rows(const CellGrid& grid, const std::int64_t* kind, const Index* order) {
-    const Index nx = grid.nx(), ny = grid.ny();
+  // wall_cell_[c]: cell c of the grid holds a wall particle (a sorted build: the fields are
+  // in the grid's order).
+  void mark_wall_cells(const CellGrid& grid, const std::int64_t* kind) {
+    const std::size_t nc = static_cast<std::size_t>(grid.nx() * grid.ny());
     const auto& start = grid.cell_start();
-    wall_row_.assign(static_cast<std::size_t>(ny), 0);
-    for (Index y = 0; y < ny; ++y) {
-      const Index s0 = start[static_cast<std::size_t>(y * nx)];
-      const Index s1 = start[static_cast<std::size_t>((y + 1) * nx)];
-      for (Index s = s0; s < s1 && !wall_row_[static_cast<std::size_t>(y)]; ++s)
-        if (kind[order == nullptr ? s : order[s]] != 0) wall_row_[static_cast<std::size_t>(y)] = 1;
-    }
+    wall_cell_.assign(nc, 0);
+    for (std::size_t c = 0; c < nc; ++c)
+      for (Index s = start[c]; s < start[c + 1]; ++s)
+        if (kind[s] != 0) {
+          wall_cell_[c] = 1;
+          break;
+        }
   }
 
   // The tasks of the symmetric loop (see task_particles). With at least 8 blocks of about 4
@@ -201,9 +202,9 @@ class NeighbourList {
         for (Index I = colour % 2; I < bx; I += 2) {
           const Index x0 = I * nx / bx, x1 = (I + 1) * nx / bx;
           const Index y0 = J * ny / by, y1 = (J + 1) * ny / by;
-          for (Index y = y0; y < y1; ++y)
-            for (Index x = x0; x < x1; ++x) {
-              const Index cell = y * nx + x;
+          for (Index x = x0; x < x1; ++x)  // the grid's order: y fastest
+            for (Index y = y0; y < y1; ++y) {
+              const Index cell = x * ny + y;
               for (Index s = start[static_cast<std::size_t>(cell)];
                    s < start[static_cast<std::size_t>(cell + 1)]; ++s) {
                 const Index a = order == nullptr ? s : order[s];
@@ -218,9 +219,9 @@ class NeighbourList {
   }
 
   // Fills row a (up to stride entries) and returns the number of neighbours found. The 3 cells
-  // of a row of the grid are contiguous in the sorted order (x varies fastest), so each row is
-  // one or two ranges of candidates; a range across the periodic seam carries the image code of
-  // its cell, which for any pair within the radius (< L/3) is the minimum image.
+  // of a column of the grid are contiguous in the sorted order (y varies fastest), so each of
+  // the 3 columns around a is one range of candidates; a column across the periodic seam
+  // carries its image code, which for any pair within the radius (< L/3) is the minimum image.
   template <bool kIndirect>
   Index scan(const CellGrid& grid, const Real* pos, const std::int64_t* kind, Index a, Real r2max,
              const Index* order, bool& walls_seen) {
@@ -228,7 +229,8 @@ class NeighbourList {
     const bool periodic = grid.spec().periodic_x;
     const auto& start = grid.cell_start();
     const Index cell = kIndirect ? grid.cell_of_input(a) : grid.cell_of(a);
-    const Index cx = cell % nx, cy = cell / nx;
+    const Index cx = cell / ny, cy = cell % ny;
+    const Index y0 = std::max<Index>(cy - 1, 0), y1 = std::min(cy + 1, ny - 1);
     const bool a_wall = kind[a] != 0;
     // Half rows (is_half): a fluid target keeps only fluid b > a and walls.
     const bool a_half = is_half() && !a_wall;
@@ -238,7 +240,7 @@ class NeighbourList {
     Index k = 0;
     // Candidates [s0, s1) of the sorted order, image code `code`.
     // plain: every candidate of the range is a fluid b > a (a half row's range after a, in
-    // rows of the grid without walls), so the distance alone decides.
+    // cells without walls), so the distance alone decides.
     auto range = [&](Index s0, Index s1, unsigned code, bool plain) {
       const Real off = offsets_[code];
       const Entry tag = Entry(code) << kShiftBits;
@@ -271,35 +273,73 @@ class NeighbourList {
         walls_seen = walls_seen || (keep && b_wall);
       }
     };
-    // A half row in a sorted build whose own row of cells holds no wall: candidates up to a
-    // have lower indices, none of them is kept, so its ranges there start after a.
-    const bool from_a = !kIndirect && a_half && !wall_row_[static_cast<std::size_t>(cy)];
-    auto cells = [&](Index row, Index x0, Index x1, unsigned code) {  // cells x0..x1 of a row
-      Index s0 = start[static_cast<std::size_t>(row * nx + x0)];
-      const Index s1 = start[static_cast<std::size_t>(row * nx + x1 + 1)];
-      if (from_a && row == cy) s0 = std::max(s0, a + 1);
-      // A sorted half row: the rows above a hold higher indices only, and its own row is
-      // scanned from a + 1 (from_a); without walls in the row, every candidate is fluid b > a.
-      const bool plain = !kIndirect && a_half && !wall_row_[static_cast<std::size_t>(row)] &&
-                         (row > cy || (row == cy && from_a));
-      if (s0 < s1) range(s0, s1, code, plain);
-    };
-    for (Index dy = -1; dy <= 1; ++dy) {
-      const Index y = cy + dy;
-      if (y < 0 || y >= ny) continue;
-      // A sorted build's row below holds lower indices only: nothing for a half row but walls.
-      if (!kIndirect && a_half && dy == -1 && !wall_row_[static_cast<std::size_t>(y)]) continue;
-      if (!periodic) {
-        cells(y, std::max<Index>(cx - 1, 0), std::min(cx + 1, nx - 1), 0);
-      } else if (cx == 0) {
-        cells(y, nx - 1, nx - 1, 2);  // across the seam: b near x_max, r_x + L
-        cells(y, 0, 1, 0);
-      } else if (cx == nx - 1) {
-        cells(y, nx - 2, nx - 1, 0);
-        cells(y, 0, 0, 1);            // across the seam: b near x_min, r_x - L
-      } else {
-        cells(y, cx - 1, cx + 1, 0);
+    // A half row in a sorted build: the columns left of a's hold lower indices, those right of
+    // it higher ones (across the periodic seam the other way round); in its own column the
+    // cells below a's hold lower indices, those above higher ones, and its own cell lower
+    // ones up to a. The candidates of a cell without walls that have lower indices are fluid
+    // b < a, of which a half row keeps none: such a cell is skipped (a's own from a + 1), and
+    // in the rest every candidate is a fluid b > a (plain). Cells with walls are tested in
+    // full. Consecutive cells treated alike are one range.
+    const bool sorted_half = !kIndirect && a_half;
+    // side: -1 the column holds lower indices than a's, 0 a's own, +1 higher ones.
+    auto column = [&](Index x, unsigned code, int side) __attribute__((always_inline)) {
+      if (!sorted_half) {
+        const Index s0 = start[static_cast<std::size_t>(x * ny + y0)];
+        const Index s1 = start[static_cast<std::size_t>(x * ny + y1 + 1)];
+        if (s0 < s1) range(s0, s1, code, false);
+        return;
       }
+      const std::size_t c0 = static_cast<std::size_t>(x * ny + y0);
+      const std::size_t c1 = static_cast<std::size_t>(x * ny + y1 + 1);
+      if (std::find(wall_cell_.begin() + c0, wall_cell_.begin() + c1, 1) ==
+          wall_cell_.begin() + c1) {  // no wall: the common case, one plain range
+        if (side < 0) return;
+        const Index s0 = side > 0 ? start[c0] : std::max(start[c0], a + 1);
+        if (s0 < start[c1]) range(s0, start[c1], code, true);
+        return;
+      }
+      Index r0 = 0, r1 = 0;  // the pending range and its kind
+      bool open = false, open_plain = false;
+      for (Index y = y0; y <= y1; ++y) {
+        const std::size_t c = static_cast<std::size_t>(x * ny + y);
+        const int rel = side != 0 ? side : (y < cy ? -1 : y > cy ? 1 : 0);
+        Index s0 = start[c];
+        const Index s1 = start[c + 1];
+        bool plain = false;
+        if (wall_cell_[c] == 0) {
+          if (rel < 0) continue;
+          if (rel == 0) s0 = std::max(s0, a + 1);
+          plain = true;
+        }
+        if (s0 >= s1) continue;
+        if (open && s0 == r1 && plain == open_plain) {
+          r1 = s1;
+          continue;
+        }
+        if (open) range(r0, r1, code, open_plain);
+        r0 = s0;
+        r1 = s1;
+        open = true;
+        open_plain = plain;
+      }
+      if (open) range(r0, r1, code, open_plain);
+    };
+    if (!periodic) {
+      if (cx > 0) column(cx - 1, 0, -1);
+      column(cx, 0, 0);
+      if (cx + 1 < nx) column(cx + 1, 0, 1);
+    } else if (cx == 0) {
+      column(nx - 1, 2, 1);  // across the seam: b near x_max, r_x + L
+      column(0, 0, 0);
+      column(1, 0, 1);
+    } else if (cx == nx - 1) {
+      column(nx - 2, 0, -1);
+      column(nx - 1, 0, 0);
+      column(0, 1, -1);      // across the seam: b near x_min, r_x - L
+    } else {
+      column(cx - 1, 0, -1);
+      column(cx, 0, 0);
+      column(cx + 1, 0, 1);
     }
     return k;
   }
@@ -417,7 +457,7 @@ class NeighbourList {
   std::vector<Index> count_;
   std::vector<Entry> entries_;
   std::vector<Index> up_, walls_;  // symmetric: parts of each fluid row
-  std::vector<char> wall_row_;     // half: rows of the grid that hold walls
+  std::vector<char> wall_cell_;    // half, sorted builds: cells of the grid that hold walls
   std::vector<Index> task_particles_, task_start_, colour_start_;
 };
 
