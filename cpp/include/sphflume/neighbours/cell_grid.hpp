@@ -11,9 +11,13 @@
 // particles of it in memory. With rows (x fastest, before) the rows above and below were a
 // whole flume length of particles away (about 111,000 particles at 1e6, 3,900 in the 50 H
 // validation flume), and each particle's data was fetched again from L3 or memory when the
-// row above it was swept. Measured in benchmarks/results/bench_step.md (a): ... Periodicity in x wraps the cell
-// index and uses the minimum-image pair vector, with no ghost copies; it needs at least 3 cells
-// across the period so that a pair is never visited twice.
+// row above it was swept. Measured A/B against rows, 3 interleaved rounds on a quiet
+// machine: 1.05-1.09 at 1e6 particles on 2 threads, 1.05-1.07 on the flume's effect set at
+// 1e5, 1.00-1.08 at 1e5 on 1 thread, 0.96-1.02 on the 14,000-particle comparable case (whose
+// rows fit in L2 either way). A domain taller than long would want rows; the flumes never are.
+//
+// Periodicity in x wraps the cell index and uses the minimum-image pair vector, with no ghost
+// copies; it needs at least 3 cells across the period so that a pair is never visited twice.
 #pragma once
 
 #include <sphflume/core/real.hpp>
