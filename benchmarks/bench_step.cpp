@@ -130,7 +130,8 @@ Options parse(int argc, char** argv) {
     else if (key == "--sps-form") o.sps_form = val;
     else if (key == "--pair-loop") o.pair_loop = val;
     else if (key == "--adaptive-threads") {
-      if (val != "on" && val != "off") usage("--adaptive-threads needs on or off, got '" + val + "'");
+      if (val != "on" && val != "off")
+        usage("--adaptive-threads needs on or off, got '" + val + "'");
       o.adaptive_threads = val == "on";
     }
     else usage("unknown option " + key);

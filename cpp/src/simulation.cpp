@@ -4,6 +4,7 @@
 #include <sphflume/simulation.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -415,16 +416,21 @@ void Simulation::step() {
     }
   } team;
   const bool govern = adaptive_threads_ && parallel();
+  std::chrono::steady_clock::time_point t0;
   if (govern) {
     team.saved = omp_get_max_threads();
     omp_set_num_threads(governor_.team(team.saved));
+    t0 = std::chrono::steady_clock::now();
   }
 #endif
   for (const auto& s : plan_) pipeline::run_stage(s, counters_);
   time_ += dt_;
   ++steps_;
 #if defined(SPHFLUME_HAVE_OPENMP)
-  if (govern) governor_.stepped(GovernorClocks::now());
+  if (govern &&
+      governor_.stepped(
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()))
+    governor_.close_window(GovernorClocks::now());
 #endif
 }
 

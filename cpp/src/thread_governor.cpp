@@ -46,26 +46,33 @@ int ThreadGovernor::team(int max_threads) {
     next_probe_ = 0;
   }
   const int t = probing_ ? probe_team_ : cur_;
-  if (steps_at_.size() <= static_cast<std::size_t>(t)) steps_at_.resize(static_cast<std::size_t>(t) + 1, 0);
-  ++steps_at_[static_cast<std::size_t>(t)];
+  const auto slot = static_cast<std::size_t>(t);
+  if (steps_at_.size() <= slot) steps_at_.resize(slot + 1, 0);
+  ++steps_at_[slot];
   return t;
 }
 
 void ThreadGovernor::open(const GovernorClocks& now) {
   t0_ = now;
   window_steps_ = 0;
+  window_busy_ = 0;
   opened_ = true;
 }
 
-void ThreadGovernor::stepped(const GovernorClocks& now) {
-  if (!opened_) {  // the first step of a run or of a new maximum: its time is not measured
+bool ThreadGovernor::stepped(double step_seconds) {
+  if (!opened_) return true;  // the first step of a run or of a new maximum: not measured
+  ++window_steps_;
+  window_busy_ += step_seconds;
+  return window_busy_ >= set_.window;
+}
+
+void ThreadGovernor::close_window(const GovernorClocks& now) {
+  if (!opened_ || window_steps_ == 0) {
     open(now);
     return;
   }
-  ++window_steps_;
-  const double span = now.wall - t0_.wall;
-  if (span < set_.window) return;
-  const double cost = span / static_cast<double>(window_steps_);
+  const double cost = window_busy_ / static_cast<double>(window_steps_);
+  const double span = std::max(now.wall - t0_.wall, window_busy_);
   const bool measured = now.have_machine && t0_.have_machine;
   others_ = measured ? std::max(0.0, ((now.machine_busy - t0_.machine_busy) -
                                       (now.own_cpu - t0_.own_cpu)) / span)

@@ -758,7 +758,8 @@ def _results(case: Case, sim: Simulation, prb: _Probes, loop: _Loop,
     if spin.sum() >= 3:
         w = max(2, min(int(spin.sum()), int(round(1.75 / r.sample_interval))))
         rsd = float(probes.running_mean_rsd(useries[spin], w)[-1])
-    extra: dict[str, Any] = {"running_mean_rsd": rsd, "sim": sim}
+    extra: dict[str, Any] = {"running_mean_rsd": rsd, "sim": sim,
+                             "thread_use": sim.thread_use()}
     if prb.stations:
         # Per station (centre in H): y, u, the log law and the MRE by zone.
         st: dict[float, dict[str, Any]] = {}
@@ -821,6 +822,12 @@ def summary_lines(res: RunResult) -> list[str]:
             f"x = {x / H:.1f} H: {d * 1e3:.2f} mm ({(d / H - 1) * 100:+.2f} %)"
             for x, d in zip(res.gauge_x, res.gauges_mean)),
     ]
+    use = res.extra.get("thread_use")
+    if use and sum(use["steps_at"]) > 0:
+        at = use["steps_at"]
+        lines.append("threads (run.adaptive_threads; this segment of the run): steps at "
+                     + ", ".join(f"{t}: {n}" for t, n in enumerate(at) if t > 0 and n > 0)
+                     + f"; {use['probes']} probes, {use['switches']} switches")
     if "bed_friction_velocity" in res.extra:
         u_star = theory.friction_velocity(H, f.s, g=f.g)
         u_tau = res.extra["bed_friction_velocity"]

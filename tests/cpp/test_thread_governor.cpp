@@ -35,7 +35,7 @@ struct Machine {
       clock.own_cpu += team * dt;
       clock.machine_busy += (team + others(clock.wall)) * dt;
       clock.wall += dt;
-      g.stepped(clock);
+      if (g.stepped(dt)) g.close_window(clock);
     }
     return at;
   }

@@ -7,20 +7,26 @@
 // the thread count (bitwise the same for any count, tests/cpp/test_determinism.cpp), so the
 // count can change between any two steps: only the speed changes.
 //
-// The governor times the steps in windows of at least `window` seconds of wall time and
-// watches the CPU time that other processes (and, in a virtual machine, its host: steal
-// time) take from the machine: the busy time of all CPUs (Linux /proc/stat) minus this
-// process's own CPU time. While they take more than `busy_cores` (two windows in a row), it
-// probes: one window on one
-// thread fewer (one more once on a single thread), kept when its time per step is at least
-// `gain` below that of the window before it. A window `slow` times slower than the best
-// recent one on the same count starts the probes too: on a virtual machine the host's other
-// guests can slow both threads without showing in /proc/stat (measured here: 2-thread steps
-// at 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does not pay doubles the wait before
-// the next one (from `first_wait` up to `longest_wait`). When the others leave, it probes one
-// thread more at once. On a quiet machine it never probes; it then costs two clock reads per
-// step and one read of /proc/stat per window. Without /proc/stat it probes on the doubling
-// schedule alone.
+// The governor times the steps in windows of at least `window` seconds of stepping (the time
+// between steps, such as a run's probes and output, is left out). It watches the CPU time
+// that other processes (and, in a virtual machine, its host: steal time) take from the
+// machine: the busy time of all CPUs (Linux /proc/stat) minus this process's own CPU time.
+// While they take more than `busy_cores` (two windows in a row), it probes: one window on
+// one thread fewer (one more when on a single thread), kept when its time per step is at
+// least `gain` below that of the window before it. A window `slow` times slower than the
+// best recent one on the same count starts the probes too: on a virtual machine the host's
+// other guests can slow both threads without showing in /proc/stat (measured here: 2-thread
+// steps at 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does
+// not pay doubles the wait before the next one (from `first_wait` up to `longest_wait`).
+// When the others leave, it probes one thread more at once. On a quiet machine it never
+// probes; it then costs two clock reads per step and one read of /proc/stat per window.
+// Without /proc/stat it probes on the doubling schedule alone.
+//
+// Tried before in another form and dropped (README, Step cost): probes on a fixed schedule
+// (1 s windows after 30, 60, 120 ... s) cost a quiet run 6 % and gained nothing on a busy
+// core, where two threads then ran as fast as one. The probes here come only with
+// contention, and the busy-core runs of bench_step.md (e) now find two threads at 0.82-0.93
+// of one.
 #pragma once
 
 #include <sphflume/core/real.hpp>
@@ -59,8 +65,10 @@ class ThreadGovernor {
   // The team for the next step, at most max_threads (the OpenMP maximum; a new maximum
   // restarts the governor at it).
   int team(int max_threads);
-  // After the step, with the clocks read then (the first call only opens a window).
-  void stepped(const GovernorClocks& now);
+  // After the step, with its wall time [s]. True when a window is complete (or, at the first
+  // step, none is open): then close_window wants the clocks.
+  bool stepped(double step_seconds);
+  void close_window(const GovernorClocks& now);
 
   // Steps run at each team size (index = threads), probes made and switches kept.
   const std::vector<Index>& steps_at() const { return steps_at_; }
@@ -77,6 +85,7 @@ class ThreadGovernor {
   bool opened_ = false;
   GovernorClocks t0_;
   Index window_steps_ = 0;
+  double window_busy_ = 0;  // wall time inside the window's steps [s]
   bool probing_ = false;
   int probe_team_ = 0;
   double ref_cost_ = 0;  // time per step of the last window at cur_ [s]
