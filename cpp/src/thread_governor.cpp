@@ -63,7 +63,7 @@ bool ThreadGovernor::stepped(double step_seconds) {
   if (!opened_) return true;  // the first step of a run or of a new maximum: not measured
   ++window_steps_;
   window_busy_ += step_seconds;
-  return window_busy_ >= set_.window;
+  return window_busy_ >= set_.window && window_steps_ >= set_.window_steps;
 }
 
 void ThreadGovernor::close_window(const GovernorClocks& now) {
@@ -85,13 +85,13 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
       cur_ = probe_team_;
       ++switches_;
       ref_cost_ = cost;
+      last_cost_ = 0;
       wait_ = set_.first_wait;
     } else {
       wait_ = std::min(2 * wait_, set_.longest_wait);
     }
     next_probe_ = now.wall + wait_;
   } else {
-    ref_cost_ = cost;
     // Contention: other processes' load, or (what /proc/stat does not show: a host's other
     // guests on the same cores) steps markedly slower than the best recent window at cur_.
     const bool signal = !measured || others_ > set_.busy_cores ||
@@ -100,11 +100,14 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
     // does not cost a probe.
     const bool contended = signal && (signaled_ || !measured);
     signaled_ = signal;
-    if (contended != contended_) {  // the machine changed: look at once
+    if (contended != contended_) {  // the machine changed: look at once, against this window
       wait_ = set_.first_wait;
       next_probe_ = now.wall;
+      last_cost_ = 0;
     }
     contended_ = contended;
+    ref_cost_ = last_cost_ > 0 ? (last_cost_ + cost) / 2 : cost;
+    last_cost_ = cost;
     int target = 0;
     if (contended) target = cur_ > 1 ? cur_ - 1 : (cur_ < max_ ? cur_ + 1 : 0);
     else if (cur_ < max_) target = cur_ + 1;

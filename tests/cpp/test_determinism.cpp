@@ -112,6 +112,7 @@ TEST_CASE("determinism: a run whose thread count changes at every step is bitwis
   sphflume::Simulation changing(cfg, init);
   sphflume::ThreadGovernor::Settings s;
   s.window = 0;
+  s.window_steps = 1;
   s.busy_cores = -1;
   s.gain = -1e9;
   s.first_wait = s.longest_wait = 0;

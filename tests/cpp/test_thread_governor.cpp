@@ -77,7 +77,7 @@ TEST_CASE("thread governor: a busy core moves the run to one thread, a quiet one
   m.run(g, 2, busy_from + 1.0);
   const auto busy_part = m.run(g, 2, busy_to, busy_from + 1.0);
   CHECK(share(busy_part, 1) > 0.97);
-  // Probes back to 2 threads that do not pay: waits of 1, 2, 4, ... 64 s, so at most 7 in 60 s.
+  // Probes back to 2 threads that do not pay: waits of 4, 8, 16, ... 64 s, a handful in 60 s.
   CHECK(g.probes() <= 8);
   // Quiet again: back on 2 threads within 1 s (one window to see it, one probe).
   m.run(g, 2, busy_to + 1.0);
@@ -120,7 +120,7 @@ TEST_CASE("thread governor: without /proc/stat it probes on the doubling schedul
   const auto at = m.run(g, 2, 120.0);
   CHECK(share(at, 2) > 0.99);
   CHECK(g.probes() >= 1);
-  CHECK(g.probes() <= 9);  // 1 + waits of 1, 2, 4, ..., 64 s within 120 s
+  CHECK(g.probes() <= 6);  // 1 + waits of 8, 16, 32, 64 s within 120 s
   CHECK(g.switches() == 0);
 }
 

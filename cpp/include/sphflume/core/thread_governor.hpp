@@ -13,7 +13,7 @@
 // machine: the busy time of all CPUs (Linux /proc/stat) minus this process's own CPU time.
 // While they take more than `busy_cores` (two windows in a row), it probes: one window on
 // one thread fewer (one more when on a single thread), kept when its time per step is at
-// least `gain` below that of the window before it. A window `slow` times slower than the
+// least `gain` below the mean of the two windows before it. A window `slow` times slower than the
 // best recent one on the same count starts the probes too: on a virtual machine the host's
 // other guests can slow both threads without showing in /proc/stat (measured here: 2-thread
 // steps at 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does
@@ -48,10 +48,15 @@ struct GovernorClocks {
 class ThreadGovernor {
  public:
   struct Settings {
-    double window = 0.25;       // [s] of wall time per measurement window (at least a step)
+    double window = 0.25;       // [s] of stepping per measurement window, and
+    Index window_steps = 8;     // at least this many steps (a window of 3-4 steps of a
+                                // busy 1e5-particle run was noise enough to keep a probe
+                                // that did not pay)
     double busy_cores = 0.3;    // other processes' load that starts the probes [cores]
     double gain = 0.03;         // a probe is kept when this much faster per step
-    double first_wait = 1.0;    // [s] after a probe that did not pay, doubled each time
+    double first_wait = 4.0;    // [s] after a probe that did not pay, doubled each time
+                                // (with 1 s, the probes of a busy 1e5-particle run cost it
+                                // 6-10 % in bench_step's 15-30 s runs)
     double longest_wait = 64.0; // [s]
     double slow = 1.25;         // a window this much slower than the best recent one at the
                                 // same count is contention too
@@ -88,7 +93,8 @@ class ThreadGovernor {
   double window_busy_ = 0;  // wall time inside the window's steps [s]
   bool probing_ = false;
   int probe_team_ = 0;
-  double ref_cost_ = 0;  // time per step of the last window at cur_ [s]
+  double ref_cost_ = 0;   // mean time per step of the last two windows at cur_ [s]
+  double last_cost_ = 0;  // of the last window at cur_ [s]; 0 after a switch
   bool contended_ = false;
   bool signaled_ = false;  // the last window showed contention
   double wait_ = 0, next_probe_ = 0;
