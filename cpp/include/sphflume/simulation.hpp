@@ -118,9 +118,9 @@ class Simulation {
   Real max_speed_ = 0;  // of the fluid at t^n, from the time-step stage
   Index steps_ = 0;
   Index refreshes_ = 0;
-  bool sps_started_ = false;
+  bool sps_started_ = false;  // Config::sps_lagged: the first tau has been computed
   bool adaptive_threads_ = true;
-  ThreadGovernor governor_;  // Config::sps_lagged: the first tau has been computed
+  ThreadGovernor governor_;  // the run-time thread count (not state: results do not see it)
 };
 
 }  // namespace sphflume
