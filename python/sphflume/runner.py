@@ -334,10 +334,17 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
     if sim is not None:
         lines.append(f"  pair loop: {sim.combination}")
         lines.append(f"  stages: {', '.join(sim.stages)}")
-    adapt = ("fewer while that is measured to be faster" if case.run.adaptive_threads
-             else "fixed")
-    lines.append(f"  threads: {_core.max_threads()} ({adapt}; run.threads, "
-                 "run.adaptive_threads)")
+    n = scene.n_fluid + scene.n_wall
+    serial_below = int(scene.params.get("min_parallel_particles",
+                                        _core.Config().min_parallel_particles))
+    if n < serial_below:
+        lines.append(f"  threads: 1 (fewer than {serial_below} particles run serially; "
+                     "min_parallel_particles)")
+    else:
+        adapt = ("fewer while that is measured to be faster" if case.run.adaptive_threads
+                 else "fixed")
+        lines.append(f"  threads: {_core.max_threads()} ({adapt}; run.threads, "
+                     "run.adaptive_threads)")
     for w in case_mod.warnings_for(case):
         lines.append(f"  warning: {w}")
     return lines
