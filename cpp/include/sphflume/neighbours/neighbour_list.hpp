@@ -60,10 +60,11 @@ class NeighbourList {
   // whole row). Rows of walls are left as they are.
   //
   // With `half` as well, fluid rows keep only their first two parts (count = up + walls): the
-  // scan drops the fluid b < a and, in a sorted build, skips the cells of the column left of
-  // a when they hold no wall (all their particles have lower indices). The list build then
-  // tests a third fewer candidates. Passes that need whole fluid rows (the SPS strain-rate pass, the shear-
-  // flux probe) must be given a list built without it (they refuse a half list).
+  // scan drops the fluid b < a and, in a sorted build, skips the cells of lower index (the
+  // column left of a, the cells below a's in its own column) that hold no wall: all their
+  // particles have lower indices. The list build then tests a third fewer candidates. Passes
+  // that need whole fluid rows (the SPS strain-rate pass, the shear-flux probe) must be given
+  // a list built without it (they refuse a half list).
   bool symmetric = false;
   bool half = false;
   bool is_half() const { return symmetric && half; }
