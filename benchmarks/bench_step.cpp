@@ -62,6 +62,10 @@ struct Options {
   std::string pair_loop = "symmetric";
   std::string sps_form = "stress";
   bool adaptive_threads = true;  // the engine's run-time thread count (thread_governor.hpp)
+  bool list_reuse = true;        // Config::list_reuse: the neighbour list kept across steps
+  Real list_skin = sphflume::Config{}.list_skin;  // in units of h
+  Real surface_velocity = 0.05;  // m/s, of the initial 1/7-power profile
+  Real cfl = sphflume::Config{}.cfl;
 };
 
 [[noreturn]] void usage(const std::string& msg) {
@@ -76,7 +80,12 @@ struct Options {
             << "                  [--sps-update current|lagged] [--pair-loop gather|symmetric]\n"
             << "                  [--sps-form stress|eddy_laplacian]\n"
             << "                  [--adaptive-threads on|off]  (default on, as the engine runs:\n"
-            << "                   fewer threads while that is measured to be faster)\n";
+            << "                   fewer threads while that is measured to be faster)\n"
+            << "                  [--list-reuse on|off] (default on, as the engine runs: the\n"
+            << "                   neighbour list kept while its skin covers a step)\n"
+            << "                  [--list-skin S] (in h; default the engine's)\n"
+            << "                  [--surface-velocity U] (m/s, default 0.05; a flume's is ~0.4)\n"
+            << "                  [--cfl C] (default the engine's; the flume cases run 0.4)\n";
   std::exit(2);
 }
 
@@ -134,6 +143,13 @@ Options parse(int argc, char** argv) {
         usage("--adaptive-threads needs on or off, got '" + val + "'");
       o.adaptive_threads = val == "on";
     }
+    else if (key == "--list-reuse") {
+      if (val != "on" && val != "off") usage("--list-reuse needs on or off, got '" + val + "'");
+      o.list_reuse = val == "on";
+    }
+    else if (key == "--list-skin") o.list_skin = parse_real(key, val);
+    else if (key == "--surface-velocity") o.surface_velocity = parse_real(key, val);
+    else if (key == "--cfl") o.cfl = parse_real(key, val);
     else usage("unknown option " + key);
   }
   return o;
@@ -145,7 +161,6 @@ constexpr Real kSlope = 0.002;  // s = tan(theta)
 constexpr Real kG = 9.81;
 constexpr Real kRho0 = 1000;
 constexpr Real kGamma = 7;
-constexpr Real kSurfaceVelocity = 0.05;  // m/s
 
 struct Scene {
   sphflume::Config cfg;
@@ -185,6 +200,9 @@ Scene build_scene(const Options& o) {
   c.c0 = 10 * std::sqrt(kG * depth);
   c.gravity = {gx, gy};
   c.delta = o.delta;
+  c.list_reuse = o.list_reuse;
+  c.list_skin = o.list_skin;
+  c.cfl = o.cfl;
   c.depth = depth;
   c.bed_y = 0;
   c.periodic_x = true;
@@ -214,7 +232,7 @@ Scene build_scene(const Options& o) {
   in.kind.reserve(n);
   for (int j = 0; j < kDepthRows; ++j) {
     const Real y = (j + Real(0.5)) * dp;
-    const Real u = kSurfaceVelocity * std::pow(y / depth, Real(1) / 7);
+    const Real u = o.surface_velocity * std::pow(y / depth, Real(1) / 7);
     for (Index i = 0; i < s.columns; ++i) {
       in.position.push_back((static_cast<Real>(i) + Real(0.5)) * dp);
       in.position.push_back(y);
@@ -292,6 +310,7 @@ int run(const Options& o) {
 
   for (Index k = 0; k < o.warmup; ++k) sim.step();
   sim.reset_counters();
+  const Index builds_before = sim.list_builds();
 
   std::vector<double> per_step;
   double total_seconds = 0;
@@ -335,6 +354,7 @@ int run(const Options& o) {
          << num(std::max(0.0, total_seconds - accounted) / total_seconds);
 
   const sphflume::Config& c = sim.config();
+  const Index timed_builds = sim.list_builds() - builds_before;
   std::ostringstream j;
   j << "{\"particles\": " << n << ", \"fluid\": " << scene.fluid << ", \"threads\": " << threads
     << ", \"h_over_dp\": " << num(c.h / c.dp)
@@ -364,6 +384,12 @@ int run(const Options& o) {
     << ", \"dt\": " << num(sim.dt())
     << ", \"omp_wait_policy\": " << json_string(std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "")
     << ", \"list_refreshes\": " << sim.list_refreshes()
+    << ", \"list_reuse\": " << (c.list_reuse ? "true" : "false")
+    << ", \"list_skin\": " << num(c.list_skin)
+    << ", \"surface_velocity\": " << num(o.surface_velocity) << ", \"cfl\": " << num(c.cfl)
+    << ", \"list_builds_timed\": " << timed_builds
+    << ", \"steps_per_list_build\": "
+    << num(static_cast<double>(o.steps * o.repeats) / std::max<Index>(1, timed_builds))
     << ", \"adaptive_threads\": " << (sim.adaptive_threads() ? "true" : "false")
     << ", \"steps_at_threads\": [" << team_steps.str() << "]"
     << ", \"thread_probes\": " << gov.probes() << ", \"thread_switches\": " << gov.switches()

@@ -14,7 +14,10 @@ Tables:
   (d) with --baseline-exe: the previous engine built side by side, run A B A B on the
       DualSPHysics-comparable case (1 and 2 threads) and the flume's effect set (1e5, 2
       threads): medians and per-round ratios;
-  (e) a busy second core: 1 and 2 threads while another process spins on one core.
+  (e) a busy second core: 1 and 2 threads while another process spins on one core;
+  (f) the neighbour list kept across steps (--list-reuse on, the engine's default) against a
+      list built at every step, back to back, at the scene's slow flow and at a flume's
+      displacement per step (CFL 0.4, 0.5 m/s at the surface).
 
 Usage:
   python3 benchmarks/run_bench_step.py [--exe PATH] [--build-dir DIR] [--results-dir DIR]
@@ -272,7 +275,7 @@ def bg(rec: dict) -> str:
 
 def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: list[dict],
              total_seconds: float, versus: dict | None = None,
-             busy: list[dict] | None = None) -> str:
+             busy: list[dict] | None = None, reuse: list[dict] | None = None) -> str:
     out: list[str] = []
     now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     out.append("# bench_step results\n")
@@ -342,15 +345,17 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
                f"{DUALSPH_REFERENCE_1T / 1e6:.3f} M on 1 thread (single precision; sphflume "
                "computes in double).\n")
     out.append("| geometry | threads | M particle-steps/s | ns per particle-step | "
-               "neighbours/particle | × DualSPHysics | bg CPU | largest stages |")
-    out.append("|---|---:|---:|---:|---:|---:|---:|---|")
+               "neighbours/particle | × DualSPHysics | steps per list build | bg CPU | "
+               "largest stages |")
+    out.append("|---|---:|---:|---:|---:|---:|---:|---:|---|")
     for r in dual:
         ref = DUALSPH_REFERENCE if r["threads"] >= 2 else DUALSPH_REFERENCE_1T
         geom = (f"dp = {r['dp'] * 1e3:g} mm, {r['depth'] * 100:g} cm deep, "
                 f"{r['length']:g} m long")
         out.append(f"| {geom} | {r['threads']} | {r['particle_steps_per_second'] / 1e6:.3f} | "
                    f"{r['ns_per_particle_step']:.0f} | {r['neighbours_per_particle']:.1f} | "
-                   f"{r['particle_steps_per_second'] / ref:.2f} | {bg(r)} | {top_stages(r)} |")
+                   f"{r['particle_steps_per_second'] / ref:.2f} | "
+                   f"{r.get('steps_per_list_build', 1):.0f} | {bg(r)} | {top_stages(r)} |")
     out.append("")
     if versus:
         out.append("## (d) Against the previous engine, built side by side\n")
@@ -386,6 +391,27 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
             out.append(f"| {row['label']} | {row['policy']} | {row.get('adaptive', 'off')} | "
                        f"{row['one'] / 1e6:.3f} | {row['two'] / 1e6:.3f} | "
                        f"{row['two'] / row['one']:.2f} | {at_text} |")
+        out.append("")
+
+    if reuse:
+        out.append("## (f) The neighbour list kept across steps\n")
+        out.append("The engine keeps the list while no particle can have moved half its skin "
+                   "(0.1 h) by the end of the next step (`--list-reuse on`, the default; README, "
+                   "Step cost), against a list sorted and built at every step "
+                   "(`--list-reuse off`), run back to back in each round. The scene's flow is "
+                   "slow (0.05 m/s at the surface, CFL 0.2: 0.001 h per step); a flume's "
+                   "particles move about 0.02 h per step (the validation flume: 0.36 m/s, "
+                   "c0 = 7 m/s, CFL 0.4), which the scene reaches at CFL 0.4 and 0.5 m/s. "
+                   "`steps per build`: timed steps per list build of the kept list.\n")
+        out.append("| case | threads | motion | built every step [M/s] | kept [M/s] | median "
+                   "ratio | per-round ratios | steps per build |")
+        out.append("|---|---:|---|---:|---:|---:|---|---:|")
+        for row in reuse:
+            out.append(f"| {row['label']} | {row['threads']} | {row['motion']} | "
+                       f"{row['a_median'] / 1e6:.3f} | {row['b_median'] / 1e6:.3f} | "
+                       f"{row['ratio_median']:.2f} | "
+                       + ", ".join(f"{x:.2f}" for x in row["ratios"])
+                       + f" | {row['steps_per_build']:.1f} |")
         out.append("")
 
     out.append("## Stage fractions of the step time\n")
@@ -448,6 +474,42 @@ def ab_rounds(base: Path, exe: Path, rounds: int, timing) -> dict:
     return {"baseline": str(base), "rounds": rounds, "rows": rows}
 
 
+# A flume's motion per step: the validation flume moves a particle about 0.02 h per step
+# (|u| 0.36 m/s, c0 7 m/s, CFL 0.4); the bench scene (c0 9.9 m/s) does at CFL 0.4 and 0.5 m/s.
+FLUME_MOTION = {"cfl": "0.4", "surface-velocity": "0.5"}
+
+
+def list_reuse(exe: Path, rounds: int, timing) -> list[dict]:
+    """The kept list (B, the default) against a list built at every step (A), back to back."""
+    cases = [("DualSPHysics-comparable (dp = 4 mm)", 14_000, 1, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
+             ("DualSPHysics-comparable (dp = 4 mm)", 14_000, 2, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
+             ("flume effect set, 1e5 particles", 100_000, 2, FULL_EFFECTS, 1.5, SIZES[100_000])]
+    rows = []
+    for motion, extra in (("the scene's (CFL 0.2, 0.05 m/s)", {}), ("a flume's (CFL 0.4, 0.5 m/s)",
+                                                                    FLUME_MOTION)):
+        for label, n, threads, eff, hdp, t in cases:
+            e = dict(eff, **extra)
+            a_runs, b_runs, ratios, per_build = [], [], [], []
+            for _ in range(rounds):
+                ra = _run_cmd(bench_cmd(exe, n, threads, timing(t), dict(e, **{"list-reuse": "off"}),
+                                        hdp), wait=False)
+                rb = _run_cmd(bench_cmd(exe, n, threads, timing(t), e, hdp), wait=False)
+                a_runs.append(ra["particle_steps_per_second"])
+                b_runs.append(rb["particle_steps_per_second"])
+                ratios.append(b_runs[-1] / a_runs[-1])
+                per_build.append(rb["steps_per_list_build"])
+            log(f"  list reuse {label} T={threads}, motion {motion}: "
+                f"{statistics.median(a_runs) / 1e6:.3f} -> {statistics.median(b_runs) / 1e6:.3f}"
+                f" M/s, ratio {statistics.median(ratios):.2f}, steps per build "
+                f"{statistics.median(per_build):.1f}")
+            rows.append({"label": label, "threads": threads, "motion": motion,
+                         "a_median": statistics.median(a_runs),
+                         "b_median": statistics.median(b_runs),
+                         "ratio_median": statistics.median(ratios), "ratios": ratios,
+                         "steps_per_build": statistics.median(per_build)})
+    return rows
+
+
 def busy_core(exe: Path, timing) -> list[dict]:
     """1 and 2 threads while a second process keeps one core busy."""
     spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
@@ -495,6 +557,8 @@ def main() -> int:
                     help="how section (d) names the previous engine (default: its path)")
     ap.add_argument("--rounds", type=int, default=5, help="A/B rounds of section (d)")
     ap.add_argument("--no-busy", action="store_true", help="skip section (e), the busy core")
+    ap.add_argument("--no-reuse", action="store_true",
+                    help="skip section (f), the kept neighbour list against one built per step")
     args = ap.parse_args()
     global WAITER
     WAITER = QuietWaiter(0.25, args.max_wait, args.max_total_wait)
@@ -547,12 +611,16 @@ def main() -> int:
     if not args.no_busy:
         log("(e) a busy second core")
         busy = busy_core(exe, timing)
+    reuse = None
+    if not args.no_reuse and "--list-reuse" in known_flags(exe):
+        log("(f) the neighbour list kept across steps")
+        reuse = list_reuse(exe, 1 if args.quick else 3, timing)
     total = time.monotonic() - t_start
     args.results_dir.mkdir(parents=True, exist_ok=True)
     jsonl = args.results_dir / "bench_step.jsonl"
     md = args.results_dir / "bench_step.md"
     jsonl.write_text("".join(json.dumps(r) + "\n" for r in records))
-    md.write_text(markdown(scaling, effects, dual, total, versus, busy))
+    md.write_text(markdown(scaling, effects, dual, total, versus, busy, reuse))
     log(f"wrote {jsonl} and {md} (suite {total:.0f} s)")
     for r in dual:
         ref = DUALSPH_REFERENCE if r["threads"] >= 2 else DUALSPH_REFERENCE_1T

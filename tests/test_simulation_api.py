@@ -144,6 +144,51 @@ def test_supported_combinations_listed() -> None:
     assert "wendland_c2/fourtakas/laminar_sps/over_rho_product" in combos
 
 
+def test_the_neighbour_list_is_kept_between_steps_and_carried_in_the_state() -> None:
+    # A still tank: no particle moves half the skin (0.05 h) in 20 steps, so after the first
+    # search the list is kept; without list_reuse every step sorts and builds one.
+    kept = _tank()
+    assert kept.config.list_reuse and kept.config.list_skin == 0.1
+    start = kept.list_builds  # the search of the first rates evaluation
+    kept.step(20)
+    assert kept.list_builds == start == 1
+    every = _tank(list_reuse=False)
+    start = every.list_builds
+    every.step(20)
+    assert every.list_builds == start + 20
+    assert "list_origin" not in every.get_state()
+    # The state carries the list's origin; a state without it (an older checkpoint, or a run
+    # without list_reuse) makes the next search build a new list, and the run goes on.
+    state = kept.get_state()
+    assert np.isfinite(state["list_origin"]).all() and "list_wrap" in state
+    old = {k: v for k, v in state.items() if not k.startswith("list_")}
+    resumed = _tank()
+    builds = resumed.list_builds
+    resumed.set_state(old)  # its rates evaluation searches: a new list
+    assert resumed.list_builds == builds + 1
+    resumed.step(2)
+    assert resumed.list_builds == builds + 1
+    with_origin = _tank()
+    builds = with_origin.list_builds
+    with_origin.set_state(state)  # the origin given: the list is rebuilt from it, not searched
+    with_origin.step(2)
+    assert with_origin.list_builds == builds
+    kept.step(2)
+    for name in ("position", "velocity", "density"):
+        assert np.array_equal(with_origin.field(name), kept.field(name)), name
+    # Not bitwise (another list, sums in another order), the same flow to round-off.
+    a = kept.field("position")[np.argsort(kept.field("id"))]
+    b = resumed.field("position")[np.argsort(resumed.field("id"))]
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+
+
+def test_list_skin_is_validated() -> None:
+    with pytest.raises(ValueError, match="list_skin"):
+        _tank(list_skin=-0.1)
+    with pytest.raises(ValueError, match="list_skin"):
+        _tank(list_skin=2.0)
+
+
 def _buffered_flume():
     from sphflume import case as case_mod
     from sphflume.flume import scene_from_case

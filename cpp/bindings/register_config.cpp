@@ -142,6 +142,8 @@ void register_config(py::module_& m) {
   real_property(c, keys, "fixed_dt", &Config::fixed_dt);
   real_property(c, keys, "eta2_factor", &Config::eta2_factor);
   index_property(c, keys, "min_parallel_particles", &Config::min_parallel_particles);
+  real_property(c, keys, "list_skin", &Config::list_skin);
+  bool_property(c, keys, "list_reuse", &Config::list_reuse);
   bool_property(c, keys, "periodic_x", &Config::periodic_x);
   real_property(c, keys, "x_min", &Config::x_min);
   real_property(c, keys, "x_max", &Config::x_max);

@@ -104,6 +104,9 @@ void register_simulation(py::module_& m) {
       .def("evaluate_rates_now", &Simulation::evaluate_rates_now,
            py::call_guard<py::gil_scoped_release>())
       .def("field", [](py::object self, const std::string& name, bool writable) {
+             // A writable view may change kinds: the next search rebuilds the kept
+             // neighbour list from list_origin instead of trusting it.
+             if (writable) self.cast<Simulation&>().invalidate_list();
              return field_view(self.cast<Simulation&>(), name, self, writable);
            }, py::arg("name"), py::arg("writable") = false,
            "Zero-copy NumPy view of a particle field; kind, id and the fields recomputed "
@@ -156,6 +159,10 @@ void register_simulation(py::module_& m) {
            }, "Per node of the wall function: x [m], filtered reference velocity [m/s], "
               "u_tau [m/s], law-of-the-wall bed stress [Pa], and in the ghost form u_g [m/s] "
               "and the filtered stress the bed transmits [Pa]; None without a wall function.")
+      .def_property_readonly("list_builds", &Simulation::list_builds,
+                             "searches that sorted the particles and built the neighbour "
+                             "list (with Config.list_reuse, only when the kept list no longer "
+                             "covered a step)")
       .def_property_readonly("list_refreshes", &Simulation::list_refreshes,
            "Neighbour-list rebuilds before a half step (the skin bound failed).")
       .def_property("adaptive_threads", &Simulation::adaptive_threads,

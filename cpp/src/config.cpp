@@ -121,6 +121,8 @@ void Config::validate() const {
   require(wall_average_time == 0 || wall_pressure == WallPressureKind::dbc, "wall_average_time",
           wall_average_time, "time averaging applies to DBC walls (wall_pressure = 'dbc')");
   require(finite(eta2_factor) && eta2_factor > 0, "eta2_factor", eta2_factor, "must be positive");
+  require(finite(list_skin) && list_skin >= 0 && list_skin <= 1, "list_skin", list_skin,
+          "must lie in [0, 1] (the neighbour list's skin in units of h)");
   if (turbulence == TurbulenceKind::mixing_length || buffers) {
     require(finite(depth) && depth > 0, "depth", depth,
             "a mixing-length model or buffers need the flow depth H > 0 [m]");

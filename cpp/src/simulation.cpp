@@ -28,14 +28,15 @@ const Config& validated(const Config& c) {
   return c;
 }
 
-// The neighbour list's skin (neighbour_list.hpp): 0.03 h. A fluid particle moves at most
-// |u| dt / 2 <= cfl h |u| / (2 c0) before the half-step evaluation, about 0.006 h in the
-// flumes and 0.014 h in a dam break (|u| < c0 / 7), so the list of a step almost never needs a
-// refresh; the skin adds (1 + 0.03/2)^2 - 1 = 3 % of pairs that contribute an exact zero.
+// The neighbour list's skin (neighbour_list.hpp): Config::list_skin h, 0.1 h by default. A
+// fluid particle moves |u| dt <= cfl h |u| / c0 in a step, about 0.01-0.025 h in the flumes
+// (cfl 0.2-0.4, |u| about c0 / 15), so a kept list lasts a few steps there, and many more
+// where the flow is slow. Its pairs beyond 2h contribute exact zeros; in the symmetric loop
+// most of them fill lanes that a row's padding to whole vectors computed anyway.
 // A periodic box must still hold 3 cells of the list radius.
 Real list_skin(const Config& c) {
   const Real support = c.support();
-  Real skin = Real(0.03) * c.h;
+  Real skin = c.list_skin * c.h;
   if (c.periodic_x) skin = std::min(skin, (c.x_max - c.x_min) / 3 * (1 - Real(1e-9)) - support);
   return std::max(Real(0), skin);
 }
@@ -101,6 +102,12 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   f.add_real("density_n", 1, "kg/m^3", false, false);
   f.add_int("kind", "", true);
   f.add_int("id", "", true);
+  if (cfg_.list_reuse) {
+    // The kept neighbour list's origin (Simulation::search): state, so that a restored run
+    // keeps (rebuilds from it) the very list the interrupted one kept.
+    f.add_real("list_origin", 2, "m", false);
+    f.add_real("list_wrap", 1, "m", false);
+  }
   if (cfg_.wall_average_time > 0) f.add_real("wall_density_mean", 1, "kg/m^3", true);
   const bool wf_ghost = cfg_.bed == BedModel::wall_function &&
                         cfg_.wall_function_form == WallFunctionForm::ghost_velocity;
@@ -121,6 +128,13 @@ Simulation::Simulation(const Config& config, const ParticleInit& init)
   }
   f.resize(static_cast<Index>(n));
   view_ = parts_.view();
+  if (cfg_.list_reuse) {
+    origin_ = f.real("list_origin").data.data();
+    wrap_ = f.real("list_wrap").data.data();
+    // No list yet: a NaN origin makes the first search a full one.
+    std::fill(origin_, origin_ + 2 * n, std::numeric_limits<Real>::quiet_NaN());
+    wrapped_.assign(n, 0);
+  }
   prepared_.resize(n);
   std::copy(init.position.begin(), init.position.end(), f.real("position").data.begin());
   std::copy(init.velocity.begin(), init.velocity.end(), f.real("velocity").data.begin());
@@ -168,16 +182,90 @@ integrators::StateArrays Simulation::state_arrays() {
   return s;
 }
 
-void Simulation::search() {
+// Sort, permute, build: the particles in cell order and the list of the current positions.
+void Simulation::full_search() {
   grid_.build(view_.pos, view_.n, order_, parallel());
   parts_.fields.permute(order_, parallel());
   nlist_.build(grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_, parallel());
+  ++list_builds_;
+  if (!cfg_.list_reuse) return;
+  std::copy(view_.pos, view_.pos + 2 * view_.n, origin_);
+  std::fill(wrap_, wrap_ + view_.n, Real(0));
+  list_built_ = true;
+  list_drift_ = 0;
+}
+
+// The kept list of a restored state (or after invalidate_list): built again from the
+// positions it was built from, in their order (the particles have kept theirs since), then
+// the images of the pairs that crossed the periodic seam since. The build is the same
+// function of the same positions and order as the original, so the list is the same, entry
+// for entry (tested: a restored run is bitwise the uninterrupted one).
+void Simulation::restore_list() {
+  refresh_grid_.build(origin_, view_.n, order_, parallel());
+  nlist_.build(refresh_grid_, origin_, view_.kind, view_.n, cfg_.support() + skin_, parallel(),
+               order_.data());
+  if (cfg_.periodic_x) {
+    const Real L = cfg_.x_max - cfg_.x_min;
+    bool any = false;
+    for (Index i = 0; i < view_.n; ++i) {
+      wrapped_[static_cast<std::size_t>(i)] = static_cast<signed char>(std::lround(wrap_[i] / L));
+      any = any || wrapped_[static_cast<std::size_t>(i)] != 0;
+    }
+    if (any)
+      nlist_.shift_images(wrapped_.data(), view_.pos, cfg_.x_min, cfg_.x_max,
+                          2 * nlist_.radius(), parallel());
+    std::fill(wrapped_.begin(), wrapped_.end(), 0);
+  }
+  list_built_ = true;
+}
+
+// With Config::list_reuse the list of the last search is kept while it covers both
+// evaluations of the next step: every particle has moved D at most since its build
+// (x - list_wrap - list_origin), and the predictor moves it by u^n dt / 2 before the second
+// one, with dt <= cfl h / c0 (time_step.hpp). So if 2 (D + |u|max cfl h / (2 c0)) < skin, no
+// pair outside the list comes within the support in the step (neighbour_list.hpp,
+// Validity); the half-step check (refresh_list_if_needed) guards it with the step's own dt
+// (a fixed_dt larger than the bound). The decision reads the state only (positions, origin,
+// velocities), so a restored run takes the same ones.
+void Simulation::search() {
+  if (!cfg_.list_reuse) {
+    full_search();
+    return;
+  }
+  const Index n = view_.n;
+  const Real* pos = view_.pos;
+  const Real* vel = view_.vel;
+  const Real* origin = origin_;
+  const Real* wrap = wrap_;
+  Real d2 = 0, v2 = 0;
+  Index lost = 0;  // particles without an origin (a new run, a recycled particle)
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) reduction(max : d2, v2) reduction(+ : lost) \
+    if (parallel())
+#endif
+  for (Index i = 0; i < n; ++i) {
+    const Real dx = (pos[2 * i] - wrap[i]) - origin[2 * i];
+    const Real dy = pos[2 * i + 1] - origin[2 * i + 1];
+    const Real r2 = dx * dx + dy * dy;
+    if (!(r2 < std::numeric_limits<Real>::infinity())) ++lost;
+    else d2 = std::max(d2, r2);
+    v2 = std::max(v2, vel[2 * i] * vel[2 * i] + vel[2 * i + 1] * vel[2 * i + 1]);
+  }
+  const Real dt_bound = cfg_.fixed_dt > 0 ? cfg_.fixed_dt : cfg_.cfl * cfg_.h / cfg_.c0;
+  const Real drift = std::sqrt(d2);
+  if (lost == 0 && 2 * (drift + std::sqrt(v2) * dt_bound / 2) < skin_ * (1 - Real(1e-9))) {
+    if (!list_built_) restore_list();
+    list_drift_ = drift;
+    return;
+  }
+  full_search();
 }
 
 void Simulation::refresh_list_if_needed() {
-  // Pairs outside the list were at least support + skin apart at the search; each particle
-  // has since moved at most max|u^n| dt/2 (the predictor's half step; walls are fixed).
-  const Real moved = max_speed_ * dt_ / 2;
+  // Pairs outside the list were at least support + skin apart at its build; each particle
+  // has since moved at most list_drift_ up to this step and max|u^n| dt/2 in it (the
+  // predictor's half step; walls are fixed).
+  const Real moved = list_drift_ + max_speed_ * dt_ / 2;
   if (2 * moved < skin_ * (1 - Real(1e-9))) return;
   // The fields keep their order (the corrector needs the integrator's copies where they are):
   // a second grid sorts indices only.
@@ -185,6 +273,81 @@ void Simulation::refresh_list_if_needed() {
   nlist_.build(refresh_grid_, view_.pos, view_.kind, view_.n, cfg_.support() + skin_,
                parallel(), order_.data());
   ++refreshes_;
+  if (cfg_.list_reuse) {
+    std::copy(view_.pos, view_.pos + 2 * view_.n, origin_);
+    std::fill(wrap_, wrap_ + view_.n, Real(0));
+    list_drift_ = 0;
+  }
+}
+
+// Fluid x into [x_min, x_max) (boundaries::wrap_x). With a kept list, a particle that crossed
+// the periodic seam keeps its pairs: its list_wrap records the shift and the pairs' images
+// follow it (NeighbourList::shift_images). A particle the buffers recycle is a new particle
+// at the inlet: its origin is cleared, so that the next search builds a new list.
+void Simulation::wrap() {
+  if (!cfg_.list_reuse) {
+    boundaries::wrap_x(cfg_.x_min, cfg_.x_max, view_, parallel());
+    return;
+  }
+  const Real x_min = cfg_.x_min, x_max = cfg_.x_max, L = x_max - x_min;
+  const bool periodic = cfg_.periodic_x && !cfg_.buffers;
+  signed char* wrapped = wrapped_.data();
+  Index crossed = 0;
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) reduction(+ : crossed) if (parallel())
+#endif
+  for (Index i = 0; i < view_.n; ++i) {
+    if (view_.kind[i] != static_cast<std::int64_t>(Kind::fluid)) continue;
+    Real& x = view_.pos[2 * i];
+    int k = 0;
+    if (x >= x_max) {
+      x -= L;
+      k = -1;
+    } else if (x < x_min) {
+      x += L;
+      k = 1;
+    }
+    if (k == 0) continue;
+    ++crossed;
+    if (periodic) {
+      wrap_[i] += k * L;
+      wrapped[i] = static_cast<signed char>(k);
+    } else {
+      origin_[2 * i] = std::numeric_limits<Real>::quiet_NaN();
+    }
+  }
+  if (crossed == 0 || !periodic) return;
+  if (list_built_)
+    nlist_.shift_images(wrapped, view_.pos, x_min, x_max, 2 * nlist_.radius(), parallel());
+  std::fill(wrapped_.begin(), wrapped_.end(), 0);
+}
+
+Index Simulation::missing_pairs() const {
+  const Real r2max = cfg_.support() * cfg_.support();
+  const Real L = cfg_.periodic_x ? cfg_.x_max - cfg_.x_min : 0;
+  const Real* off = nlist_.image_offsets();
+  const Index n = view_.n;
+  Index missing = 0;
+  for (Index a = 0; a < n; ++a) {
+    for (Index b = 0; b < n; ++b) {
+      if (a == b || (view_.kind[a] != 0 && view_.kind[b] != 0)) continue;  // no wall pairs
+      // A half list holds a fluid pair in the row of its lower index only.
+      if (nlist_.is_half() && view_.kind[a] == 0 && view_.kind[b] == 0 && b < a) continue;
+      for (int k = -1; k <= 1; ++k) {
+        if (L == 0 && k != 0) continue;
+        const Real rx = view_.pos[2 * a] - view_.pos[2 * b] + k * L;
+        const Real ry = view_.pos[2 * a + 1] - view_.pos[2 * b + 1];
+        if (rx * rx + ry * ry >= r2max) continue;
+        bool found = false;
+        const NeighbourList::Entry* row = nlist_.row(a);
+        for (Index j = 0; j < nlist_.count(a) && !found; ++j)
+          found = NeighbourList::index(row[j]) == b &&
+                  off[NeighbourList::image(row[j])] == k * L;
+        if (!found) ++missing;
+      }
+    }
+  }
+  return missing;
 }
 
 const NeighbourList& Simulation::whole_list() {
@@ -329,7 +492,7 @@ void Simulation::build_plan() {
                         }});
   if (cfg_.periodic_x || cfg_.buffers) {
     plan_.push_back(Stage{cfg_.buffers ? "buffer_recycling" : "periodic_wrap", [this] {
-                            boundaries::wrap_x(cfg_.x_min, cfg_.x_max, view_, parallel());
+                            wrap();
                             return Index(0);
                           }});
   }

@@ -48,6 +48,8 @@ class Config:
     fixed_dt: float
     eta2_factor: float
     min_parallel_particles: int
+    list_skin: float
+    list_reuse: bool
     periodic_x: bool
     x_min: float
     x_max: float
@@ -107,6 +109,8 @@ class Simulation:
     def buffer_velocity(self) -> float | None: ...
     @property
     def list_refreshes(self) -> int: ...
+    @property
+    def list_builds(self) -> int: ...
     adaptive_threads: bool
     def thread_use(self) -> dict[str, Any]: ...
     def shear_flux(self, edges: Sequence[float], x_lo: float, x_hi: float) -> NDArray[np.float64]: ...

@@ -178,6 +178,7 @@ class _Loop:
     # when this segment started: a resumed run reports the wall time of all its steps.
     wall_before: float = 0.0
     segment_start: float = field(default_factory=time.perf_counter)
+    segment_first_step: int = 0  # the step count this segment started from
 
     def wall_seconds(self) -> float:
         return self.wall_before + (time.perf_counter() - self.segment_start)
@@ -670,6 +671,7 @@ def _loop(case: Case, sim: Simulation, scene: Scene, prb: _Probes,
     progress = _Progress(r.end_time, quiet, sim.time, sim.step_count)
     last_ckpt_wall = time.perf_counter()
     steps_at_start = sim.step_count
+    loop.segment_first_step = steps_at_start
     try:
         while True:
             if sim.time >= loop.next_frame - 1e-12:
@@ -766,7 +768,9 @@ def _results(case: Case, sim: Simulation, prb: _Probes, loop: _Loop,
         w = max(2, min(int(spin.sum()), int(round(1.75 / r.sample_interval))))
         rsd = float(probes.running_mean_rsd(useries[spin], w)[-1])
     extra: dict[str, Any] = {"running_mean_rsd": rsd, "sim": sim,
-                             "thread_use": sim.thread_use()}
+                             "thread_use": sim.thread_use(),
+                             "list_builds": (sim.list_builds,
+                                             sim.step_count - loop.segment_first_step)}
     if prb.stations:
         # Per station (centre in H): y, u, the log law and the MRE by zone.
         st: dict[float, dict[str, Any]] = {}
@@ -835,6 +839,10 @@ def summary_lines(res: RunResult) -> list[str]:
         lines.append("threads (run.adaptive_threads; this segment of the run): steps at "
                      + ", ".join(f"{t}: {n}" for t, n in enumerate(at) if t > 0 and n > 0)
                      + f"; {use['probes']} probes, {use['switches']} switches")
+    builds = res.extra.get("list_builds")
+    if builds and builds[1] > 0:
+        lines.append(f"neighbour list (this segment of the run): sorted and built {builds[0]} "
+                     f"times in {builds[1]} steps, kept in between (Config.list_reuse)")
     if "bed_friction_velocity" in res.extra:
         u_star = theory.friction_velocity(H, f.s, g=f.g)
         u_tau = res.extra["bed_friction_velocity"]

@@ -37,6 +37,8 @@ def set_threads(n: int) -> int:
 
 #: State fields that fully determine the future of a run (besides the clock).
 STATE_FIELDS = ("position", "velocity", "density", "pressure", "mass", "wall_velocity", "kind", "id")
+# State of the kept neighbour list (Config.list_reuse), saved and restored when present.
+LIST_FIELDS = ("list_origin", "list_wrap")
 
 
 def make_config(params: Mapping[str, Any]) -> _core.Config:
@@ -215,6 +217,11 @@ class Simulation:
             state["buffer_velocity"] = self.buffer_velocity
         if self._sim.has_wall_function:
             state["wall_function"] = np.asarray(self._sim.wall_function_state())
+        for name in LIST_FIELDS:
+            if name in self.field_names:
+                # The kept neighbour list's origin (Config.list_reuse): a resumed run rebuilds
+                # the very list this one keeps, and so steps on bitwise as it would.
+                state[name] = self.field(name).copy()
         if "wall_density_mean" in self.field_names:
             # The bed's running mean density (numerics.wall_average_time > 0) carries over too.
             state["wall_density_mean"] = self.field("wall_density_mean").copy()
@@ -236,6 +243,15 @@ class Simulation:
             if value.shape != view.shape:
                 raise ValueError(f"state field '{name}' has shape {value.shape}, expected {view.shape}")
             view[...] = value
+        for name in LIST_FIELDS:
+            if name in self.field_names:
+                view = self._sim.field(name, True)
+                if name in state:
+                    view[...] = np.asarray(state[name])
+                else:
+                    # A state written without a kept list (an older checkpoint, or list_reuse
+                    # off): the next search builds one.
+                    view[...] = np.nan
         self._sim.set_clock(float(state["time"]), int(state["step_count"]), float(state["initial_dt"]))
         if "buffer_velocity" in state and self.buffer_velocity is not None:
             self.set_buffer_velocity(float(state["buffer_velocity"]))
@@ -328,6 +344,14 @@ class Simulation:
         if not isinstance(on, (bool, np.bool_)):
             raise ValueError(f"adaptive_threads = {on!r}: must be true or false")
         self._sim.adaptive_threads = bool(on)
+
+    @property
+    def list_builds(self) -> int:
+        """Searches that sorted the particles and built the neighbour list, since this
+        simulation was made. With ``list_reuse`` (the default) the list is kept from step to
+        step while no particle has moved more than half its skin (``list_skin`` h) since it was
+        built; without it every step builds one."""
+        return int(self._sim.list_builds)
 
     def thread_use(self) -> dict[str, Any]:
         """What the run-time thread count did: ``steps_at`` (steps run at each team size,

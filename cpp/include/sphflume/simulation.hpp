@@ -53,7 +53,18 @@ class Simulation {
   Real dt() const { return dt_; }
   Real initial_dt() const { return dt0_; }
   Index step_count() const { return steps_; }
-  void set_clock(Real time, Index steps, Real dt0) { time_ = time; steps_ = steps; dt0_ = dt0; }
+  // Restoring a state (Python's set_state) sets the clock last: the kept neighbour list is
+  // then rebuilt from the state's list_origin (search), as if it had been kept.
+  void set_clock(Real time, Index steps, Real dt0) {
+    time_ = time;
+    steps_ = steps;
+    dt0_ = dt0;
+    list_built_ = false;
+  }
+  // After writing fields through particles() (kinds, or a whole state): the next search
+  // rebuilds the kept list from list_origin instead of trusting it. Positions need not call
+  // it: a kept list is checked against every particle's displacement before each step.
+  void invalidate_list() { list_built_ = false; }
   const pipeline::Counters& counters() const { return counters_; }
   void reset_counters() { counters_.reset(); }
   std::vector<std::string> stage_names() const;
@@ -74,6 +85,12 @@ class Simulation {
   bool has_wall_function() const { return wall_function_.has_value(); }
   // Neighbour-list rebuilds before a half step (the skin bound failed); 0 in normal runs.
   Index list_refreshes() const { return refreshes_; }
+  // Searches that sorted the particles and built the list (every step without
+  // Config::list_reuse; with it, only when the kept list's skin no longer covers a step).
+  Index list_builds() const { return list_builds_; }
+  // Pairs within the support that the step's list lacks, by brute force over all pairs
+  // (O(n^2); tests): 0 whenever the list is valid.
+  Index missing_pairs() const;
   // The run-time thread count (core/thread_governor.hpp): on by default; a step then runs on
   // at most the OpenMP maximum, on fewer while that is measured to be faster (a busy core).
   // Off, every step runs on the maximum. Results are the same either way.
@@ -86,6 +103,9 @@ class Simulation {
  private:
   void build_plan();
   void search();
+  void full_search();
+  void restore_list();
+  void wrap();
   void refresh_list_if_needed();
   // The step's list when its fluid rows are whole, else a whole list built for the current
   // positions (NeighbourList::half: for the passes that gather over whole rows, which then run
@@ -118,6 +138,17 @@ class Simulation {
   Real max_speed_ = 0;  // of the fluid at t^n, from the time-step stage
   Index steps_ = 0;
   Index refreshes_ = 0;
+  Index list_builds_ = 0;
+  // The kept list (Config::list_reuse): built in this process (else the next search rebuilds
+  // it from list_origin or searches), the largest displacement since its build at the last
+  // search [m], the state fields list_origin (positions at the build) and list_wrap (the x
+  // the periodic wrap added since, so that x - list_wrap - origin is the true displacement),
+  // and the wrap's per-particle scratch (-1, 0, +1 periods).
+  bool list_built_ = false;
+  Real list_drift_ = 0;
+  Real* origin_ = nullptr;
+  Real* wrap_ = nullptr;
+  std::vector<signed char> wrapped_;
   bool sps_started_ = false;  // Config::sps_lagged: the first tau has been computed
   bool adaptive_threads_ = true;
   ThreadGovernor governor_;  // the run-time thread count (not state: results do not see it)

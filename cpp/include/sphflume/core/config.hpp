@@ -101,6 +101,14 @@ struct Config {
   // flume ran 16x slower on 2 threads than on 1. Results do not depend on it (gather-only
   // loops, static schedule).
   Index min_parallel_particles = 5000;
+  // Neighbour list (neighbours/neighbour_list.hpp, Simulation::search). The list holds the
+  // pairs within 2h + list_skin h. With list_reuse it is kept from step to step while no
+  // particle has moved more than half the skin since it was built (Verlet 1967), which saves
+  // the sort and the list build of most steps; off, every step sorts and builds it, as before.
+  // The kept list's pairs beyond 2h add exact zeros. Results depend on the list (the order
+  // of each sum), not on the thread count.
+  Real list_skin = 0.1;
+  bool list_reuse = true;
   // Domain
   bool periodic_x = false;
   Real x_min = 0, x_max = 0;  // periodic period, or the flume's recycling extent with buffers

@@ -144,6 +144,41 @@ class NeighbourList {
     if (symmetric) build_tasks(grid, kind, n, order);
   }
 
+  // A kept list after some particles crossed the periodic seam (Simulation::search): particle
+  // i's x changed by wrapped[i] L (wrapped[i] in {-1, 0, +1}), so that r_ab keeps its value
+  // when the image k of each pair (offset k L, k = 0, -1, +1 for codes 0, 1, 2) becomes
+  // k - wrapped[a] + wrapped[b]. Only rows of particles within `reach` of the seam (x from
+  // `pos`) can hold a particle that crossed it; the others are skipped after one test.
+  void shift_images(const signed char* wrapped, const Real* pos, Real x_lo, Real x_hi,
+                    Real reach, [[maybe_unused]] bool parallel) {
+    static constexpr int kOf[3] = {0, -1, 1};
+    static constexpr Entry kCode[3] = {1, 0, 2};  // code of k + 1
+    Index beyond = 0;
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) reduction(+ : beyond) if (parallel)
+#endif
+    for (Index a = 0; a < n_; ++a) {
+      const Real x = pos[2 * a];
+      if (x - x_lo >= reach && x_hi - x >= reach) continue;
+      Entry* row = entries_.data() + a * stride_;
+      const int wa = wrapped[a];
+      for (Index j = 0; j < count_[static_cast<std::size_t>(a)]; ++j) {
+        const Entry e = row[j];
+        const Index b = index(e);
+        const int d = wrapped[b] - wa;
+        if (d == 0) continue;
+        const int k = kOf[image(e)] + d;
+        if (k < -1 || k > 1) {
+          ++beyond;
+          continue;
+        }
+        row[j] = (e & kIndexMask) | (kCode[k + 1] << kShiftBits);
+      }
+    }
+    if (beyond > 0)  // cannot happen while the period holds 3 list radii (Simulation)
+      throw std::logic_error("shift_images: a listed pair beyond one period");
+  }
+
  private:
   // Row a (fluid) reordered as [fluid b > a][walls][fluid b < a], each part in scan order, in
   // one pass (the fluid b > a move forward in place; the others wait in tmp).
