@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 using sphflume::Real;
 
@@ -72,13 +73,19 @@ TEST_CASE("Fourtakas diffusion: the hydrostatic series at +x and -x equals pow t
   c.gravity = {0.0, -9.81};
   c.diffusion = sphflume::DiffusionKind::fourtakas;
   const sphflume::density_diffusion::Fourtakas2019 f(c);
-  REQUIRE(!f.exact());  // the series is used
+  using F = sphflume::density_diffusion::Fourtakas2019;
+  REQUIRE(f.form() == F::kShort);  // the short series is used
   const Real x_max = c.rho0 * 9.81 * 2 * c.h / c.tait_b();
   Real worst = 0;
   for (int i = -50; i <= 50; ++i) {
     const Real x = x_max * i / 50.0;
     Real hp = 0, hm = 0;
-    f.hydrostatic_pm<false>(x, hp, hm);
+    f.hydrostatic_pm<F::kShort>(x, hp, hm);
+    // The short form leaves out exact zeros only: bitwise the 16-term chains.
+    Real lp = 0, lm = 0;
+    f.hydrostatic_pm<F::kLong>(x, lp, lm);
+    CHECK(std::memcmp(&hp, &lp, sizeof hp) == 0);
+    CHECK(std::memcmp(&hm, &lm, sizeof hm) == 0);
     // (1 + x)^a - 1 without the cancellation of pow(1 + x, a) - 1.
     const Real ep = std::expm1(f.inv_gamma * std::log1p(x));
     const Real em = std::expm1(f.inv_gamma * std::log1p(-x));
@@ -89,7 +96,12 @@ TEST_CASE("Fourtakas diffusion: the hydrostatic series at +x and -x equals pow t
   CHECK(worst < 2e-15);
   // The one-sided form is the same series.
   Real hp = 0, hm = 0;
-  f.hydrostatic_pm<false>(0.7 * x_max, hp, hm);
-  CHECK(f.hydrostatic<false>(0.7 * x_max) == hp);
-  CHECK(f.hydrostatic<false>(-0.7 * x_max) == hm);
+  f.hydrostatic_pm<F::kShort>(0.7 * x_max, hp, hm);
+  CHECK(f.hydrostatic<F::kShort>(0.7 * x_max) == hp);
+  CHECK(f.hydrostatic<F::kShort>(-0.7 * x_max) == hm);
+  // A coarse case (H = 4 h) needs more than 10 terms: the long form, still a series.
+  sphflume::Config coarse = c;
+  coarse.c0 = 10 * std::sqrt(9.81 * 4 * c.h);
+  const F g(coarse);
+  CHECK(g.form() == F::kLong);
 }

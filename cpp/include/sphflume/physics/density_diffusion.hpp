@@ -30,10 +30,10 @@ struct None {
   static constexpr bool active = false;
   None() = default;
   explicit None(const Config&) {}
-  bool exact() const { return false; }
-  template <bool Exact = false>
+  int form() const { return 0; }
+  template <int Form = 0>
   Real term(const physics::Pair&) const { return 0; }
-  template <bool Exact = false>
+  template <int Form = 0>
   void both(const physics::Pair&, Real& da, Real& db) const { da = db = 0; }
 };
 
@@ -44,14 +44,14 @@ struct Molteni2009 {
   Real coef = 0;  // 2 delta h c0
   Molteni2009() = default;
   explicit Molteni2009(const Config& c) : coef(2 * c.delta * c.h * c.c0) {}
-  bool exact() const { return false; }
-  template <bool Exact = false>
+  int form() const { return 0; }
+  template <int Form = 0>
   Real term(const physics::Pair& q) const {
     return coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
   // The pair's terms for both particles per unit volume of the other one (the symmetric pair
   // loop): D_a = da V_b, D_b = db V_a (r_ba . grad_b W = r_ab . grad_a W).
-  template <bool Exact = false>
+  template <int Form = 0>
   void both(const physics::Pair& q, Real& da, Real& db) const {
     da = coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta;
     db = -da;
@@ -92,24 +92,33 @@ struct Fourtakas2019 {
     for (Real& ck_ : series) ck_ = 0;  // not enough terms: exact pow
   }
 
-  // The pair loop is instantiated for both, and chooses outside the loop (so that the loop
-  // itself has no branch): Exact = true uses pow where the series would not converge.
+  // The pair loop is instantiated for each form and chooses outside the loop (so that the
+  // loop itself has no branch): the series of 10 terms where they suffice (the flumes: about
+  // 9), of 16 where those do, pow beyond. The short form starts the Horner chains at the
+  // 10th term instead of the 16th: the terms it leaves out are exact zeros (series[k] = 0
+  // past `terms`), and each of their steps (0 + y 0) gave an exact zero, so both forms give
+  // the same bits (tested); 6 multiply-adds a pair fewer.
+  enum : int { kShort = 0, kLong = 1, kPow = 2 };
+  static constexpr int kShortTerms = 10;
+  int form() const { return terms == 0 ? kPow : (terms <= kShortTerms ? kShort : kLong); }
   bool exact() const { return terms == 0; }
 
   // rho^H_ba / rho0 = (1 + x)^(1/gamma) - 1.
-  // H(x) and H(-x) from the odd and even parts of the series, eight terms each in x^2:
+  // H(x) and H(-x) from the odd and even parts of the series, N terms each in x^2 (N = 5 or 8):
   //   H(+-x) = +-x sum_j C(a, 2j+1) x^2j + x^2 sum_j C(a, 2j+2) x^2j,
   // two Horner chains half as long as the whole series', and both signs from them.
-  template <bool Exact>
+  template <int Form>
   void hydrostatic_pm(Real x, Real& hp, Real& hm) const {
-    if constexpr (Exact) {
+    if constexpr (Form == kPow) {
       hp = std::pow(1 + x, inv_gamma) - 1;
       hm = std::pow(1 - x, inv_gamma) - 1;
     } else {
-      static_assert(kMaxTerms % 2 == 0, "odd and even parts of equal length");
+      static_assert(kMaxTerms % 2 == 0 && kShortTerms % 2 == 0,
+                    "odd and even parts of equal length");
+      constexpr int kLen = (Form == kShort ? kShortTerms : kMaxTerms) / 2;
       const Real y = x * x;
-      Real od = series[kMaxTerms - 2], ev = series[kMaxTerms - 1];
-      for (int j = kMaxTerms / 2 - 2; j >= 0; --j) {
+      Real od = series[2 * kLen - 2], ev = series[2 * kLen - 1];
+      for (int j = kLen - 2; j >= 0; --j) {
         od = series[2 * j] + y * od;       // C(a, 2j+1)
         ev = series[2 * j + 1] + y * ev;   // C(a, 2j+2)
       }
@@ -119,30 +128,30 @@ struct Fourtakas2019 {
     }
   }
 
-  template <bool Exact>
+  template <int Form>
   Real hydrostatic(Real x) const {
-    if constexpr (Exact) {
+    if constexpr (Form == kPow) {
       return std::pow(1 + x, inv_gamma) - 1;
     } else {
       Real hp, hm;
-      hydrostatic_pm<false>(x, hp, hm);
+      hydrostatic_pm<Form>(x, hp, hm);
       return hp;
     }
   }
 
-  template <bool Exact = false>
+  template <int Form = 0>
   Real term(const physics::Pair& q) const {
-    const Real rho_h_ba = rho0 * hydrostatic<Exact>(g_over_b * q.ry);
+    const Real rho_h_ba = rho0 * hydrostatic<Form>(g_over_b * q.ry);
     return q.fluid_b * coef * ((q.rho_a - q.rho_b) + rho_h_ba) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
   // As Molteni2009::both, for a fluid pair; the hydrostatic part of b's term is taken at
   // y_b - y_a (the series is not odd: H(-x) from the same two parts).
-  template <bool Exact = false>
+  template <int Form = 0>
   void both(const physics::Pair& q, Real& da, Real& db) const {
     const Real x = g_over_b * q.ry;
     const Real c = coef * q.rdotgrad * q.inv_r2eta;
     Real hp, hm;
-    hydrostatic_pm<Exact>(x, hp, hm);
+    hydrostatic_pm<Form>(x, hp, hm);
     da = c * ((q.rho_a - q.rho_b) + rho0 * hp);
     db = c * ((q.rho_b - q.rho_a) + rho0 * hm);
   }

@@ -159,7 +159,7 @@ struct FluidSums {
 // compute_sps_stress does (same pair terms, same order): four multiply-adds per pair on
 // quantities the pair already holds, in place of a second pass over the pairs.
 // Entries [first, first + count) of a's row; count < 0: the whole row.
-template <bool kExact, bool kGradient, class K, class D, class V, class P>
+template <int kForm, bool kGradient, class K, class D, class V, class P>
 FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
                           const physics::Prepared& pr, const NeighbourList& nl, Index a,
                           const Target& ta, Index first = 0, Index part = -1) {
@@ -194,7 +194,7 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
     fill_pair<V>(q, kernel, eta2, wall_shear, tl, base, ib, rx, ry);
     const Real inside = q.r2 < r2max ? Real(1) : Real(0);
     drho += q.m_b * (q.uabx * q.gx + q.uaby * q.gy);
-    if constexpr (D::active) diff += diffusion.template term<kExact>(q);
+    if constexpr (D::active) diff += diffusion.template term<kForm>(q);
     const Real s = pressure.coef(q);
     Real dax = s * q.gx, day = s * q.gy;
     if constexpr (V::active) viscosity.add(q, dax, day);
@@ -219,12 +219,27 @@ FluidSums sum_fluid_pairs(const PairTerms<K, D, V, P>& t,
   return {ax, ay, wax, way, drho, diff, visc, dudx, dudy, dvdx, dvdy, np};
 }
 
+// Calls f(std::integral_constant<int, form>) for the diffusion's form (density_diffusion.hpp):
+// only Fourtakas has more than one, so only its loops are instantiated three times.
+template <class D, class F>
+decltype(auto) with_form(const D& diffusion, F&& f) {
+  if constexpr (D::kind == DiffusionKind::fourtakas) {
+    switch (diffusion.form()) {
+      case D::kLong: return f(std::integral_constant<int, D::kLong>{});
+      case D::kPow: return f(std::integral_constant<int, D::kPow>{});
+      default: break;
+    }
+  }
+  return f(std::integral_constant<int, 0>{});
+}
+
 // sum_fluid_pairs with the diffusion's form chosen here, outside the loop.
 template <bool kGradient, class K, class D, class V, class P>
 FluidSums fluid_sums(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
                      const NeighbourList& nl, Index a, const Target& ta) {
-  return t.diffusion.exact() ? sum_fluid_pairs<true, kGradient>(t, pr, nl, a, ta)
-                             : sum_fluid_pairs<false, kGradient>(t, pr, nl, a, ta);
+  return with_form(t.diffusion, [&](auto form) {
+    return sum_fluid_pairs<decltype(form)::value, kGradient>(t, pr, nl, a, ta);
+  });
 }
 
 // The symmetric loop's per-particle sums (Prepared::sums): what a particle receives from its
@@ -250,7 +265,7 @@ constexpr Real kFar = 1e10;
 // arrays (vectorised, nothing summed: with a's ten sums live as well the loop spilled a third
 // of its instructions to the stack), a's sums over them (vectorised), and b's shares added
 // one pair at a time.
-template <bool kExact, bool kGradient, class K, class D, class V, class P>
+template <int kForm, bool kGradient, class K, class D, class V, class P>
 [[gnu::always_inline]] inline FluidSums sum_up_pairs(const PairTerms<K, D, V, P>& t,
                                                      const physics::Prepared& pr,
                                                      const NeighbourList& nl, Index a,
@@ -316,7 +331,7 @@ template <bool kExact, bool kGradient, class K, class D, class V, class P>
       fc[j] = q.uabx * q.gx + q.uaby * q.gy;
       if constexpr (D::active) {
         Real da, db;
-        diffusion.template both<kExact>(q, da, db);
+        diffusion.template both<kForm>(q, da, db);
         fda[j] = da;
         fdb[j] = db;
       }
@@ -387,7 +402,7 @@ template <bool kExact, bool kGradient, class K, class D, class V, class P>
 // comparable case at 1 and 2 threads, 1.01 on the flume set; inlined into the region's
 // outlined body instead, sum_up_pairs lost its vectorisation (1.4 times slower).
 // Returns the pair evaluations within the support.
-template <bool kExact, bool kGradient, class K, class D, class V, class P>
+template <int kForm, bool kGradient, class K, class D, class V, class P>
 Index symmetric_task(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
                      const NeighbourList& nl, const Index* tp, Index k0, Index k1, Real* out,
                      Real* mine) {
@@ -397,9 +412,9 @@ Index symmetric_task(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr
     const Target ta = target_of<V>(pr, a);
     const Index up = nl.up_count(a), walls = nl.wall_count(a);
     // Most fluid particles have no wall neighbour: no call for an empty part.
-    const FluidSums u = sum_up_pairs<kExact, kGradient>(t, pr, nl, a, ta, out);
+    const FluidSums u = sum_up_pairs<kForm, kGradient>(t, pr, nl, a, ta, out);
     FluidSums w;
-    if (walls > 0) w = sum_fluid_pairs<kExact, kGradient>(t, pr, nl, a, ta, up, walls);
+    if (walls > 0) w = sum_fluid_pairs<kForm, kGradient>(t, pr, nl, a, ta, up, walls);
     Real* o = out + a * Index(sums::width);
     o[sums::ax] += u.ax + w.ax;
     o[sums::ay] += u.ay + w.ay;
@@ -495,7 +510,7 @@ void fluid_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v, Index a,
 // terms in an order fixed by the grid alone: bitwise the same for any thread count. The walls
 // of a fluid row are summed for the fluid alone (as in the gather loop); walls' own continuity
 // is a gather over their fluid neighbours after the colours.
-template <bool kExact, class K, class D, class V, class P>
+template <int kForm, class K, class D, class V, class P>
 RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
                             physics::Prepared& pr, const NeighbourList& nl) {
   const Index n = v.n;
@@ -530,10 +545,10 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
       for (Index task = nl.colour_begin(colour); task < nl.colour_end(colour); ++task) {
         if (gradient) {
           if constexpr (V::sps)
-            fluid_pairs += symmetric_task<kExact, true>(t, pr, nl, tp, nl.task_begin(task),
+            fluid_pairs += symmetric_task<kForm, true>(t, pr, nl, tp, nl.task_begin(task),
                                                         nl.task_end(task), out, mine);
         } else {
-          fluid_pairs += symmetric_task<kExact, false>(t, pr, nl, tp, nl.task_begin(task),
+          fluid_pairs += symmetric_task<kForm, false>(t, pr, nl, tp, nl.task_begin(task),
                                                        nl.task_end(task), out, mine);
         }
       }
@@ -573,8 +588,9 @@ template <class K, class D, class V, class P>
 RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
                           physics::Prepared& pr, const NeighbourList& nl) {
   if (nl.symmetric) {
-    return t.diffusion.exact() ? symmetric_rates<true>(t, v, pr, nl)
-                               : symmetric_rates<false>(t, v, pr, nl);
+    return with_form(t.diffusion, [&](auto form) {
+      return symmetric_rates<decltype(form)::value>(t, v, pr, nl);
+    });
   }
   const Index n = v.n;
   Index fluid_pairs = 0, wall_pairs = 0;
