@@ -98,10 +98,19 @@ TEST_CASE("list reuse: the kept list holds every pair within the support across 
 }
 
 TEST_CASE("list reuse: the flow is that of a list built at every step, to round-off") {
-  for (bool lagged : {false, true}) {
-    CAPTURE(lagged);
-    sphflume::Simulation kept(make_config(true, lagged), make_channel(0.5, 5));
-    sphflume::Simulation fresh(make_config(false, lagged), make_channel(0.5, 5));
+  for (int variant = 0; variant < 3; ++variant) {
+    const bool lagged = variant == 1;
+    CAPTURE(variant);
+    Config on = make_config(true, lagged), off = make_config(false, lagged);
+    if (variant == 2) {  // Adami walls (their own pass over the list) and the other integrator
+      for (Config* c : {&on, &off}) {
+        c->wall_pressure = sphflume::WallPressureKind::adami;
+        c->no_slip = sphflume::NoSlipKind::adami;
+        c->integrator = sphflume::IntegratorKind::predictor_corrector;
+      }
+    }
+    sphflume::Simulation kept(on, make_channel(0.5, 5));
+    sphflume::Simulation fresh(off, make_channel(0.5, 5));
     for (int k = 0; k < 60; ++k) {
       kept.step();
       fresh.step();
