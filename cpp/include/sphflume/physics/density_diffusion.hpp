@@ -101,7 +101,6 @@ struct Fourtakas2019 {
   enum : int { kShort = 0, kLong = 1, kPow = 2 };
   static constexpr int kShortTerms = 10;
   int form() const { return terms == 0 ? kPow : (terms <= kShortTerms ? kShort : kLong); }
-  bool exact() const { return terms == 0; }
 
   // rho^H_ba / rho0 = (1 + x)^(1/gamma) - 1.
   // H(x) and H(-x) from the odd and even parts of the series, N terms each in x^2 (N = 5 or 8):

@@ -603,7 +603,7 @@ RatesResult compute_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
       continue;
     }
     const Target ta = target_of<V>(pr, a);
-    // The diffusion's two forms (density_diffusion.hpp) are chosen in fluid_sums, outside
+    // The diffusion's forms (density_diffusion.hpp) are chosen in fluid_sums, outside
     // the loop, so that the loop itself has no branch.
     FluidSums r;
     bool gradient = false;
