@@ -6,6 +6,7 @@
 
 #include <sphflume/simulation.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -135,19 +136,27 @@ TEST_CASE("list reuse: a state restored mid-list steps on bitwise as the uninter
   const Config cfg = make_config(true, true);
   sphflume::Simulation whole(cfg, make_channel(0.5, 7));
   sphflume::Simulation first(cfg, make_channel(0.5, 7));
-  for (int k = 0; k < 45; ++k) whole.step();
-  // Stop where the kept list is some steps old, with images already shifted by the wrap.
-  int done = 0;
-  for (; done < 40; ++done) first.step();
-  Index builds = first.list_builds();
-  while (first.list_builds() == builds || done < 23) {
-    builds = first.list_builds();
-    first.step();
-    ++done;
+  constexpr int kSteps = 80;
+  // Restore where the list was kept over the last step and is kept over the next one, and a
+  // particle has crossed the seam since its build (its pairs' images shifted): the restored
+  // run must rebuild that very list from list_origin and shift its images again.
+  auto shifted = [](sphflume::Simulation& s) {
+    const auto& wrap = s.particles().fields.real("list_wrap").data;
+    return std::any_of(wrap.begin(), wrap.end(), [](Real w) { return w != 0; });
+  };
+  std::vector<Index> builds{whole.list_builds()};
+  std::vector<bool> crossed{false};
+  for (int k = 0; k < kSteps; ++k) {
+    whole.step();
+    builds.push_back(whole.list_builds());
+    crossed.push_back(shifted(whole));
   }
-  first.step();  // one step after a build: the list is kept, not new
-  ++done;
-  REQUIRE(done < 45);
+  int done = 0;
+  for (int k = 10; k + 1 < kSteps && done == 0; ++k)
+    if (builds[k] == builds[k - 1] && builds[k + 1] == builds[k] && crossed[k]) done = k;
+  REQUIRE(done > 0);
+  for (int k = 0; k < done; ++k) first.step();
+  REQUIRE(shifted(first));
   // A restart: a new simulation of the same case, every state field written back.
   sphflume::Simulation resumed(cfg, make_channel(0.5, 7));
   auto& from = first.particles().fields;
@@ -158,7 +167,10 @@ TEST_CASE("list reuse: a state restored mid-list steps on bitwise as the uninter
   for (const char* name : {"kind", "id"}) to.integer(name).data = from.integer(name).data;
   resumed.set_clock(first.time(), first.step_count(), first.initial_dt());
   resumed.evaluate_rates_now();
-  for (int k = done; k < 45; ++k) resumed.step();
+  const Index before = resumed.list_builds();
+  resumed.step();  // on the restored list, not a new one
+  CHECK(resumed.list_builds() == before);
+  for (int k = done + 1; k < kSteps; ++k) resumed.step();
   for (const char* name : {"position", "velocity", "density", "list_origin", "list_wrap"}) {
     CAPTURE(name);
     const auto& x = whole.particles().fields.real(name).data;
