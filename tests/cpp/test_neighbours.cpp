@@ -406,6 +406,85 @@ TEST_CASE("neighbours: the neighbour list equals brute force (sorted and refresh
   }
 }
 
+// The table's stride follows the longest row (NeighbourList::pack): one list rebuilt at a
+// larger radius (its rows grow past the stride), then at a smaller one (packed down), holds
+// each time the rows of a list built fresh at that radius, which the test above checks
+// against brute force.
+TEST_CASE("neighbours: the list's stride grows and packs down with its longest row") {
+  const Real cell = 0.03;
+  GridSpec spec;
+  spec.cell_min = cell;
+  spec.periodic_x = true;
+  spec.x_min = -0.1;
+  spec.x_max = 0.35;
+  const std::vector<Real> pos0 = random_points(4242, spec.x_min, spec.x_max, 0.02, 0.25, cell);
+  const std::size_t n = pos0.size() / 2;
+  CellGrid grid(spec);
+  std::vector<Index> order;
+  grid.build(pos0.data(), static_cast<Index>(n), order);
+  const std::vector<Real> pos = permuted(pos0, order);
+  std::vector<std::int64_t> kind(n);
+  for (std::size_t i = 0; i < n; ++i) kind[i] = (order[i] % 5 == 0) ? 1 : 0;
+  for (bool symmetric : {false, true}) {
+    CAPTURE(symmetric);
+    sphflume::NeighbourList kept;
+    kept.symmetric = symmetric;
+    Index previous = kept.stride();
+    for (Real radius : {0.6 * cell, cell, 0.5 * cell}) {
+      CAPTURE(radius);
+      kept.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false);
+      sphflume::NeighbourList fresh;
+      fresh.symmetric = symmetric;
+      fresh.build(grid, pos.data(), kind.data(), static_cast<Index>(n), radius, false);
+      Index longest = 0;
+      std::size_t differ = 0;
+      for (Index a = 0; a < static_cast<Index>(n); ++a) {
+        longest = std::max(longest, kept.count(a));
+        if (kept.count(a) != fresh.count(a)) {
+          ++differ;
+          continue;
+        }
+        for (Index j = 0; j < kept.count(a); ++j) differ += kept.row(a)[j] != fresh.row(a)[j];
+        if (symmetric)
+          differ += kept.up_count(a) != fresh.up_count(a) ||
+                    kept.wall_count(a) != fresh.wall_count(a);
+      }
+      CHECK(differ == 0);
+      // And the kept list against brute force: as many entries as neighbours, each within the
+      // radius. (At 0.5 cell the fresh list has a row of 48 entries, its first stride: such a
+      // row used to lose its last entry to the scan's rejected candidates, which `differ`
+      // caught here.)
+      const Real L = spec.x_max - spec.x_min;
+      std::size_t wrong = 0;
+      for (std::size_t a = 0; a < n; ++a) {
+        Index want = 0;
+        for (std::size_t b = 0; b < n; ++b) {
+          if (b == a || (kind[a] != 0 && kind[b] != 0)) continue;
+          Real dx = pos[2 * a] - pos[2 * b];
+          dx -= L * std::round(dx / L);
+          const Real dy = pos[2 * a + 1] - pos[2 * b + 1];
+          want += dx * dx + dy * dy < radius * radius ? 1 : 0;
+        }
+        const auto ia = static_cast<Index>(a);
+        wrong += kept.count(ia) != want;
+        for (Index j = 0; j < kept.count(ia); ++j) {
+          const auto e = kept.row(ia)[j];
+          const auto b = static_cast<std::size_t>(sphflume::NeighbourList::index(e));
+          const Real rx = (pos[2 * a] - pos[2 * b]) +
+                          kept.image_offsets()[sphflume::NeighbourList::image(e)];
+          const Real ry = pos[2 * a + 1] - pos[2 * b + 1];
+          wrong += rx * rx + ry * ry < radius * radius ? 0 : 1;
+        }
+      }
+      CHECK(wrong == 0);
+      CHECK(kept.stride() >= longest);
+      CHECK(kept.stride() <= longest + 16);
+      CHECK(kept.stride() != previous);  // this radius ladder grows it, then packs it down
+      previous = kept.stride();
+    }
+  }
+}
+
 TEST_CASE("neighbours: a periodic range shorter than 3 supports throws std::invalid_argument") {
   GridSpec spec;
   spec.cell_min = 0.03;

@@ -18,7 +18,13 @@
 //
 // Storage is a dense table of `stride` entries per particle (ELL), grown when a particle has
 // more neighbours; an entry is a 32-bit word, the index in its low 30 bits and the image code
-// in the top two.
+// in the top two. After a build whose longest row leaves more than 2 kSpare entries unused,
+// the rows are packed to the longest + kSpare (in place, once: the stride then changes only
+// when the flow packs kSpare more neighbours than before, or kSpare fewer). The passes stream
+// the table row after row, and a row's unused tail shares its cache lines: with the first
+// stride of 48, rows of 16-30 entries (the half rows of the symmetric loop, and the full rows
+// at h = 1.5 dp) read 1.5-3 times the bytes they use (A/B against the fixed 48, 2026-12-23:
+// benchmarks/results/bench_step.md).
 #pragma once
 
 #include <sphflume/neighbours/cell_grid.hpp>
@@ -138,8 +144,13 @@ class NeighbourList {
           }
         }
       }
-      if (longest <= stride_) break;
-      stride_ = longest + 8;  // rare: only when the flow packs more neighbours than ever before
+      // A row as long as the stride may have lost its last entry (the scan keeps writing its
+      // rejected candidates there), so it counts as an overflow too.
+      if (longest < stride_) {
+        if (stride_ > longest + 2 * kSpare) pack(longest + kSpare);
+        break;
+      }
+      stride_ = longest + kSpare;  // rare: the flow packs more neighbours than ever before
     }
     if (symmetric) build_tasks(grid, kind, n, order);
   }
@@ -486,6 +497,18 @@ class NeighbourList {
   }
 #endif
 
+  // Rows to the longest + kSpare (see the head of this file): the same rows, entry for
+  // entry, at a smaller stride. Serial: row a moves down to a * stride from a * stride_, over
+  // rows not yet moved.
+  void pack(Index stride) {
+    for (Index a = 1; a < n_; ++a)
+      std::copy_n(entries_.data() + a * stride_, count_[static_cast<std::size_t>(a)],
+                  entries_.data() + a * stride);
+    stride_ = stride;
+    entries_.resize(static_cast<std::size_t>(n_ * stride_ + 4));  // the 4 of slack kept
+  }
+
+  static constexpr Index kSpare = 8;
   Index n_ = 0;
   Index stride_ = 48;
   Real radius_ = 0;
