@@ -430,6 +430,7 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
 
 
 STAGE_COLUMNS = ["neighbour_search", "equation_of_state", "wall_adami", "sps_strain_rate",
+                 # sps_hand_on: an engine before 2026-12-23 (the copy after the force pass)
                  "sps_start", "pair_forces", "sps_hand_on", "time_step", "predictor", "neighbour_check", "corrector",
                  "periodic_wrap", "other"]
 

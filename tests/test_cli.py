@@ -68,11 +68,11 @@ def test_check(capsys) -> None:
     assert "2500 fluid + 300 bed" in out  # 100 x 25 lattice, 3 bed layers
     assert "small-scale roughness condition" in out
     # The default SPS stress is lagged: no strain-rate pass among the stages, and it says so.
-    assert "sps_hand_on" in out and "sps_strain_rate" not in out
+    assert "sps_start" in out and "sps_strain_rate" not in out
     assert "SPS stress, lagged" in out
     assert main(["check", "H50s2ks10(2)", "--set", "turbulence.stress_update='current'"]) == 0
     out = capsys.readouterr().out
-    assert "sps_strain_rate" in out and "sps_hand_on" not in out
+    assert "sps_strain_rate" in out and "sps_start" not in out
     assert "SPS stress, current" in out
 
 

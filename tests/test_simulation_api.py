@@ -66,7 +66,8 @@ def test_lagged_sps_stress_is_one_pass_and_state() -> None:
     # with the stress from the current strain rate) is refused by name.
     lagged = {"viscosity": "laminar", "turbulence": "smagorinsky", "sps_lagged": True}
     a = _tank(**lagged)
-    assert "sps_strain_rate" not in a.stages and "sps_hand_on" in a.stages
+    # (the pass writes the next tau in place of the carried one: no stage of its own)
+    assert "sps_strain_rate" not in a.stages and "sps_start" in a.stages
     a.reset_counters()
     a.step(1)
     assert "sps_strain_rate" not in a.counters()  # the start pass ran in the constructor

@@ -88,6 +88,34 @@ def test_eddy_form_restarts_bitwise() -> None:
 
 
 
+@pytest.mark.parametrize("form", ["stress", "eddy_laplacian"])
+def test_a_step_hands_its_force_pass_stress_on(form: str) -> None:
+    # The lagged stress: each force pass of a step computes the tau (the eddy form: the nu_t)
+    # the next evaluation reads, and writes it in place of the carried one. From a carried
+    # stress of zero under a uniform shear, one step must carry the stress of that shear: the
+    # current-strain form's from the step's end state, up to the flow's change over half a step
+    # (nearly steady here). A step that did not hand it on would leave zero (relative error 1).
+    scene = couette_channel(WIDTH, ACROSS, wall_speed=0.05, nu=1e-6)
+    common = {"turbulence": "smagorinsky", "sps_form": form}
+    a = sphflume.Simulation.from_scene(scene, sps_lagged=True, **common)
+    state = a.get_state()
+    fluid = a.is_fluid
+    vel = state["velocity"].copy()
+    vel[fluid, 0] = G * state["position"][fluid, 1]
+    vel[fluid, 1] = 0.0
+    state["velocity"] = vel
+    carried = "sps_stress" if form == "stress" else "eddy_viscosity_lagged"
+    state[carried] = np.zeros_like(state[carried])
+    a.set_state(state)
+    a.step(1)
+    b = sphflume.Simulation.from_scene(scene, sps_lagged=False, **common)
+    b.set_state(a.get_state())  # evaluates the stress of the current strain
+    current = "sps_stress" if form == "stress" else "eddy_viscosity"
+    got, want = a.field(carried)[fluid], b.field(current)[fluid]
+    assert np.abs(want).max() > 0
+    assert np.abs(got - want).max() <= 1e-3 * np.abs(want).max()
+
+
 def test_case_key_selects_the_form_and_refuses_a_bad_word() -> None:
     from sphflume import case as case_mod
     from sphflume.flume import scene_from_case

@@ -400,9 +400,23 @@ void Simulation::build_plan() {
   const bool laminar = cfg_.viscosity == ViscosityKind::laminar;
   const bool artificial = cfg_.viscosity == ViscosityKind::artificial;
   const bool sps = cfg_.turbulence != TurbulenceKind::none;
-  const Stage pair_stage{"pair_forces", [this, diffusion, laminar, artificial, sps] {
+  // `hand_on`: a step's evaluation, which hands its tau (and the eddy form's nu_t) on to the
+  // next one in the pass itself: the pass runs on a view whose sps_next is sps, and whose
+  // nu_t_next is nu_t_lagged. Nothing reads sps or nu_t_lagged during a pass (the pair terms
+  // read the copies the equation-of-state stage packed), every particle's are written by it,
+  // and the values are those the separate copy after the pass wrote (the same state bit for
+  // bit, tested), without that serial pass over 3-4 reals per particle. evaluate_rates_now
+  // (rates_plan_) writes sps_next and leaves the carried tau as it is, so that it changes no
+  // state.
+  auto pair_stage_of = [this, diffusion, laminar, artificial, sps, lagged](bool hand_on) {
+    return Stage{"pair_forces", [this, diffusion, laminar, artificial, sps, lagged, hand_on] {
+                          ParticleView v = view_;
+                          if (hand_on && lagged) {
+                            v.sps_next = view_.sps;
+                            v.nu_t_next = view_.nu_t_lagged;
+                          }
                           const pipeline::RatesResult r =
-                              passes_.rates(cfg_, view_, prepared_, nlist_, parallel());
+                              passes_.rates(cfg_, v, prepared_, nlist_, parallel());
                           // Per-pair effects are inside the pair loop; count their evaluations
                           // only where the chosen instantiation contains them.
                           auto add = [&](const char* name) {
@@ -418,7 +432,9 @@ void Simulation::build_plan() {
                           if (sps) add("sps_stress");
                           return r.fluid_pairs + r.wall_pairs;
                         }};
-  rates.push_back(pair_stage);
+  };
+  const std::size_t pair_at = rates.size();
+  rates.push_back(pair_stage_of(false));
   if (wall_function_ && !wall_function_->ghost_form()) {
     rates.push_back(Stage{"bed_shear", [this] {
                             wall_function_->apply(view_, parallel());
@@ -426,18 +442,9 @@ void Simulation::build_plan() {
                           }});
   }
   rates_plan_ = rates;
-  // A step's evaluations hand their tau on to the next one; evaluate_rates_now (rates_plan_)
-  // leaves the carried tau as it is, so that it changes no state.
+  // A step's evaluations hand their tau on to the next one (pair_stage_of above).
   std::vector<Stage> step_rates = rates;
-  if (lagged) {
-    step_rates.push_back(Stage{"sps_hand_on", [this] {
-                                 const Index n3 = 3 * view_.n;
-                                 std::copy(view_.sps_next, view_.sps_next + n3, view_.sps);
-                                 if (view_.nu_t_lagged != nullptr)
-                                   std::copy(view_.nu_t, view_.nu_t + view_.n, view_.nu_t_lagged);
-                                 return Index(0);
-                               }});
-  }
+  step_rates[pair_at] = pair_stage_of(true);
 
   std::vector<Stage> buffers;
   if (buffers_) {

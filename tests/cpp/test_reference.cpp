@@ -234,7 +234,8 @@ void compare(const Config& c, const ref::Input& in, const std::string& label, St
       const auto names = sim.stage_names();
       CHECK(std::count(names.begin(), names.end(), "sps_strain_rate") == 0);
       CHECK(std::count(names.begin(), names.end(), "sps_start") == 2);
-      CHECK(std::count(names.begin(), names.end(), "sps_hand_on") == 2);
+      // The force pass hands tau on itself (no copy stage; tests/test_sps_form.py).
+      CHECK(std::count(names.begin(), names.end(), "sps_hand_on") == 0);
     }
   }
   if (c.no_slip == sphflume::NoSlipKind::adami) {

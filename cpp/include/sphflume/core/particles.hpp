@@ -32,6 +32,10 @@ struct ParticleView {
   // sps_next is to sps.
   Real* nu_t_lagged = nullptr;
   Real* sps_next = nullptr;  // (n, 3) tau/rho^2 for the next evaluation (Config::sps_lagged)
+  // Where a force pass also writes the nu_t it computes (null: nowhere). A step's
+  // evaluations hand tau and nu_t on in the pass itself: they run on a view whose sps_next is
+  // sps and whose nu_t_next is nu_t_lagged (Simulation::build_plan).
+  Real* nu_t_next = nullptr;
   std::int64_t* kind = nullptr;
   std::int64_t* id = nullptr;
 };

@@ -452,6 +452,7 @@ Index wall_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
     if (v.sps_next != nullptr) {
       v.sps_next[3 * a] = v.sps_next[3 * a + 1] = v.sps_next[3 * a + 2] = 0;
       v.nu_t[a] = 0;
+      if (v.nu_t_next != nullptr) v.nu_t_next[a] = 0;
     }
   }
   Real drho = 0;
@@ -490,6 +491,7 @@ void fluid_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v, Index a,
       const Real s_abs = std::sqrt(2 * (sxx * sxx + syy * syy) + two_sxy * two_sxy);
       const Real nu_t = t.eddy.nu_t(s_abs, ta.y);
       v.nu_t[a] = nu_t;
+      if (v.nu_t_next != nullptr) v.nu_t_next[a] = nu_t;
       turbulence::sps_stress(r.dudx, r.dudy, r.dvdx, r.dvdy, ta.rho, nu_t, t.ci_dl2,
                              v.sps_next + 3 * a);
     }
