@@ -24,7 +24,8 @@
 // the table row after row, and a row's unused tail shares its cache lines: with the first
 // stride of 48, rows of 16-30 entries (the half rows of the symmetric loop, and the full rows
 // at h = 1.5 dp) read 1.5-3 times the bytes they use (A/B against the fixed 48, 2026-12-23:
-// benchmarks/results/bench_step.md).
+// 1.07 times at 1e5-1e6 particles on one thread, the small cases within the noise;
+// benchmarks/results/bench_step_ab_list_stride.md).
 #pragma once
 
 #include <sphflume/neighbours/cell_grid.hpp>
