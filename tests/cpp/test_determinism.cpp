@@ -23,7 +23,7 @@ constexpr Real kDp = 0.005;
 
 // Perturbed random fluid block (40 x 46 = 1840) in a tank: 3 bed layers and 3 layers of side
 // walls (for the non-periodic case); ~2000 particles.
-sphflume::ParticleInit make_block(bool periodic, std::uint32_t seed) {
+sphflume::ParticleInit make_block(bool periodic, std::uint32_t seed, int nx = 40, int ny = 46) {
   std::mt19937_64 gen(seed);
   std::uniform_real_distribution<Real> u(-1, 1);
   sphflume::ParticleInit init;
@@ -38,7 +38,6 @@ sphflume::ParticleInit make_block(bool periodic, std::uint32_t seed) {
     init.wall_velocity.push_back(0);
     init.kind.push_back(wall ? 1 : 0);
   };
-  const int nx = 40, ny = 46;
   for (int j = 0; j < ny; ++j)
     for (int i = 0; i < nx; ++i)
       add((i + 0.5) * kDp + 0.1 * kDp * u(gen), (j + 0.5) * kDp + 0.1 * kDp * u(gen), false);
@@ -53,7 +52,7 @@ sphflume::ParticleInit make_block(bool periodic, std::uint32_t seed) {
   return init;
 }
 
-Config make_config(bool periodic, sphflume::IntegratorKind integrator) {
+Config make_config(bool periodic, sphflume::IntegratorKind integrator, int nx = 40, int ny = 46) {
   Config c;
   c.min_parallel_particles = 0;  // always threaded: this test is about threads
   c.dp = kDp;
@@ -62,14 +61,14 @@ Config make_config(bool periodic, sphflume::IntegratorKind integrator) {
   c.integrator = integrator;
   c.periodic_x = periodic;
   c.x_min = 0;
-  c.x_max = 40 * kDp;
+  c.x_max = nx * kDp;
   if (periodic) {
     // Open-channel-like: laminar + mixing-length SPS, Fourtakas, DBC bed with ghost velocity.
     c.gravity = {0.04, -9.81};
     c.diffusion = sphflume::DiffusionKind::fourtakas;
     c.viscosity = sphflume::ViscosityKind::laminar;
     c.turbulence = sphflume::TurbulenceKind::mixing_length;
-    c.depth = 46 * kDp;
+    c.depth = ny * kDp;
     c.wall_force = true;
   } else {
     // Tank: artificial viscosity, Molteni, Adami walls, cubic spline.
@@ -227,5 +226,47 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
     }
     }
   }
+  }
+}
+
+TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the same on 1 and 2 threads") {
+  // 160 x 12 fluid particles: 53-55 cell columns, so the symmetric loop's tasks are blocks of
+  // whole columns (NeighbourList::build_tasks: 12 blocks periodic, 13 with walls), which one
+  // thread runs in its own order, each block finished as soon as its sums are complete
+  // (pair_loop.hpp, symmetric_rates); two threads run them colour after colour.
+  for (bool periodic : {true, false}) {
+    for (bool lagged : {false, true}) {
+      Config cfg = make_config(periodic, sphflume::IntegratorKind::symplectic, 160, 12);
+      cfg.symmetric_pairs = true;
+      if (lagged) {
+        cfg.viscosity = sphflume::ViscosityKind::laminar;
+        cfg.turbulence = sphflume::TurbulenceKind::mixing_length;
+        cfg.sps_lagged = true;
+        cfg.depth = 12 * kDp;
+      }
+      CAPTURE(periodic);
+      CAPTURE(lagged);
+      const sphflume::ParticleInit init = make_block(periodic, 99, 160, 12);
+      set_threads(1);
+      sphflume::Simulation one(cfg, init);
+      one.advance(1e9, 20);
+      set_threads(2);
+      sphflume::Simulation two(cfg, init);
+      two.advance(1e9, 20);
+      set_threads(1);
+      const auto& f1 = one.particles().fields;
+      const auto& f2 = two.particles().fields;
+      REQUIRE(f1.real_fields().size() == f2.real_fields().size());
+      for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
+        CAPTURE(f1.real_fields()[k].name);
+        CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
+      }
+      const auto& pos = f1.real("position").data;
+      const auto& id = f1.integer("id").data;
+      Real moved = 0;
+      for (std::size_t i = 0; i < id.size(); ++i)
+        moved = std::max(moved, std::abs(pos[2 * i] - init.position[2 * static_cast<std::size_t>(id[i])]));
+      CHECK(moved > 1e-6);
+    }
   }
 }

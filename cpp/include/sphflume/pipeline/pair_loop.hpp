@@ -27,9 +27,13 @@
 #include <sphflume/physics/turbulence_sps.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <memory>
 #include <stdexcept>
+#include <thread>
 #include <type_traits>
+#include <vector>
 
 #if defined(SPHFLUME_HAVE_OPENMP)
 #define SPHFLUME_PRAGMA(x) _Pragma(#x)
@@ -506,12 +510,28 @@ void fluid_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v, Index a,
   v.visc_dt[a] = r.visc;
 }
 
+// Waits until another thread has marked a task done (acquire: its writes are then seen).
+// Spins briefly, then yields the core, so that a waiting thread leaves a busy core to the
+// thread it waits for.
+inline void wait_done(const std::atomic<int>& flag) {
+  for (int spins = 0; flag.load(std::memory_order_acquire) == 0; ++spins) {
+    if (spins < 2048) {
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+    } else {
+      std::this_thread::yield();
+    }
+  }
+}
+
 // The symmetric loop (NeighbourList::symmetric): each fluid pair once, by its lower index, its
-// terms added to both particles, in tasks of one colour at a time (NeighbourList::
-// task_particles), so that no two threads write one particle and every particle receives its
-// terms in an order fixed by the grid alone: bitwise the same for any thread count. The walls
-// of a fluid row are summed for the fluid alone (as in the gather loop); walls' own continuity
-// is a gather over their fluid neighbours after the colours.
+// terms added to both particles, in tasks (NeighbourList::task_particles) that run either in a
+// wavefront (blocks of whole columns, below) or colour after colour (blocks of cells), so that
+// no two threads write one particle and every particle receives its terms in an order fixed
+// by the grid alone: bitwise the same for any thread count. The walls of a fluid row are
+// summed for the fluid alone (as in the gather loop); walls' own continuity is a gather over
+// their fluid neighbours, which needs no sums and runs after the tasks without a barrier.
 template <int kForm, class K, class D, class V, class P>
 RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
                             physics::Prepared& pr, const NeighbourList& nl) {
@@ -530,6 +550,42 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   const Index* tp = nl.task_particles();
   Index fluid_pairs = 0, wall_pairs = 0;
   [[maybe_unused]] const bool parallel = t.parallel;
+  // Blocks of whole columns (two colours, the column parity): one sweep in a wavefront
+  // instead of colour after colour. A block's particles receive terms from their own block
+  // and from the block before (the last block also from block 0, across the periodic seam);
+  // an odd block runs once the even blocks beside it are done, so every particle still
+  // receives its terms in the order of colour after colour (each sum bitwise the same for
+  // any thread count, tested), and two blocks that write the same particle never run at once.
+  // The tasks are handed out in the order e0 .. e(L-1), then e(j+L), o(j) for j = 0, 1, ...
+  // (e: even blocks, o: odd ones, L the team size), so that an odd block's even neighbours
+  // are mostly done when a thread takes it, and each block's particles are finished as soon
+  // as their sums are complete, while they are in the caches: one sweep over the domain per
+  // evaluation instead of three, and no barrier between the colours or before the finish
+  // (four barriers fewer per step). Measured against colour after colour (A/B, 2026-12-23,
+  // benchmarks/results/bench_step_ab_wavefront.md): 1.04-1.11 times on two threads on the
+  // comparable case and the flume set, within the noise on one thread and at 1e6 particles.
+  // Task ids are 0 .. ne + no - 1 (e0 = 0, o0 = ne), which index `done`.
+  const bool wavefront = nl.colours() == 2;
+  const Index e0 = nl.colour_begin(0), ne = nl.colour_end(0) - e0;
+  const Index o0 = nl.colour_begin(1), no = nl.colour_end(1) - o0;
+  std::vector<Index> order;
+  std::unique_ptr<std::atomic<int>[]> done;
+  if (wavefront) {
+    Index lead = 1;
+#if defined(SPHFLUME_HAVE_OPENMP)
+    if (parallel) lead = std::max(1, omp_get_max_threads());
+#endif
+    order.reserve(static_cast<std::size_t>(ne + no));
+    for (Index j = 0; j < std::min(lead, ne); ++j) order.push_back(e0 + j);
+    for (Index j = 0; j < no; ++j) {
+      if (j + lead < ne) order.push_back(e0 + j + lead);
+      order.push_back(o0 + j);
+    }
+    for (Index j = no + lead; j < ne; ++j) order.push_back(e0 + j);
+    done.reset(new std::atomic<int>[static_cast<std::size_t>(ne + no)]);
+    for (Index k = 0; k < ne + no; ++k)
+      done[static_cast<std::size_t>(k)].store(0, std::memory_order_relaxed);
+  }
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp parallel if (parallel)
 #endif
@@ -540,30 +596,20 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
 #endif
       for (Index i = 0; i < n * Index(sums::width); ++i) out[i] = 0;
     }
-    for (Index colour = 0; colour < nl.colours(); ++colour) {
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs)
-#endif
-      for (Index task = nl.colour_begin(colour); task < nl.colour_end(colour); ++task) {
-        if (gradient) {
-          if constexpr (V::sps)
-            fluid_pairs += symmetric_task<kForm, true>(t, pr, nl, tp, nl.task_begin(task),
-                                                        nl.task_end(task), out, mine);
-        } else {
-          fluid_pairs += symmetric_task<kForm, false>(t, pr, nl, tp, nl.task_begin(task),
-                                                       nl.task_end(task), out, mine);
-        }
+    auto run = [&](Index task) {
+      Index np = 0;
+      if (gradient) {
+        if constexpr (V::sps)
+          np = symmetric_task<kForm, true>(t, pr, nl, tp, nl.task_begin(task), nl.task_end(task),
+                                           out, mine);
+      } else {
+        np = symmetric_task<kForm, false>(t, pr, nl, tp, nl.task_begin(task), nl.task_end(task),
+                                          out, mine);
       }
-    }
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp for schedule(dynamic, 64) reduction(+ : wall_pairs)
-#endif
-    for (Index a = 0; a < n; ++a) {
-      if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
-        const Index np = wall_rates(t, v, pr, nl, a);
-        if (t.wall_continuity) wall_pairs += np;
-        continue;
-      }
+      return np;
+    };
+    // A fluid particle's rates from its sums, which are zeroed for the next evaluation.
+    auto finish = [&](Index a) {
       Real* o = out + a * Index(sums::width);
       const Real* m = mine + a * Index(own::width);
       FluidSums r;
@@ -580,6 +626,49 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
       r.dvdy = o[sums::dvdy];
       std::fill(o, o + sums::width, Real(0));
       fluid_rates(t, v, a, target_of<V>(pr, a), r);
+    };
+    auto finish_task = [&](Index task) {
+      for (Index k = nl.task_begin(task); k < nl.task_end(task); ++k) finish(tp[k]);
+    };
+    if (wavefront) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs) nowait
+#endif
+      for (Index q = 0; q < Index(order.size()); ++q) {
+        const Index task = order[static_cast<std::size_t>(q)];
+        if (task >= o0) {  // odd block j (column of blocks 2j + 1)
+          const Index j = task - o0;
+          wait_done(done[static_cast<std::size_t>(e0 + j)]);
+          if (j + 1 < ne) wait_done(done[static_cast<std::size_t>(e0 + j + 1)]);
+          if (j + 1 == no) wait_done(done[static_cast<std::size_t>(e0)]);  // the seam
+          fluid_pairs += run(task);
+          finish_task(task);
+          if (j + 1 < ne) finish_task(e0 + j + 1);
+        } else {
+          fluid_pairs += run(task);
+          if (task == e0) finish_task(e0);
+        }
+        done[static_cast<std::size_t>(task)].store(1, std::memory_order_release);
+      }
+    } else {
+      for (Index colour = 0; colour < nl.colours(); ++colour) {
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs)
+#endif
+        for (Index task = nl.colour_begin(colour); task < nl.colour_end(colour); ++task)
+          fluid_pairs += run(task);
+      }
+    }
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 64) reduction(+ : wall_pairs) nowait
+#endif
+    for (Index a = 0; a < n; ++a) {
+      if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
+        const Index np = wall_rates(t, v, pr, nl, a);
+        if (t.wall_continuity) wall_pairs += np;
+      } else if (!wavefront) {
+        finish(a);
+      }
     }
   }
   pr.sums_zero = true;
