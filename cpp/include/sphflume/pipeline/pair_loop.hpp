@@ -562,8 +562,9 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   // as their sums are complete, while they are in the caches: one sweep over the domain per
   // evaluation instead of three, and no barrier between the colours or before the finish
   // (four barriers fewer per step). Measured against colour after colour (A/B, 2026-12-23,
-  // benchmarks/results/bench_step_ab_wavefront.md): 1.04-1.11 times on two threads on the
-  // comparable case and the flume set, within the noise on one thread and at 1e6 particles.
+  // benchmarks/results/bench_step_ab_wavefront.md, 15-22 rounds pooled on a noisy host):
+  // 1.03-1.07 times on two threads (the comparable case 1.05, the flume set 1.03), one thread
+  // within the noise (0.97-1.02).
   // Task ids are 0 .. ne + no - 1 (e0 = 0, o0 = ne), which index `done`.
   const bool wavefront = nl.colours() == 2;
   const Index e0 = nl.colour_begin(0), ne = nl.colour_end(0) - e0;
