@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -231,9 +232,11 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
 
 TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the same on 1 and 2 threads") {
   // 160 x 12 fluid particles: 53-55 cell columns, so the symmetric loop's tasks are blocks of
-  // whole columns (NeighbourList::build_tasks: 12 blocks periodic, 13 with walls), which one
-  // thread runs in its own order, each block finished as soon as its sums are complete
-  // (pair_loop.hpp, symmetric_rates); two threads run them colour after colour.
+  // whole columns (NeighbourList::build_tasks: 12 blocks periodic, 13 with walls), which run
+  // in a wavefront, each block finished as soon as its sums are complete (pair_loop.hpp,
+  // symmetric_rates): on one thread in a fixed order, on two in whatever order the waits
+  // allow. The sums must be those of colour after colour (bitwise: checked against the
+  // engine before the wavefront on a flume through the Python API), whatever the order.
   for (bool periodic : {true, false}) {
     for (bool lagged : {false, true}) {
       Config cfg = make_config(periodic, sphflume::IntegratorKind::symplectic, 160, 12);
@@ -268,5 +271,56 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
         moved = std::max(moved, std::abs(pos[2 * i] - init.position[2 * static_cast<std::size_t>(id[i])]));
       CHECK(moved > 1e-6);
     }
+  }
+}
+
+TEST_CASE("determinism: a long block with its list rebuilt over the old order at every half step") {
+  // list_skin = 0: the list is built again before every half step from the moved positions
+  // over the particles' old order (Simulation::refresh_list_if_needed), so a pair's higher
+  // index can lie in the block before its lower index's, and an even block is written by the
+  // odd blocks on both sides. The symmetric loop must still finish each particle only after
+  // all its terms: bitwise the same on 1 and 2 threads, and the gather loop's flow to
+  // round-off. A particle finished early loses terms of order m |grad W| (p / rho^2) per
+  // pair, an acceleration of order g, which moves it by ~g dt^2 ~ 1e-7 m per step here; the
+  // two loops sum the same terms in another order, which after 20 steps of this flow leaves
+  // differences of order 1e-17 m (and 1e-6 m with the early finish this test was written
+  // against).
+  for (bool periodic : {true, false}) {
+    CAPTURE(periodic);
+    Config cfg = make_config(periodic, sphflume::IntegratorKind::symplectic, 160, 12);
+    cfg.list_skin = 0;
+    const sphflume::ParticleInit init = make_block(periodic, 7, 160, 12);
+    auto run = [&](bool symmetric, int threads) {
+      Config c = cfg;
+      c.symmetric_pairs = symmetric;
+      set_threads(threads);
+      auto sim = std::make_unique<sphflume::Simulation>(c, init);
+      sim->advance(1e9, 20);
+      set_threads(1);
+      return sim;
+    };
+    const auto one = run(true, 1), two = run(true, 2), gather = run(false, 1);
+    CHECK(one->list_refreshes() >= 20);
+    const auto& f1 = one->particles().fields;
+    const auto& f2 = two->particles().fields;
+    for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
+      CAPTURE(f1.real_fields()[k].name);
+      CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
+    }
+    // Against the gather loop, particle by particle (by id: both runs sort the same way, but
+    // compare by id all the same).
+    const auto& fg = gather->particles().fields;
+    const auto& p1 = f1.real("position").data;
+    const auto& pg = fg.real("position").data;
+    const auto& id1 = f1.integer("id").data;
+    const auto& idg = fg.integer("id").data;
+    std::vector<std::size_t> at(idg.size());
+    for (std::size_t i = 0; i < idg.size(); ++i) at[static_cast<std::size_t>(idg[i])] = i;
+    Real worst = 0;
+    for (std::size_t i = 0; i < id1.size(); ++i) {
+      const std::size_t j = at[static_cast<std::size_t>(id1[i])];
+      for (int k = 0; k < 2; ++k) worst = std::max(worst, std::abs(p1[2 * i + k] - pg[2 * j + k]));
+    }
+    CHECK(worst < 1e-10);
   }
 }

@@ -154,7 +154,16 @@ class NeighbourList {
       stride_ = longest + kSpare;  // rare: the flow packs more neighbours than ever before
     }
     if (symmetric) build_tasks(grid, kind, n, order);
+    // Particles indexed in the grid's cell order (a build right after the sort, or from the
+    // positions of the last sort): a pair's higher index is then in its lower index's cell
+    // or beyond it, never in a cell before it. A build from moved positions over the old
+    // order (Simulation::refresh_list_if_needed) loses that: its pairs reach a cell to
+    // either side.
+    in_cell_order_ = true;
+    if (order != nullptr)
+      for (Index s = 0; s < n && in_cell_order_; ++s) in_cell_order_ = order[s] == s;
   }
+  bool in_cell_order() const { return in_cell_order_; }
 
   // A kept list after some particles crossed the periodic seam (Simulation::search): particle
   // i's x changed by wrapped[i] L (wrapped[i] in {-1, 0, +1}), so that r_ab keeps its value
@@ -519,6 +528,7 @@ class NeighbourList {
   std::vector<Index> up_, walls_;  // symmetric: parts of each fluid row
   std::vector<char> wall_cell_;    // half, sorted builds: cells of the grid that hold walls
   std::vector<Index> task_particles_, task_start_, colour_start_;
+  bool in_cell_order_ = true;
 };
 
 }  // namespace sphflume

@@ -26,6 +26,10 @@
 #include <sphflume/physics/pair.hpp>
 #include <sphflume/physics/turbulence_sps.hpp>
 
+#if defined(SPHFLUME_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -566,11 +570,16 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   // 1.03-1.07 times on two threads (the comparable case 1.05, the flume set 1.03), one thread
   // within the noise (0.97-1.02).
   // Task ids are 0 .. ne + no - 1 (e0 = 0, o0 = ne), which index `done`.
-  const bool wavefront = nl.colours() == 2;
+  // Only on a list whose indices follow the cell order (NeighbourList::in_cell_order): on a
+  // list built over an older order a block's pairs also reach the block before it, so an even
+  // block is written by the odd blocks on both sides, and colour after colour (whose blocks
+  // of one colour are a block apart either way) keeps it right. Both give the same bits.
+  const bool wavefront = nl.colours() == 2 && nl.in_cell_order();
   const Index e0 = nl.colour_begin(0), ne = nl.colour_end(0) - e0;
   const Index o0 = nl.colour_begin(1), no = nl.colour_end(1) - o0;
   std::vector<Index> order;
   std::unique_ptr<std::atomic<int>[]> done;
+  std::atomic<Index> next{0};
   if (wavefront) {
     Index lead = 1;
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -632,25 +641,33 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
       for (Index k = nl.task_begin(task); k < nl.task_end(task); ++k) finish(tp[k]);
     };
     if (wavefront) {
-#if defined(SPHFLUME_HAVE_OPENMP)
-#pragma omp for schedule(dynamic, 1) reduction(+ : fluid_pairs) nowait
-#endif
-      for (Index q = 0; q < Index(order.size()); ++q) {
+      // The tasks are taken in the order's sequence from one shared counter (not an OpenMP
+      // schedule, whose hand-out order the standard leaves open): every task an odd block
+      // waits for lies earlier in the sequence, so it has been taken by a thread that runs
+      // it, and even blocks never wait: no thread waits for ever, on any team size.
+      Index mine_pairs = 0;
+      for (;;) {
+        const Index q = next.fetch_add(1, std::memory_order_relaxed);
+        if (q >= Index(order.size())) break;
         const Index task = order[static_cast<std::size_t>(q)];
         if (task >= o0) {  // odd block j (column of blocks 2j + 1)
           const Index j = task - o0;
           wait_done(done[static_cast<std::size_t>(e0 + j)]);
           if (j + 1 < ne) wait_done(done[static_cast<std::size_t>(e0 + j + 1)]);
           if (j + 1 == no) wait_done(done[static_cast<std::size_t>(e0)]);  // the seam
-          fluid_pairs += run(task);
+          mine_pairs += run(task);
           finish_task(task);
           if (j + 1 < ne) finish_task(e0 + j + 1);
         } else {
-          fluid_pairs += run(task);
+          mine_pairs += run(task);
           if (task == e0) finish_task(e0);
         }
         done[static_cast<std::size_t>(task)].store(1, std::memory_order_release);
       }
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp atomic
+#endif
+      fluid_pairs += mine_pairs;
     } else {
       for (Index colour = 0; colour < nl.colours(); ++colour) {
 #if defined(SPHFLUME_HAVE_OPENMP)
