@@ -255,6 +255,7 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
       one.advance(1e9, 20);
       set_threads(2);
       sphflume::Simulation two(cfg, init);
+      two.set_adaptive_threads(false);  // two threads throughout, also on a loaded host
       two.advance(1e9, 20);
       set_threads(1);
       const auto& f1 = one.particles().fields;
@@ -295,6 +296,7 @@ TEST_CASE("determinism: a long block with its list rebuilt over the old order at
       c.symmetric_pairs = symmetric;
       set_threads(threads);
       auto sim = std::make_unique<sphflume::Simulation>(c, init);
+      sim->set_adaptive_threads(false);  // the thread count asked for, also on a loaded host
       sim->advance(1e9, 20);
       set_threads(1);
       return sim;

@@ -339,6 +339,34 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
   }
   CHECK(listed == fluid);
   CHECK(std::count(seen.begin(), seen.end(), 1) == static_cast<std::ptrdiff_t>(fluid));
+  // The wavefront's precondition (pair_loop.hpp, symmetric_rates): a list over the sorted
+  // order is in cell order (over the random points' order it is not), and then, with blocks
+  // of whole columns, every up entry of a task lies in its own block, in the next one, or
+  // (block 0) in the last one across the periodic seam.
+  CHECK(sym.in_cell_order() == !indirect);
+  if (sym.colours() == 2 && sym.in_cell_order()) {
+    const Index ne = sym.colour_end(0) - sym.colour_begin(0);
+    const Index blocks = ne + sym.colour_end(1) - sym.colour_begin(1);
+    auto block = [&](Index t) { return t < ne ? 2 * t : 2 * (t - ne) + 1; };
+    std::vector<Index> block_of(n, -1);
+    for (Index t = 0; t < blocks; ++t)
+      for (Index k = sym.task_begin(t); k < sym.task_end(t); ++k)
+        block_of[static_cast<std::size_t>(sym.task_particles()[k])] = block(t);
+    std::size_t outside = 0, next = 0;
+    for (Index a = 0; a < static_cast<Index>(n); ++a) {
+      if (kind[a] != 0) continue;
+      const Index ia = block_of[static_cast<std::size_t>(a)];
+      for (Index j = 0; j < sym.up_count(a); ++j) {
+        const Index ib =
+            block_of[static_cast<std::size_t>(sphflume::NeighbourList::index(sym.row(a)[j]))];
+        const bool seam = spec.periodic_x && ia == 0 && ib == blocks - 1;
+        if (ib == ia + 1 || seam) ++next;
+        else if (ib != ia) ++outside;
+      }
+    }
+    CHECK(outside == 0);
+    CHECK(next > 0);  // pairs across block edges exist, so the check means something
+  }
   CHECK(overlaps == 0);
   CHECK(tasks > 1);
   const Index nx = grid.nx();
