@@ -95,6 +95,15 @@ bool bitwise_equal(const std::vector<Real>& a, const std::vector<Real>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Real)) == 0;
 }
 
+// Every registered real field of two runs bitwise the same, whatever the configuration added.
+void check_fields_bitwise(const sphflume::FieldRegistry& f1, const sphflume::FieldRegistry& f2) {
+  REQUIRE(f1.real_fields().size() == f2.real_fields().size());
+  for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
+    CAPTURE(f1.real_fields()[k].name);
+    CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
+  }
+}
+
 }  // namespace
 
 TEST_CASE("determinism: a run whose thread count changes at every step is bitwise the fixed run") {
@@ -201,11 +210,7 @@ TEST_CASE("determinism: 20 steps with 1 and 2 OpenMP threads are bitwise identic
       }
       CHECK(f1.integer("id").data == f2.integer("id").data);
       // Every registered field, whatever the configuration added (SPS, shear velocity, ...).
-      REQUIRE(f1.real_fields().size() == f2.real_fields().size());
-      for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
-        CAPTURE(f1.real_fields()[k].name);
-        CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
-      }
+      check_fields_bitwise(f1, f2);
       // The runs did something: particles moved, and the state is finite.
       const auto& pos = f1.real("position").data;
       const auto& id = f1.integer("id").data;
@@ -259,12 +264,7 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
       two.advance(1e9, 20);
       set_threads(1);
       const auto& f1 = one.particles().fields;
-      const auto& f2 = two.particles().fields;
-      REQUIRE(f1.real_fields().size() == f2.real_fields().size());
-      for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
-        CAPTURE(f1.real_fields()[k].name);
-        CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
-      }
+      check_fields_bitwise(f1, two.particles().fields);
       const auto& pos = f1.real("position").data;
       const auto& id = f1.integer("id").data;
       Real moved = 0;
@@ -304,11 +304,7 @@ TEST_CASE("determinism: a long block with its list rebuilt over the old order at
     const auto one = run(true, 1), two = run(true, 2), gather = run(false, 1);
     CHECK(one->list_refreshes() >= 20);
     const auto& f1 = one->particles().fields;
-    const auto& f2 = two->particles().fields;
-    for (std::size_t k = 0; k < f1.real_fields().size(); ++k) {
-      CAPTURE(f1.real_fields()[k].name);
-      CHECK(bitwise_equal(f1.real_fields()[k].data, f2.real_fields()[k].data));
-    }
+    check_fields_bitwise(f1, two->particles().fields);
     // Against the gather loop, particle by particle (by id: both runs sort the same way, but
     // compare by id all the same).
     const auto& fg = gather->particles().fields;
