@@ -81,7 +81,8 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
   best = best > 0 ? std::min(best * (1 + set_.forget), cost) : cost;
   if (probing_) {
     probing_ = false;
-    if (cost < ref_cost_ * (1 - set_.gain)) {
+    const bool fewer = contended_ && probe_team_ < cur_;
+    if (fewer ? cost <= ref_cost_ * (1 + set_.keep_fewer) : cost < ref_cost_ * (1 - set_.gain)) {
       cur_ = probe_team_;
       ++switches_;
       ref_cost_ = cost;

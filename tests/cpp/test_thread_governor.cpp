@@ -99,6 +99,21 @@ TEST_CASE("thread governor: a busy core on which two threads still pay stays on 
   CHECK(g.probes() <= 8);
 }
 
+TEST_CASE("thread governor: a busy core on which two threads are no faster goes to one") {
+  // The comparable case with a spinning process on the other core: two threads within a few
+  // percent of one (0.88-1.0 of it per run). A tie goes to one thread, which the other
+  // process cannot slow; two threads a little faster (1 %) is a tie too.
+  ThreadGovernor g;
+  Machine m;
+  m.others = [](double) { return 1.0; };
+  m.cost = [](int team, double) { return team == 2 ? 0.99 * 5.3e-3 : 5.3e-3; };
+  m.run(g, 2, 1.0);
+  const auto at = m.run(g, 2, 60.0, 1.0);
+  CHECK(share(at, 1) > 0.97);
+  CHECK(g.switches() == 1);  // and the probes back to two threads do not pay
+  CHECK(g.probes() <= 8);
+}
+
 TEST_CASE("thread governor: a slowdown /proc/stat does not show starts the probes") {
   // A host's other guests on the same cores: both threads slower, no other process visible.
   ThreadGovernor g;

@@ -13,10 +13,13 @@
 // machine: the busy time of all CPUs (Linux /proc/stat) minus this process's own CPU time.
 // While they take more than `busy_cores` (two windows in a row), it probes: one window on
 // one thread fewer (one more when on a single thread), kept when its time per step is at
-// least `gain` below the mean of the two windows before it. A window `slow` times slower than the
-// best recent one on the same count starts the probes too: on a virtual machine the host's
-// other guests can slow both threads without showing in /proc/stat (measured here: 2-thread
-// steps at 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does
+// least `gain` below the mean of the two windows before it; a probe to fewer threads is kept
+// unless its time is more than `keep_fewer` above that mean (a tie goes to fewer threads:
+// under contention they are the count whose speed the other processes cannot take, and they
+// leave a core to them). A window `slow` times slower than the best recent one on the same
+// count starts the probes too: on a virtual machine the host's other guests can slow both
+// threads without showing in /proc/stat (measured here: 2-thread steps at 4.1 ms, then
+// 8.1 ms, with this process alone using 1.8 cores). A probe that does
 // not pay doubles the wait before the next one (from `first_wait` up to `longest_wait`).
 // When the others leave, it probes one thread more at once. On a quiet machine it never
 // probes; it then costs two clock reads per step and one read of /proc/stat per window.
@@ -53,7 +56,13 @@ class ThreadGovernor {
                                 // busy 1e5-particle run was noise enough to keep a probe
                                 // that did not pay)
     double busy_cores = 0.3;    // other processes' load that starts the probes [cores]
-    double gain = 0.03;         // a probe is kept when this much faster per step
+    double gain = 0.03;         // a probe to more threads is kept when this much faster
+                                // per step (and any probe on a quiet machine)
+    double keep_fewer = 0.03;   // while contended, a probe to fewer threads is kept unless
+                                // it is this much slower per step: a tie goes to fewer
+                                // threads (with a 3 % gain asked of them too, the comparable
+                                // case stayed on two threads after half its probes, at
+                                // 0.88-0.92 of a one-thread run; README, Step cost)
     double first_wait = 4.0;    // [s] after a probe that did not pay, doubled each time
                                 // (with 1 s, the probes of a busy 1e5-particle run cost it
                                 // 6-10 % in bench_step's 15-30 s runs)
