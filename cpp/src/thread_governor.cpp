@@ -80,12 +80,19 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
   auto& best = best_cost_[static_cast<std::size_t>(probing_ ? probe_team_ : cur_)];
   best = best > 0 ? std::min(best * (1 + set_.forget), cost) : cost;
   if (probing_) {
-    probing_ = false;
     const bool fewer = contended_ && probe_team_ < cur_;
-    if (fewer ? cost <= ref_cost_ * (1 + set_.keep_fewer) : cost < ref_cost_ * (1 - set_.gain)) {
+    probe_cost_ = probe_windows_ > 0 ? std::min(probe_cost_, cost) : cost;
+    ++probe_windows_;
+    if (fewer && probe_windows_ < set_.fewer_windows) {  // judged on its faster window
+      open(now);
+      return;
+    }
+    probing_ = false;
+    const double c = probe_cost_;
+    if (fewer ? c <= ref_cost_ * (1 + set_.keep_fewer) : c < ref_cost_ * (1 - set_.gain)) {
       cur_ = probe_team_;
       ++switches_;
-      ref_cost_ = cost;
+      ref_cost_ = c;
       last_cost_ = 0;
       wait_ = set_.first_wait;
     } else {
@@ -115,6 +122,7 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
     if (target > 0 && now.wall >= next_probe_) {
       probing_ = true;
       probe_team_ = target;
+      probe_windows_ = 0;
       ++probes_;
     }
   }

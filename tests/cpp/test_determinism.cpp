@@ -125,6 +125,7 @@ TEST_CASE("determinism: a run whose thread count changes at every step is bitwis
   s.busy_cores = -1;
   s.gain = -1e9;
   s.keep_fewer = 1e9;
+  s.fewer_windows = 1;
   s.first_wait = s.longest_wait = 0;
   changing.set_thread_governor(s);
   changing.advance(1e9, 30);

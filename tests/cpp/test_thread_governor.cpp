@@ -114,6 +114,27 @@ TEST_CASE("thread governor: a busy core on which two threads are no faster goes 
   CHECK(g.probes() <= 8);
 }
 
+TEST_CASE("thread governor: a probe to fewer threads is judged on the faster of two windows") {
+  // A busy core, one thread 4 % faster than two, but the first window after each switch to
+  // one thread 12 % slower (the host's swings, or the scheduler settling): judged on that
+  // window alone the probe fails and the run stays on two threads until the next one.
+  ThreadGovernor g;
+  Machine m;
+  m.others = [](double) { return 1.0; };
+  int last = 2;
+  double since = 0;
+  m.cost = [&](int team, double t) {
+    if (team != last) since = t;
+    last = team;
+    if (team == 2) return 5.0e-3;
+    return t - since < 0.25 ? 5.6e-3 : 4.8e-3;
+  };
+  m.run(g, 2, 2.0);
+  const auto at = m.run(g, 2, 60.0, 2.0);
+  CHECK(share(at, 1) > 0.97);
+  CHECK(g.switches() == 1);
+}
+
 TEST_CASE("thread governor: a slowdown /proc/stat does not show starts the probes") {
   // A host's other guests on the same cores: both threads slower, no other process visible.
   ThreadGovernor g;

@@ -8,28 +8,29 @@
 // count can change between any two steps: only the speed changes.
 //
 // The governor times the steps in windows of at least `window` seconds of stepping (the time
-// between steps, such as a run's probes and output, is left out). It watches the CPU time
-// that other processes (and, in a virtual machine, its host: steal time) take from the
-// machine: the busy time of all CPUs (Linux /proc/stat) minus this process's own CPU time.
-// While they take more than `busy_cores` (two windows in a row), it probes: one window on
-// one thread fewer (one more when on a single thread), kept when its time per step is at
-// least `gain` below the mean of the two windows before it; a probe to fewer threads is kept
-// unless its time is more than `keep_fewer` above that mean (a tie goes to fewer threads:
-// under contention they are the count whose speed the other processes cannot take, and they
-// leave a core to them). A window `slow` times slower than the best recent one on the same
-// count starts the probes too: on a virtual machine the host's other guests can slow both
-// threads without showing in /proc/stat (measured here: 2-thread steps at 4.1 ms, then
-// 8.1 ms, with this process alone using 1.8 cores). A probe that does
-// not pay doubles the wait before the next one (from `first_wait` up to `longest_wait`).
-// When the others leave, it probes one thread more at once. On a quiet machine it never
-// probes; it then costs two clock reads per step and one read of /proc/stat per window.
-// Without /proc/stat it probes on the doubling schedule alone.
+// between steps, such as a run's probes and output, is left out). It watches the CPU time that
+// other processes (and, in a virtual machine, its host: steal time) take from the machine: the
+// busy time of all CPUs (Linux /proc/stat) minus this process's own CPU time. While they take
+// more than `busy_cores` (two windows in a row), it probes one thread fewer (one more when on
+// a single thread). A probe to more threads lasts one window and is kept when its time per
+// step is at least `gain` below the mean of the two windows before it. A probe to fewer
+// threads lasts `fewer_windows` windows and is kept unless the faster one's time is more than
+// `keep_fewer` above that mean: a tie goes to fewer threads, whose speed the other processes
+// cannot take, and which leave a core to them. A window `slow` times slower than the best
+// recent one on the same count starts the probes too: on a virtual machine the host's other
+// guests can slow both threads without showing in /proc/stat (measured here: 2-thread steps at
+// 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does not pay
+// doubles the wait before the next one (from `first_wait` up to `longest_wait`). When the
+// others leave, it probes one thread more at once. On a quiet machine it never probes; it then
+// costs two clock reads per step and one read of /proc/stat per window. Without /proc/stat it
+// probes on the doubling schedule alone.
 //
 // Tried before in another form and dropped (README, Step cost): probes on a fixed schedule
 // (1 s windows after 30, 60, 120 ... s) cost a quiet run 6 % and gained nothing on a busy
 // core, where two threads then ran as fast as one. The probes here come only with
-// contention, and the busy-core runs of bench_step.md (e) now find two threads at 0.82-0.93
-// of one.
+// contention; with ties to fewer threads and two-window probes the busy-core A/B rounds of
+// benchmarks/results/bench_step_ab_governor_tie.md find two threads at 0.93-1.06 of one
+// (median 1.00 on both cases).
 #pragma once
 
 #include <sphflume/core/real.hpp>
@@ -63,6 +64,10 @@ class ThreadGovernor {
                                 // threads (with a 3 % gain asked of them too, the comparable
                                 // case stayed on two threads after half its probes, at
                                 // 0.88-0.92 of a one-thread run; README, Step cost)
+    Index fewer_windows = 2;    // such a probe lasts this many windows and is judged on the
+                                // faster of them (one window of 0.25 s, 5 % noisier than the
+                                // 3 % asked, left the comparable case on two threads at 0.77
+                                // of one in the suite's busy-core run of 2026-12-23)
     double first_wait = 4.0;    // [s] after a probe that did not pay, doubled each time
                                 // (with 1 s, the probes of a busy 1e5-particle run cost it
                                 // 6-10 % in bench_step's 15-30 s runs)
@@ -102,6 +107,8 @@ class ThreadGovernor {
   double window_busy_ = 0;  // wall time inside the window's steps [s]
   bool probing_ = false;
   int probe_team_ = 0;
+  Index probe_windows_ = 0;  // windows of the probe so far
+  double probe_cost_ = 0;    // the probe's fastest window so far [s per step]
   double ref_cost_ = 0;   // mean time per step of the last two windows at cur_ [s]
   double last_cost_ = 0;  // of the last window at cur_ [s]; 0 after a switch
   bool contended_ = false;
