@@ -80,7 +80,7 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
   auto& best = best_cost_[static_cast<std::size_t>(probing_ ? probe_team_ : cur_)];
   best = best > 0 ? std::min(best * (1 + set_.forget), cost) : cost;
   if (probing_) {
-    const bool fewer = contended_ && probe_team_ < cur_;
+    const bool fewer = probe_fewer_;
     probe_cost_ = probe_windows_ > 0 ? std::min(probe_cost_, cost) : cost;
     ++probe_windows_;
     if (fewer && probe_windows_ < set_.fewer_windows) {  // judged on its faster window
@@ -123,6 +123,10 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
       probing_ = true;
       probe_team_ = target;
       probe_windows_ = 0;
+      // The tie rule and the second window need contention that was measured: without
+      // /proc/stat every window counts as contended, and on a quiet machine a tie would
+      // then take threads away one at a time (a probe back must be `gain` faster).
+      probe_fewer_ = contended && measured && target < cur_;
       ++probes_;
     }
   }

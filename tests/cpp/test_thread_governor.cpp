@@ -97,6 +97,10 @@ TEST_CASE("thread governor: a busy core on which two threads still pay stays on 
   CHECK(share(at, 2) > 0.97);
   CHECK(g.switches() == 0);
   CHECK(g.probes() <= 8);
+  // Each probe to one thread lasts two windows of 37 steps (0.25 s at 6.8 ms), the last one
+  // perhaps cut short by the end of the run.
+  CHECK(at[1] <= g.probes() * 2 * 37);
+  CHECK(at[1] > (g.probes() - 1) * 2 * 37);
 }
 
 TEST_CASE("thread governor: a busy core on which two threads are no faster goes to one") {
@@ -157,6 +161,19 @@ TEST_CASE("thread governor: without /proc/stat it probes on the doubling schedul
   CHECK(share(at, 2) > 0.99);
   CHECK(g.probes() >= 1);
   CHECK(g.probes() <= 6);  // 1 + waits of 8, 16, 32, 64 s within 120 s
+  CHECK(g.switches() == 0);
+}
+
+TEST_CASE("thread governor: without /proc/stat a tie keeps the threads") {
+  // Without /proc/stat every window counts as contended; a quiet machine on which one thread
+  // is within 1 % of two must not lose its second thread to the tie rule (a probe back would
+  // need a 3 % gain).
+  ThreadGovernor g;
+  Machine m;
+  m.proc_stat = false;
+  m.cost = [](int team, double) { return team == 2 ? 5.0e-3 : 5.05e-3; };
+  const auto at = m.run(g, 2, 120.0);
+  CHECK(share(at, 2) > 0.97);
   CHECK(g.switches() == 0);
 }
 

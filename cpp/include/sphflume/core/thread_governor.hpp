@@ -13,17 +13,20 @@
 // busy time of all CPUs (Linux /proc/stat) minus this process's own CPU time. While they take
 // more than `busy_cores` (two windows in a row), it probes one thread fewer (one more when on
 // a single thread). A probe to more threads lasts one window and is kept when its time per
-// step is at least `gain` below the mean of the two windows before it. A probe to fewer
-// threads lasts `fewer_windows` windows and is kept unless the faster one's time is more than
-// `keep_fewer` above that mean: a tie goes to fewer threads, whose speed the other processes
-// cannot take, and which leave a core to them. A window `slow` times slower than the best
-// recent one on the same count starts the probes too: on a virtual machine the host's other
-// guests can slow both threads without showing in /proc/stat (measured here: 2-thread steps at
-// 4.1 ms, then 8.1 ms, with this process alone using 1.8 cores). A probe that does not pay
-// doubles the wait before the next one (from `first_wait` up to `longest_wait`). When the
-// others leave, it probes one thread more at once. On a quiet machine it never probes; it then
-// costs two clock reads per step and one read of /proc/stat per window. Without /proc/stat it
-// probes on the doubling schedule alone.
+// step is at least `gain` below the mean of the two windows before it (the one window before
+// it, right after the machine changed: then the first probe is judged against a single
+// window). A probe to fewer threads lasts `fewer_windows` windows and is kept unless the
+// faster one's time is more than `keep_fewer` above that mean: a tie goes to fewer threads,
+// whose speed the other processes cannot take, and which leave a core to them. The tie and
+// the second window need contention that /proc/stat measured; without it every window counts as contended, and a
+// probe to fewer threads is kept only when `gain` faster, on one window. A window `slow` times
+// slower than the best recent one on the same count starts the probes too: on a virtual
+// machine the host's other guests can slow both threads without showing in /proc/stat
+// (measured here: 2-thread steps at 4.1 ms, then 8.1 ms, with this process alone using 1.8
+// cores). A probe that does not pay doubles the wait before the next one (from `first_wait` up
+// to `longest_wait`). When the others leave, it probes one thread more at once. On a quiet
+// machine it never probes; it then costs two clock reads per step and one read of /proc/stat
+// per window. Without /proc/stat it probes on the doubling schedule alone.
 //
 // Tried before in another form and dropped (README, Step cost): probes on a fixed schedule
 // (1 s windows after 30, 60, 120 ... s) cost a quiet run 6 % and gained nothing on a busy
@@ -58,12 +61,13 @@ class ThreadGovernor {
                                 // that did not pay)
     double busy_cores = 0.3;    // other processes' load that starts the probes [cores]
     double gain = 0.03;         // a probe to more threads is kept when this much faster
-                                // per step (and any probe on a quiet machine)
-    double keep_fewer = 0.03;   // while contended, a probe to fewer threads is kept unless
-                                // it is this much slower per step: a tie goes to fewer
-                                // threads (with a 3 % gain asked of them too, the comparable
-                                // case stayed on two threads after half its probes, at
-                                // 0.88-0.92 of a one-thread run; README, Step cost)
+                                // per step (so is any probe without /proc/stat)
+    double keep_fewer = 0.03;   // under measured contention a probe to fewer threads is kept
+                                // unless it is this much slower per step: a tie goes to
+                                // fewer threads (with a 3 % gain asked of them too, the
+                                // comparable case stayed on two threads in 2 of 6 busy-core
+                                // runs, at 0.90 and 0.99 of a one-thread run;
+                                // benchmarks/results/bench_step_ab_governor_tie.md)
     Index fewer_windows = 2;    // such a probe lasts this many windows and is judged on the
                                 // faster of them (one window of 0.25 s, 5 % noisier than the
                                 // 3 % asked, left the comparable case on two threads at 0.77
@@ -107,6 +111,7 @@ class ThreadGovernor {
   double window_busy_ = 0;  // wall time inside the window's steps [s]
   bool probing_ = false;
   int probe_team_ = 0;
+  bool probe_fewer_ = false;  // the probe is to fewer threads under measured contention
   Index probe_windows_ = 0;  // windows of the probe so far
   double probe_cost_ = 0;    // the probe's fastest window so far [s per step]
   double ref_cost_ = 0;   // mean time per step of the last two windows at cur_ [s]
