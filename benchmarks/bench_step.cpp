@@ -383,6 +383,7 @@ int run(const Options& o) {
     << ", \"depth\": " << num(c.depth) << ", \"length\": " << num(scene.length)
     << ", \"dt\": " << num(sim.dt())
     << ", \"omp_wait_policy\": " << json_string(std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "")
+    << ", \"gomp_spincount\": " << json_string(std::getenv("GOMP_SPINCOUNT") ? std::getenv("GOMP_SPINCOUNT") : "")
     << ", \"list_refreshes\": " << sim.list_refreshes()
     << ", \"list_reuse\": " << (c.list_reuse ? "true" : "false")
     << ", \"list_skin\": " << num(c.list_skin)
@@ -407,10 +408,13 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // The engine's wait policy (README, Performance): OpenMP threads that wait at a barrier sleep
-  // instead of spinning, so that a busy second core does not stall every parallel region. The
-  // OpenMP runtime reads it when it loads, so the benchmark sets it and starts itself again.
+  // The engine's wait policy, as the Python package sets it (python/sphflume/__init__.py;
+  // README, Step cost): OpenMP threads that wait at a barrier spin for GOMP_SPINCOUNT = 3000
+  // (some 30 us), then sleep, so that a busy second core does not stall every parallel region.
+  // The OpenMP runtime reads both when it loads, so the benchmark sets them and starts itself
+  // again. Either one set by the caller wins, and one set alone is not completed by the other.
   if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    if (std::getenv("GOMP_SPINCOUNT") == nullptr) setenv("GOMP_SPINCOUNT", "3000", 1);
     setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     execv("/proc/self/exe", argv);
     std::cerr << "bench_step: could not restart with OMP_WAIT_POLICY=PASSIVE; continuing\n";

@@ -2,7 +2,7 @@
 
 The issue's target: a 2-thread run must never be slower than a 1-thread run when another job
 takes a core. Each round runs, with a Python busy loop on one core, engine A at 1 and 2
-threads, then engine B at 1 and 2 threads (OMP_WAIT_POLICY=PASSIVE, the engine's default), on
+threads, then engine B at 1 and 2 threads (the engine's default wait, which bench_step sets), on
 the DualSPHysics-comparable case and on the flume's effect set at 1e5 particles; a quiet pass
 (no spinner) of the same runs follows, so that the cost of a change on a quiet machine is
 measured in the same sitting. Medians over the rounds; writes
@@ -39,7 +39,8 @@ CASES = [("DualSPHysics-comparable (dp = 4 mm)", 14_000, DUAL_EFFECTS, 1.414, DU
 
 def rate(exe: Path, n: int, threads: int, timing, effects, hdp) -> float:
     eff = for_exe(known_flags(exe), effects)
-    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    # The engine's default wait (bench_step sets it when the caller sets none).
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     out = subprocess.run(bench_cmd(exe, n, threads, timing, eff, hdp), env=env, check=True,
                          capture_output=True, text=True).stdout
     line = [ln for ln in out.splitlines() if ln.startswith("{")][-1]
@@ -75,7 +76,7 @@ def main() -> None:
     lines = ["# A busy second core: two engines side by side", "",
              f"A = {args.label_a}, B = {args.label_b}. Rounds: {args.rounds}, each A 1T, A 2T, "
              "B 1T, B 2T back to back; `busy`: a Python busy loop spins on one core during the "
-             "round; `quiet`: nothing else runs. OMP_WAIT_POLICY=PASSIVE. Medians in M "
+             "round; `quiet`: nothing else runs. The engine's default wait. Medians in M "
              "particle-steps/s; 2 / 1 is the median of the per-round ratios.", "",
              "| machine | case | A 1T | A 2T | A 2 / 1 | B 1T | B 2T | B 2 / 1 | B / A at 2T |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

@@ -215,8 +215,9 @@ def _run_cmd(cmd: list[str], wait: bool = True) -> dict:
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     c0 = cpu_ticks()
     t0 = time.monotonic()
+    # No wait policy set here: bench_step sets the engine's default itself (OMP_WAIT_POLICY =
+    # PASSIVE after GOMP_SPINCOUNT = 3000 spins, as the package does) unless the caller set one.
     env = dict(os.environ)
-    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # the engine's default (README, Performance)
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
     wall = time.monotonic() - t0
     c1 = cpu_ticks()
@@ -375,13 +376,14 @@ def markdown(scaling: list[dict], effects: list[tuple[str, str, dict]], dual: li
     if busy:
         out.append("## (e) A busy second core\n")
         out.append("Another process spins on one core during each run (a Python busy loop). "
-                   "The engine as it runs: OpenMP threads wait passively "
-                   "(OMP_WAIT_POLICY=PASSIVE, the engine's default) and the run-time thread "
-                   "count (thread_governor.hpp, `--adaptive-threads on`, the default) runs a "
-                   "step on fewer threads while that is measured to be faster. For comparison "
-                   "the fixed thread count (`--adaptive-threads off`), with passive and with "
-                   "spinning (ACTIVE) waits. `steps at 1 / 2 threads`: the 2-thread run's "
-                   "steps, warm-up included.\n")
+                   "The engine as it runs: OpenMP threads spin briefly, then sleep "
+                   "(`default`: OMP_WAIT_POLICY=PASSIVE with GOMP_SPINCOUNT=3000, the "
+                   "engine's default) and the run-time thread count (thread_governor.hpp, "
+                   "`--adaptive-threads on`, the default) runs a step on fewer threads while "
+                   "that is measured to be faster. For comparison the fixed thread count "
+                   "(`--adaptive-threads off`), with the default, purely passive (PASSIVE, "
+                   "no spin) and spinning (ACTIVE) waits. `steps at 1 / 2 threads`: the "
+                   "2-thread run's steps, warm-up included.\n")
         out.append("| case | wait policy | run-time thread count | 1 thread [M/s] | "
                    "2 threads [M/s] | 2 / 1 | steps at 1 / 2 threads |")
         out.append("|---|---|---|---:|---:|---:|---|")
@@ -513,6 +515,7 @@ def list_reuse(exe: Path, rounds: int, timing) -> list[dict]:
 
 def busy_core(exe: Path, timing) -> list[dict]:
     """1 and 2 threads while a second process keeps one core busy."""
+    saved = {var: os.environ.get(var) for var in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     out = []
     try:
@@ -521,8 +524,12 @@ def busy_core(exe: Path, timing) -> list[dict]:
                 ("flume effect set, 1e5 particles", 100_000, FULL_EFFECTS, 1.5, SIZES[100_000])]:
             # The engine as it runs (passive waits, the run-time thread count), then with a
             # fixed thread count, passive and spinning, for comparison.
-            for policy, adaptive in (("PASSIVE", "on"), ("PASSIVE", "off"), ("ACTIVE", "off")):
-                os.environ["OMP_WAIT_POLICY"] = policy
+            for policy, adaptive in (("default", "on"), ("default", "off"), ("PASSIVE", "off"),
+                                     ("ACTIVE", "off")):
+                for var in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT"):
+                    os.environ.pop(var, None)
+                if policy != "default":  # else bench_step sets the engine's default itself
+                    os.environ["OMP_WAIT_POLICY"] = policy
                 e = dict(eff, **{"adaptive-threads": adaptive})
                 one = _run_cmd(bench_cmd(exe, n, 1, timing(t), e, hdp), wait=False)
                 two = _run_cmd(bench_cmd(exe, n, 2, timing(t), e, hdp), wait=False)
@@ -535,7 +542,10 @@ def busy_core(exe: Path, timing) -> list[dict]:
                     f"{out[-1]['one'] / 1e6:.3f}, 2 threads {out[-1]['two'] / 1e6:.3f} M/s "
                     f"(steps at 1 / 2 threads: {at})")
     finally:
-        os.environ.pop("OMP_WAIT_POLICY", None)
+        for var, value in saved.items():  # the caller's settings back, for section (f)
+            os.environ.pop(var, None)
+            if value is not None:
+                os.environ[var] = value
         spin.kill()
         spin.wait()
     return out

@@ -8,10 +8,17 @@ from __future__ import annotations
 
 import os as _os
 
-# OpenMP threads that wait at a barrier sleep rather than spin: with the other core busy, a
+# OpenMP threads that wait at a barrier spin briefly, then sleep: with the other core busy, a
 # spinning 2-thread run fell to a third of a 1-thread run, a passive one stays ahead of it
-# (benchmarks/results/bench_step.md, busy second core). The runtime reads this when the engine
-# loads, so it is set before the import; a value set by the user wins.
+# (benchmarks/results/bench_step.md, busy second core), and the run-time thread count moves a
+# contended run to fewer threads. A short spin first (GOMP_SPINCOUNT = 3000, some 30 us)
+# saves the sleeping thread's wake-up at the start of most of a step's ~30 parallel regions:
+# 1.06-1.14 times on the small cases on two threads, the flume set unchanged, a busy core no
+# slower (README, Step cost). The runtime reads these when the engine loads, so they are set
+# before the import; a wait policy or spin count set by the user wins (and one set alone is
+# not completed by the other: GOMP_SPINCOUNT would override OMP_WAIT_POLICY=ACTIVE).
+if "OMP_WAIT_POLICY" not in _os.environ and "GOMP_SPINCOUNT" not in _os.environ:
+    _os.environ["GOMP_SPINCOUNT"] = "3000"
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from sphflume._core import __version__ as _core_version
