@@ -127,19 +127,22 @@ def test_validation_data_is_carried_by_the_package() -> None:
         assert 0.99 <= Z.min() <= 1.3 and Z.max() > 3.0
 
 
-def _wait_env(**env) -> tuple[str | None, str | None]:
-    """OMP_WAIT_POLICY and GOMP_SPINCOUNT after `import sphflume` in a fresh interpreter."""
+def _wait_env(**env) -> tuple[str | None, str | None, str]:
+    """OMP_WAIT_POLICY, GOMP_SPINCOUNT and the run summary's `waits:` text after `import
+    sphflume` in a fresh interpreter."""
     base = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
-    code = ("import os, sphflume; print(os.environ.get('OMP_WAIT_POLICY'), "
-            "os.environ.get('GOMP_SPINCOUNT'))")
+    code = ("import os, sphflume, sphflume.runner as r; print(os.environ.get('OMP_WAIT_POLICY'),"
+            " os.environ.get('GOMP_SPINCOUNT')); print(r.wait_policy())")
     out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, check=True,
-                         capture_output=True, text=True).stdout.split()
-    return tuple(None if v == "None" else v for v in out)
+                         capture_output=True, text=True).stdout.splitlines()
+    policy, spin = (None if v == "None" else v for v in out[0].split())
+    return policy, spin, out[1]
 
 
 def test_the_package_sets_the_engines_wait_unless_the_user_set_one():
-    # Threads spin 3000 times, then sleep (README, Step cost); the runtime reads both at load.
-    assert _wait_env() == ("PASSIVE", "3000")
+    # Threads spin 3000 times, then sleep (README, Step cost); the runtime reads both at load,
+    # and a run's summary prints them.
+    assert _wait_env() == ("PASSIVE", "3000", "OMP_WAIT_POLICY=PASSIVE, GOMP_SPINCOUNT=3000")
     # A policy set by the user is not overridden by a spin count (which would win over it).
-    assert _wait_env(OMP_WAIT_POLICY="ACTIVE") == ("ACTIVE", None)
-    assert _wait_env(GOMP_SPINCOUNT="0") == ("PASSIVE", "0")
+    assert _wait_env(OMP_WAIT_POLICY="ACTIVE") == ("ACTIVE", None, "OMP_WAIT_POLICY=ACTIVE")
+    assert _wait_env(GOMP_SPINCOUNT="0")[:2] == ("PASSIVE", "0")

@@ -28,7 +28,10 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_WRITE, EXIT_INTERRUPTED
 def _cmd_info(args: argparse.Namespace) -> int:
     print(f"sphflume {__version__}")
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
-    print(f"OpenMP: {'yes' if _core.openmp else 'no'}, threads: {_core.max_threads()}")
+    from sphflume.runner import wait_policy
+
+    print(f"OpenMP: {'yes' if _core.openmp else 'no'}, threads: {_core.max_threads()}, "
+          f"waits: {wait_policy()}")
     combos = _core.supported_combinations()
     print(f"compiled effect combinations ({len(combos)}, kernel/diffusion/viscosity/pressure_form):")
     for c in combos:

@@ -261,6 +261,14 @@ class _StopFlag:
                 signal.signal(sig, handler)
 
 
+
+def wait_policy() -> str:
+    """How the engine's OpenMP threads wait at a barrier, as the runtime read it at load
+    (sphflume/__init__.py sets the default unless the user set either variable)."""
+    policy = os.environ.get("OMP_WAIT_POLICY", "unset")
+    spin = os.environ.get("GOMP_SPINCOUNT")
+    return f"OMP_WAIT_POLICY={policy}" + (f", GOMP_SPINCOUNT={spin}" if spin else "")
+
 def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[str]:
     d = scene.meta["derived"]
     lines = [f"case {case.case.name}: H = {case.flow.H} m, s = {case.flow.s}, "
@@ -345,7 +353,7 @@ def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[st
         adapt = ("fewer while that is measured to be faster" if case.run.adaptive_threads
                  else "fixed")
         lines.append(f"  threads: {_core.max_threads()} ({adapt}; run.threads, "
-                     "run.adaptive_threads)")
+                     f"run.adaptive_threads); waits: {wait_policy()}")
     for w in case_mod.warnings_for(case):
         lines.append(f"  warning: {w}")
     return lines
