@@ -522,8 +522,8 @@ def busy_core(exe: Path, timing) -> list[dict]:
         for label, n, eff, hdp, t in [
                 ("DualSPHysics-comparable (dp = 4 mm)", 14_000, DUAL_EFFECTS, 1.414, DUALSPH_TIMING),
                 ("flume effect set, 1e5 particles", 100_000, FULL_EFFECTS, 1.5, SIZES[100_000])]:
-            # The engine as it runs (passive waits, the run-time thread count), then with a
-            # fixed thread count, passive and spinning, for comparison.
+            # The engine as it runs (its default wait, the run-time thread count), then with a
+            # fixed thread count: the default wait, purely passive and spinning, for comparison.
             for policy, adaptive in (("default", "on"), ("default", "off"), ("PASSIVE", "off"),
                                      ("ACTIVE", "off")):
                 for var in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT"):

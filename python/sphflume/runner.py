@@ -261,13 +261,13 @@ class _StopFlag:
                 signal.signal(sig, handler)
 
 
-
 def wait_policy() -> str:
     """How the engine's OpenMP threads wait at a barrier, as the runtime read it at load
     (sphflume/__init__.py sets the default unless the user set either variable)."""
     policy = os.environ.get("OMP_WAIT_POLICY", "unset")
     spin = os.environ.get("GOMP_SPINCOUNT")
     return f"OMP_WAIT_POLICY={policy}" + (f", GOMP_SPINCOUNT={spin}" if spin else "")
+
 
 def describe(case: Case, scene: Scene, sim: Simulation | None = None) -> list[str]:
     d = scene.meta["derived"]

@@ -17,16 +17,16 @@
 // it, right after the machine changed: then the first probe is judged against a single
 // window). A probe to fewer threads lasts `fewer_windows` windows and is kept unless the
 // faster one's time is more than `keep_fewer` above that mean: a tie goes to fewer threads,
-// whose speed the other processes cannot take, and which leave a core to them. The tie and
-// the second window need contention that /proc/stat measured; without it every window counts as contended, and a
-// probe to fewer threads is kept only when `gain` faster, on one window. A window `slow` times
-// slower than the best recent one on the same count starts the probes too: on a virtual
-// machine the host's other guests can slow both threads without showing in /proc/stat
-// (measured here: 2-thread steps at 4.1 ms, then 8.1 ms, with this process alone using 1.8
-// cores). A probe that does not pay doubles the wait before the next one (from `first_wait` up
-// to `longest_wait`). When the others leave, it probes one thread more at once. On a quiet
-// machine it never probes; it then costs two clock reads per step and one read of /proc/stat
-// per window. Without /proc/stat it probes on the doubling schedule alone.
+// whose speed the other processes cannot take, and which leave a core to them. The tie and the
+// second window need contention that /proc/stat measured; without it every window counts as
+// contended, and a probe to fewer threads is kept only when `gain` faster, on one window. A
+// window `slow` times slower than the best recent one on the same count starts the probes too:
+// on a virtual machine the host's other guests can slow both threads without showing in
+// /proc/stat (measured here: 2-thread steps at 4.1 ms, then 8.1 ms, with this process alone
+// using 1.8 cores). A probe that does not pay doubles the wait before the next one (from
+// `first_wait` up to `longest_wait`). When the others leave, it probes one thread more at
+// once. On a quiet machine it never probes; it then costs two clock reads per step and one
+// read of /proc/stat per window. Without /proc/stat it probes on the doubling schedule alone.
 //
 // Tried before in another form and dropped (README, Step cost): probes on a fixed schedule
 // (1 s windows after 30, 60, 120 ... s) cost a quiet run 6 % and gained nothing on a busy
