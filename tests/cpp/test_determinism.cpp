@@ -277,6 +277,42 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
   }
 }
 
+TEST_CASE("determinism: the wavefront's walls (run in their blocks' tasks) equal the gather loop's") {
+  // The DBC bed's continuity is a gather over each wall's fluid neighbours, the same code in
+  // both loops; the wavefront runs each block's walls inside its task (pair_loop.hpp,
+  // symmetric_rates), on two threads in whatever order the waits allow. Every wall's density
+  // rate must be the gather loop's bit for bit, and the bed must have a rate at all.
+  Config cfg = make_config(true, sphflume::IntegratorKind::symplectic, 160, 12);
+  cfg.depth = 12 * kDp;
+  const sphflume::ParticleInit init = make_block(true, 5, 160, 12);
+  auto rates = [&](bool symmetric) {
+    Config c = cfg;
+    c.symmetric_pairs = symmetric;
+    set_threads(2);
+    sphflume::Simulation sim(c, init);
+    sim.set_adaptive_threads(false);
+    sim.evaluate_rates_now();
+    set_threads(1);
+    const auto& f = sim.particles().fields;
+    std::vector<Real> wall_rate(init.kind.size(), 0);
+    const auto& id = f.integer("id").data;
+    const auto& kind = f.integer("kind").data;
+    const auto& drho = f.real("density_rate").data;
+    for (std::size_t i = 0; i < id.size(); ++i)
+      if (kind[i] != 0) wall_rate[static_cast<std::size_t>(id[i])] = drho[i];
+    return wall_rate;
+  };
+  const std::vector<Real> gather = rates(false), wavefront = rates(true);
+  std::size_t differ = 0, moving = 0;
+  for (std::size_t i = 0; i < gather.size(); ++i) {
+    if (init.kind[i] == 0) continue;
+    differ += gather[i] != wavefront[i] ? 1 : 0;
+    moving += gather[i] != 0 ? 1 : 0;
+  }
+  CHECK(differ == 0);
+  CHECK(moving > 100);  // the top bed layer (160 walls) sees the fluid
+}
+
 TEST_CASE("determinism: a long block with its list rebuilt over the old order at every half step") {
   // list_skin = 0: the list is built again before every half step from the moved positions
   // over the particles' old order (Simulation::refresh_list_if_needed), so a pair's higher

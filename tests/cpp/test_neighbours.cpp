@@ -339,6 +339,34 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
   }
   CHECK(listed == fluid);
   CHECK(std::count(seen.begin(), seen.end(), 1) == static_cast<std::ptrdiff_t>(fluid));
+  // The tasks' walls: every wall in exactly one task, the task of its cell (a cell's fluid
+  // and walls never in two tasks): the wavefront runs a block's walls with its fluid rows.
+  std::vector<int> wall_seen(n, 0);
+  std::vector<Index> cell_task(static_cast<std::size_t>(grid.nx() * grid.ny()), -1);
+  std::size_t walls = 0, split_cells = 0;
+  auto cell_of = [&](Index a) { return indirect ? grid.cell_of_input(a) : grid.cell_of(a); };
+  auto claim = [&](Index a, Index t) {
+    Index& owner = cell_task[static_cast<std::size_t>(cell_of(a))];
+    if (owner >= 0 && owner != t) ++split_cells;
+    owner = t;
+  };
+  const Index ntasks = sym.colour_end(sym.colours() - 1);
+  for (Index t = 0; t < ntasks; ++t) {
+    for (Index k = sym.task_begin(t); k < sym.task_end(t); ++k) claim(sym.task_particles()[k], t);
+    for (Index k = sym.task_wall_begin(t); k < sym.task_wall_end(t); ++k) {
+      const Index w = sym.task_walls()[k];
+      ++walls;
+      ++wall_seen[static_cast<std::size_t>(w)];
+      CHECK(kind[w] != 0);
+      claim(w, t);
+    }
+  }
+  const auto wall_count = static_cast<std::size_t>(n - fluid);
+  CHECK(wall_count > 0);
+  CHECK(walls == wall_count);
+  CHECK(std::count(wall_seen.begin(), wall_seen.end(), 1) ==
+        static_cast<std::ptrdiff_t>(wall_count));
+  CHECK(split_cells == 0);
   // The wavefront's precondition (pair_loop.hpp, symmetric_rates): a list over the sorted
   // order is in cell order (over the random points' order it is not), and then, with blocks
   // of whole columns, every up entry of a task lies in its own block, in the next one, or

@@ -91,6 +91,12 @@ class NeighbourList {
   Index task_begin(Index t) const { return task_start_[static_cast<std::size_t>(t)]; }
   Index task_end(Index t) const { return task_start_[static_cast<std::size_t>(t) + 1]; }
   const Index* task_particles() const { return task_particles_.data(); }
+  // The wall particles of each task's cells (every wall in exactly one task), in the grid's
+  // order: the wavefront runs a block's walls with its fluid, while their fluid neighbours'
+  // rows are in the caches (symmetric_rates).
+  Index task_wall_begin(Index t) const { return task_wall_start_[static_cast<std::size_t>(t)]; }
+  Index task_wall_end(Index t) const { return task_wall_start_[static_cast<std::size_t>(t) + 1]; }
+  const Index* task_walls() const { return task_walls_.data(); }
 
   // With AVX2 the candidate test runs four candidates at a time and their entries are
   // compressed into the row by a shuffle table (same entries, same order as one at a time).
@@ -253,6 +259,8 @@ class NeighbourList {
     task_particles_.clear();
     task_particles_.reserve(static_cast<std::size_t>(n));
     task_start_.assign(1, 0);
+    task_walls_.clear();
+    task_wall_start_.assign(1, 0);
     colour_start_.assign(1, 0);
     for (Index colour = 0; colour < ncolours; ++colour) {
       for (Index J = colour / 2; J < by; J += 2) {
@@ -266,9 +274,11 @@ class NeighbourList {
                    s < start[static_cast<std::size_t>(cell + 1)]; ++s) {
                 const Index a = order == nullptr ? s : order[s];
                 if (kind[a] == 0) task_particles_.push_back(a);
+                else task_walls_.push_back(a);
               }
             }
           task_start_.push_back(static_cast<Index>(task_particles_.size()));
+          task_wall_start_.push_back(static_cast<Index>(task_walls_.size()));
         }
       }
       colour_start_.push_back(static_cast<Index>(task_start_.size()) - 1);
@@ -528,6 +538,7 @@ class NeighbourList {
   std::vector<Index> up_, walls_;  // symmetric: parts of each fluid row
   std::vector<char> wall_cell_;    // half, sorted builds: cells of the grid that hold walls
   std::vector<Index> task_particles_, task_start_, colour_start_;
+  std::vector<Index> task_walls_, task_wall_start_;
   bool in_cell_order_ = true;
 };
 

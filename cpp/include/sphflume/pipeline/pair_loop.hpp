@@ -535,7 +535,8 @@ inline void wait_done(const std::atomic<int>& flag) {
 // no two threads write one particle and every particle receives its terms in an order fixed
 // by the grid alone: bitwise the same for any thread count. The walls of a fluid row are
 // summed for the fluid alone (as in the gather loop); walls' own continuity is a gather over
-// their fluid neighbours, which needs no sums and runs after the tasks without a barrier.
+// their fluid neighbours, which needs no sums: in the wavefront each block's walls run in its
+// task, after its fluid rows; colour after colour they run after the tasks, without a barrier.
 template <int kForm, class K, class D, class V, class P>
 RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
                             physics::Prepared& pr, const NeighbourList& nl) {
@@ -640,12 +641,26 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
     auto finish_task = [&](Index task) {
       for (Index k = nl.task_begin(task); k < nl.task_end(task); ++k) finish(tp[k]);
     };
+    // A task's walls: each a gather over its fluid neighbours, which are the block's own and
+    // its neighbours' bottom rows, read moments before by the task and still in the caches.
+    // Run as a separate loop over all particles after the tasks, each column's walls read a
+    // short burst of rows from memory. Measured against that loop (A/B, 8 rounds, 2026-12-24,
+    // benchmarks/results/bench_step_ab_walls_in_tasks.md): 1.04 at 1e5 particles and 1.02
+    // at 1e6 on one thread, 1.02 on the comparable case on one thread; on two threads
+    // 0.99-1.03 (the loop after the tasks also filled the wavefront's tail).
+    const Index* tw = nl.task_walls();
+    auto walls_of = [&](Index task) {
+      Index np = 0;
+      for (Index k = nl.task_wall_begin(task); k < nl.task_wall_end(task); ++k)
+        np += wall_rates(t, v, pr, nl, tw[k]);
+      return t.wall_continuity ? np : Index(0);
+    };
     if (wavefront) {
       // The tasks are taken in the order's sequence from one shared counter (not an OpenMP
       // schedule, whose hand-out order the standard leaves open): every task an odd block
       // waits for lies earlier in the sequence, so it has been taken by a thread that runs
       // it, and even blocks never wait: no thread waits for ever, on any team size.
-      Index mine_pairs = 0;
+      Index mine_pairs = 0, mine_walls = 0;
       for (;;) {
         const Index q = next.fetch_add(1, std::memory_order_relaxed);
         if (q >= Index(order.size())) break;
@@ -656,10 +671,12 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
           if (j + 1 < ne) wait_done(done[static_cast<std::size_t>(e0 + j + 1)]);
           if (j + 1 == no) wait_done(done[static_cast<std::size_t>(e0)]);  // the seam
           mine_pairs += run(task);
+          mine_walls += walls_of(task);
           finish_task(task);
           if (j + 1 < ne) finish_task(e0 + j + 1);
         } else {
           mine_pairs += run(task);
+          mine_walls += walls_of(task);
           if (task == e0) finish_task(e0);
         }
         done[static_cast<std::size_t>(task)].store(1, std::memory_order_release);
@@ -668,6 +685,10 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
 #pragma omp atomic
 #endif
       fluid_pairs += mine_pairs;
+#if defined(SPHFLUME_HAVE_OPENMP)
+#pragma omp atomic
+#endif
+      wall_pairs += mine_walls;
     } else {
       for (Index colour = 0; colour < nl.colours(); ++colour) {
 #if defined(SPHFLUME_HAVE_OPENMP)
@@ -676,16 +697,16 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
         for (Index task = nl.colour_begin(colour); task < nl.colour_end(colour); ++task)
           fluid_pairs += run(task);
       }
-    }
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp for schedule(dynamic, 64) reduction(+ : wall_pairs) nowait
 #endif
-    for (Index a = 0; a < n; ++a) {
-      if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
-        const Index np = wall_rates(t, v, pr, nl, a);
-        if (t.wall_continuity) wall_pairs += np;
-      } else if (!wavefront) {
-        finish(a);
+      for (Index a = 0; a < n; ++a) {
+        if (v.kind[a] != static_cast<std::int64_t>(Kind::fluid)) {
+          const Index np = wall_rates(t, v, pr, nl, a);
+          if (t.wall_continuity) wall_pairs += np;
+        } else {
+          finish(a);
+        }
       }
     }
   }
