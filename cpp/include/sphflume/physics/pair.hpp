@@ -59,7 +59,7 @@ struct Prepared {
 
   // Scratch of the symmetric pair loop (pair_loop.hpp): the sums each particle receives from
   // its own pairs and from those of lower index, `size` reals, 64-byte aligned (a particle's
-  // eight sums are one cache line), left at zero by the loop itself (sums_zero) for the next
+  // eight or four sums are one cache line or half of one), left at zero by the loop itself (sums_zero) for the next
   // evaluation; `kept` tells whether the buffer kept its size and so its contents.
   Real* sums(std::size_t size, bool& kept) {
     kept = size == sums_size_ && sums_ != nullptr;
@@ -70,9 +70,6 @@ struct Prepared {
     return sums_;
   }
   bool sums_zero = false;
-  // What only a particle's own pairs give it (the viscous time-step bound, the wall part of
-  // the acceleration), written by its own task.
-  std::vector<Real> own;
 
  private:
   // `size` zeroed reals in `storage`, the first on a kAlign-byte boundary.

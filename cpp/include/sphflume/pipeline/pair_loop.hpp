@@ -251,18 +251,22 @@ FluidSums fluid_sums(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr
 }
 
 // The symmetric loop's per-particle sums (Prepared::sums): what a particle receives from its
-// own pairs and from those of lower index, eight to a particle (one cache line), and what it
-// receives from its own pairs alone (Prepared::own). The viscous time-step bound of a pair,
+// own pairs and from those of lower index, eight to a particle (one cache line) when the pass
+// sums the velocity gradient (the lagged SPS stress), else the first four (half a line: the
+// sums are read and written back once per evaluation, so at 1e5-1e6 particles every byte of
+// them is a byte from memory). What a particle receives from its own pairs alone (the
+// viscous bound, the wall part of the acceleration) its task writes to the rates at once.
+// The viscous time-step bound of a pair,
 // max |u_ab . r_ab| / (r^2 + eta^2), is kept by the lower index alone: the time step takes
 // the maximum over all particles, which is the maximum over all pairs either way, so a
 // particle's visc_dt is the maximum over its own pairs (fluid b > a and walls) and the step
 // is unchanged (tested).
 namespace sums {
 enum : std::size_t { ax, ay, drho, diff, dudx, dudy, dvdx, dvdy, width };
-}
-namespace own {
-enum : std::size_t { visc, wax, way, width };
-}
+constexpr std::size_t narrow = dudx;  // without the velocity gradient
+template <bool kGradient>
+constexpr Index kWidth = Index(kGradient ? width : narrow);
+}  // namespace sums
 
 // A separation beyond any support [m]: the pair terms of a padding lane vanish exactly.
 constexpr Real kFar = 1e10;
@@ -377,7 +381,7 @@ template <int kForm, bool kGradient, class K, class D, class V, class P>
       np += fin[j];
     }
     for (Index j = 0; j < m; ++j) {
-      Real* o = out + NeighbourList::index(blk[j]) * Index(sums::width);
+      Real* o = out + NeighbourList::index(blk[j]) * sums::kWidth<kGradient>;
       o[sums::ax] += -m_a * fx[j];
       o[sums::ay] += -m_a * fy[j];
       o[sums::drho] += m_a * fc[j];
@@ -411,9 +415,9 @@ template <int kForm, bool kGradient, class K, class D, class V, class P>
 // outlined body instead, sum_up_pairs lost its vectorisation (1.4 times slower).
 // Returns the pair evaluations within the support.
 template <int kForm, bool kGradient, class K, class D, class V, class P>
-Index symmetric_task(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr,
-                     const NeighbourList& nl, const Index* tp, Index k0, Index k1, Real* out,
-                     Real* mine) {
+Index symmetric_task(const PairTerms<K, D, V, P>& t, const ParticleView& v,
+                     const physics::Prepared& pr, const NeighbourList& nl, const Index* tp,
+                     Index k0, Index k1, Real* out) {
   Index fluid_pairs = 0;
   for (Index k = k0; k < k1; ++k) {
     const Index a = tp[k];
@@ -423,19 +427,23 @@ Index symmetric_task(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr
     const FluidSums u = sum_up_pairs<kForm, kGradient>(t, pr, nl, a, ta, out);
     FluidSums w;
     if (walls > 0) w = sum_fluid_pairs<kForm, kGradient>(t, pr, nl, a, ta, up, walls);
-    Real* o = out + a * Index(sums::width);
+    Real* o = out + a * sums::kWidth<kGradient>;
     o[sums::ax] += u.ax + w.ax;
     o[sums::ay] += u.ay + w.ay;
     o[sums::drho] += u.drho + w.drho;
     o[sums::diff] += u.diff + w.diff;
-    o[sums::dudx] += u.dudx + w.dudx;
-    o[sums::dudy] += u.dudy + w.dudy;
-    o[sums::dvdx] += u.dvdx + w.dvdx;
-    o[sums::dvdy] += u.dvdy + w.dvdy;
-    Real* m = mine + a * Index(own::width);
-    m[own::visc] = std::max(u.visc, w.visc);
-    m[own::wax] = w.wax;
-    m[own::way] = w.way;
+    if constexpr (kGradient) {
+      o[sums::dudx] += u.dudx + w.dudx;
+      o[sums::dudy] += u.dudy + w.dudy;
+      o[sums::dvdx] += u.dvdx + w.dvdx;
+      o[sums::dvdy] += u.dvdy + w.dvdy;
+    }
+    // a's own (fluid_rates<true> leaves them): complete once its row is summed.
+    v.visc_dt[a] = std::max(u.visc, w.visc);
+    if (v.wall_acc != nullptr) {
+      v.wall_acc[2 * a] = w.wax;
+      v.wall_acc[2 * a + 1] = w.way;
+    }
     fluid_pairs += 2 * u.np + w.np;
   }
   return fluid_pairs;
@@ -489,8 +497,9 @@ Index wall_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v,
 }
 
 // A fluid target's rates from its sums; with the lagged SPS stress (gradient summed) the tau
-// of the next evaluation, as compute_sps_stress forms it from the gradient.
-template <class K, class D, class V, class P>
+// of the next evaluation, as compute_sps_stress forms it from the gradient. kOwnWritten: the
+// viscous bound and the wall part of the acceleration are written already (symmetric_task).
+template <bool kOwnWritten = false, class K, class D, class V, class P>
 void fluid_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v, Index a,
                  const Target& ta, const FluidSums& r) {
   if constexpr (V::sps) {
@@ -506,12 +515,14 @@ void fluid_rates(const PairTerms<K, D, V, P>& t, const ParticleView& v, Index a,
   }
   v.acc[2 * a] = t.gx + r.ax;
   v.acc[2 * a + 1] = t.gy + r.ay;
-  if (v.wall_acc != nullptr) {
-    v.wall_acc[2 * a] = r.wax;
-    v.wall_acc[2 * a + 1] = r.way;
-  }
   v.drho[a] = r.drho + r.diff;
-  v.visc_dt[a] = r.visc;
+  if constexpr (!kOwnWritten) {
+    if (v.wall_acc != nullptr) {
+      v.wall_acc[2 * a] = r.wax;
+      v.wall_acc[2 * a + 1] = r.way;
+    }
+    v.visc_dt[a] = r.visc;
+  }
 }
 
 // Waits until another thread has marked a task done (acquire: its writes are then seen).
@@ -545,13 +556,12 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   if constexpr (V::sps) gradient = v.sps_next != nullptr;
   // The finishing loop below zeroes each particle's sums after reading them, so the next
   // evaluation starts from zeros without a pass (and a barrier) of its own.
-  const std::size_t size = static_cast<std::size_t>(n) * sums::width;
+  const Index width = gradient ? sums::kWidth<true> : sums::kWidth<false>;
+  const std::size_t size = static_cast<std::size_t>(n * width);
   bool kept = false;
   Real* out = pr.sums(size, kept);
   const bool zero = pr.sums_zero && kept;
   pr.sums_zero = false;
-  pr.own.resize(static_cast<std::size_t>(n) * own::width);
-  Real* mine = pr.own.data();
   const Index* tp = nl.task_particles();
   Index fluid_pairs = 0, wall_pairs = 0;
   [[maybe_unused]] const bool parallel = t.parallel;
@@ -605,38 +615,36 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp for schedule(static)
 #endif
-      for (Index i = 0; i < n * Index(sums::width); ++i) out[i] = 0;
+      for (Index i = 0; i < n * width; ++i) out[i] = 0;
     }
     auto run = [&](Index task) {
       Index np = 0;
       if (gradient) {
         if constexpr (V::sps)
-          np = symmetric_task<kForm, true>(t, pr, nl, tp, nl.task_begin(task), nl.task_end(task),
-                                           out, mine);
+          np = symmetric_task<kForm, true>(t, v, pr, nl, tp, nl.task_begin(task),
+                                           nl.task_end(task), out);
       } else {
-        np = symmetric_task<kForm, false>(t, pr, nl, tp, nl.task_begin(task), nl.task_end(task),
-                                          out, mine);
+        np = symmetric_task<kForm, false>(t, v, pr, nl, tp, nl.task_begin(task),
+                                          nl.task_end(task), out);
       }
       return np;
     };
     // A fluid particle's rates from its sums, which are zeroed for the next evaluation.
     auto finish = [&](Index a) {
-      Real* o = out + a * Index(sums::width);
-      const Real* m = mine + a * Index(own::width);
+      Real* o = out + a * width;
       FluidSums r;
       r.ax = o[sums::ax];
       r.ay = o[sums::ay];
-      r.wax = m[own::wax];
-      r.way = m[own::way];
       r.drho = o[sums::drho];
       r.diff = o[sums::diff];
-      r.visc = m[own::visc];
-      r.dudx = o[sums::dudx];
-      r.dudy = o[sums::dudy];
-      r.dvdx = o[sums::dvdx];
-      r.dvdy = o[sums::dvdy];
-      std::fill(o, o + sums::width, Real(0));
-      fluid_rates(t, v, a, target_of<V>(pr, a), r);
+      if (gradient) {
+        r.dudx = o[sums::dudx];
+        r.dudy = o[sums::dudy];
+        r.dvdx = o[sums::dvdx];
+        r.dvdy = o[sums::dvdy];
+      }
+      std::fill(o, o + width, Real(0));
+      fluid_rates<true>(t, v, a, target_of<V>(pr, a), r);
     };
     auto finish_task = [&](Index task) {
       for (Index k = nl.task_begin(task); k < nl.task_end(task); ++k) finish(tp[k]);
