@@ -56,7 +56,15 @@ def run_round(exe: Path, k: int) -> list[dict]:
     return recs
 
 
-def ratios(records: list[dict]) -> dict:
+def cost(rec: dict, metric: str) -> float:
+    """ns per particle-step: `median` of the run's timed blocks (the suite's figure) or its
+    `fastest` block (the one the host disturbed least)."""
+    if metric == "fastest":
+        return rec["min_seconds_per_step"] * 1e9 / rec["particles"]
+    return rec["ns_per_particle_step"]
+
+
+def ratios(records: list[dict], metric: str = "median") -> dict:
     """Per-round speed-ups and cost growths, keyed by name, in round order."""
     by_round: dict[int, dict[tuple[int, int], dict]] = {}
     for r in records:
@@ -67,7 +75,7 @@ def ratios(records: list[dict]) -> dict:
         runs = by_round[k]
         if len(runs) != len(PAIRS):
             continue  # an unfinished round
-        ns = {key: rec["ns_per_particle_step"] for key, rec in runs.items()}
+        ns = {key: cost(rec, metric) for key, rec in runs.items()}
         for n in SIZES:
             out.setdefault(f"speed-up {n:.0e}", []).append(ns[(n, 1)] / ns[(n, 2)])
         for t in (1, 2):
@@ -76,10 +84,31 @@ def ratios(records: list[dict]) -> dict:
     return out
 
 
-def markdown(records: list[dict], exe: Path, seconds: float) -> str:
-    r = ratios(records)
-    rounds = len(next(iter(r.values()), []))
+def tables(records: list[dict], metric: str) -> list[str]:
+    r = ratios(records, metric)
     med = {key: statistics.median(v) for key, v in r.items()}
+    lines = ["### Speed-up from 1 to 2 threads (target ≥ 1.85)\n",
+             "| particles | median | per round |",
+             "|---:|---:|---|"]
+    for n in SIZES:
+        v = r.get(f"speed-up {n:.0e}", [])
+        if v:
+            lines.append(f"| {n:,} | {med[f'speed-up {n:.0e}']:.2f} | "
+                         + ", ".join(f"{x:.2f}" for x in v) + " |")
+    lines += ["", "### Cost per particle-step against 1e4 particles (target: within 10 %)\n",
+              "| particles | threads | median growth | per round |", "|---:|---:|---:|---|"]
+    for t in (1, 2):
+        for n in SIZES[1:]:
+            v = r.get(f"growth {n:.0e} T{t}", [])
+            if v:
+                lines.append(f"| {n:,} | {t} | {100 * med[f'growth {n:.0e} T{t}']:+.1f} % | "
+                             + ", ".join(f"{100 * x:+.0f} %" for x in v) + " |")
+    lines.append("")
+    return lines
+
+
+def markdown(records: list[dict], exe: Path, seconds: float) -> str:
+    rounds = len(next(iter(ratios(records).values()), []))
     now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     bgs = [x.get("background_cpu_fraction") for x in records]
     bgs = [b for b in bgs if b is not None]
@@ -95,24 +124,11 @@ def markdown(records: list[dict], exe: Path, seconds: float) -> str:
         f"{100 * statistics.median(bgs):.0f} %, at most {100 * max(bgs):.0f} %" if bgs else
         "- bg CPU not measured",
         "",
-        "## Speed-up from 1 to 2 threads (target ≥ 1.85)\n",
-        "| particles | median | per round |",
-        "|---:|---:|---|",
     ]
-    for n in SIZES:
-        v = r.get(f"speed-up {n:.0e}", [])
-        if v:
-            lines.append(f"| {n:,} | {med[f'speed-up {n:.0e}']:.2f} | "
-                         + ", ".join(f"{x:.2f}" for x in v) + " |")
-    lines += ["", "## Cost per particle-step against 1e4 particles (target: within 10 %)\n",
-              "| particles | threads | median growth | per round |", "|---:|---:|---:|---|"]
-    for t in (1, 2):
-        for n in SIZES[1:]:
-            v = r.get(f"growth {n:.0e} T{t}", [])
-            if v:
-                lines.append(f"| {n:,} | {t} | {100 * med[f'growth {n:.0e} T{t}']:+.1f} % | "
-                             + ", ".join(f"{100 * x:+.0f} %" for x in v) + " |")
-    lines += ["", "## Runs (ns per particle-step; median of each run's timed blocks)\n",
+    lines += ["## Each run's median block (the suite's figure)\n", *tables(records, "median")]
+    lines += ["## Each run's fastest block (the least disturbed by the host)\n",
+              *tables(records, "fastest")]
+    lines += ["## Runs (ns per particle-step; median of each run's timed blocks)\n",
               "| round | " + " | ".join(f"{n:.0e} × {t}" for n, t in PAIRS) + " |",
               "|---:|" + "---:|" * len(PAIRS)]
     by_round: dict[int, dict[tuple[int, int], float]] = {}
