@@ -18,7 +18,9 @@ effects and timing are section (a)'s (run_bench_step.SIZES, DEFAULT_EFFECTS).
 
 Usage:
   python3 benchmarks/scaling_rounds.py --exe build/cpp/bench_step [--rounds 8]
-      [--out benchmarks/results/scaling_rounds]
+      [--out benchmarks/results/scaling_rounds] [--label TEXT] [--resume]
+      [--add OTHER.jsonl ...]   (pool another sitting's rounds of the same engine;
+                                 --rounds 0 with --add writes the report alone)
 
 Writes OUT.jsonl after every round (a run that dies keeps its finished rounds; --resume goes
 on from them) and OUT.md at the end. Standard library only.
@@ -35,7 +37,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import run_bench_step as rb  # noqa: E402
+import run_bench_step as rb
 
 ROOT = Path(__file__).resolve().parent.parent
 SIZES = list(rb.SIZES)  # 1e4, 1e5, 1e6
@@ -49,6 +51,7 @@ def run_round(exe: Path, k: int) -> list[dict]:
     for n, threads in order:
         rec = rb._run_cmd(rb.bench_cmd(exe, n, threads, rb.SIZES[n], rb.DEFAULT_EFFECTS))
         rec["round"] = k + 1
+        rec["utc"] = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M")
         rb.log(f"  round {k + 1}: N={rec['particles']:>8d} T={threads} "
                f"{rec['ns_per_particle_step']:6.0f} ns per particle-step, "
                f"bg CPU {rb.bg(rec)}")
@@ -107,15 +110,20 @@ def tables(records: list[dict], metric: str) -> list[str]:
     return lines
 
 
-def markdown(records: list[dict], exe: Path, seconds: float) -> str:
+def markdown(records: list[dict], engine: str, seconds: float) -> str:
     rounds = len(next(iter(ratios(records).values()), []))
     now = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
-    bgs = [x.get("background_cpu_fraction") for x in records]
-    bgs = [b for b in bgs if b is not None]
+    bgs = [float(b) for x in records if (b := x.get("background_cpu_fraction")) is not None]
     lines = [
         "# Scaling in interleaved rounds\n",
-        f"- date: {now}; machine: `nproc` = {rb.nproc()}, CPU: {rb.cpu_model()}",
-        f"- engine: `{exe.name}`; {rounds} rounds, {seconds / 60:.1f} min",
+        f"- date: {now}; machine: `nproc` = {rb.nproc()}, CPU: {rb.cpu_model()}"
+        + (f"; runs from {min(t)} to {max(t)} UTC"
+           if (t := [x["utc"] for x in records if "utc" in x]) else ""),
+        f"- engine: {engine}; {rounds} rounds"
+        + (" (pooled: " + ", ".join(sorted({x["pooled_from"] for x in records
+                                             if "pooled_from" in x})) + ")"
+           if any("pooled_from" in x for x in records) else "")
+        + f"; this run {seconds / 60:.1f} min",
         "- each round runs the six (size, threads) pairs of run_bench_step.py section (a) back "
         "to back (the same scene, effects and timing), in an order rotated from round to "
         "round, and forms its ratios from its own runs: ratios of runs minutes apart measure "
@@ -145,17 +153,24 @@ def markdown(records: list[dict], exe: Path, seconds: float) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--exe", type=Path, default=ROOT / "build" / "cpp" / "bench_step")
-    ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--rounds", type=int, default=8,
+                    help="rounds to run (with --resume: in all; with --add: after the pooled)")
+    ap.add_argument("--label", default="",
+                    help="what the engine is (a commit), printed in the report")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "scaling_rounds",
                     help="output stem: OUT.jsonl and OUT.md")
     ap.add_argument("--resume", action="store_true",
                     help="keep the finished rounds of OUT.jsonl and run the rest")
+    ap.add_argument("--add", type=Path, action="append", default=[],
+                    help="pool the rounds of another run's JSONL (the same engine) before "
+                         "these, renumbered; may be given more than once")
     args = ap.parse_args()
     exe = args.exe.resolve()
     if not exe.exists():
         sys.exit(f"scaling_rounds: {exe} does not exist (build the bench_step target)")
-    if args.rounds < 1:
-        sys.exit("scaling_rounds: --rounds must be at least 1")
+    if args.rounds < 0 or (args.rounds == 0 and not args.add):
+        sys.exit("scaling_rounds: --rounds must be at least 1 (0 only with --add: a report "
+                 "of the pooled rounds)")
     rb.WAITER = rb.QuietWaiter(0.25, 20.0, 300.0)
     jsonl = args.out.with_suffix(".jsonl")
     records: list[dict] = []
@@ -165,14 +180,21 @@ def main() -> int:
         full = {k for k in done if sum(x["round"] == k for x in records) == len(PAIRS)}
         records = [x for x in records if x["round"] in full]
         rb.log(f"resuming after {len(full)} finished rounds")
+    for extra in args.add:
+        got = [json.loads(x) for x in extra.read_text().splitlines() if x.strip()]
+        shift = max((x["round"] for x in records), default=0)
+        records += [dict(x, round=x["round"] + shift, pooled_from=extra.name) for x in got]
+        rb.log(f"pooled {len({x['round'] for x in got})} rounds of {extra}")
     jsonl.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     start = 1 + max((x["round"] for x in records), default=0)
-    for k in range(start - 1, args.rounds):
+    target = args.rounds if args.resume else start - 1 + args.rounds
+    for k in range(start - 1, target):
         records += run_round(exe, k)
         jsonl.write_text("".join(json.dumps(x) + "\n" for x in records))
+    jsonl.write_text("".join(json.dumps(x) + "\n" for x in records))
     md = args.out.with_suffix(".md")
-    md.write_text(markdown(records, exe, time.monotonic() - t0))
+    md.write_text(markdown(records, args.label or exe.name, time.monotonic() - t0))
     rb.log(f"wrote {jsonl} and {md}")
     print(md.read_text())
     return 0

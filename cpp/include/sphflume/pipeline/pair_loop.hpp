@@ -255,7 +255,11 @@ FluidSums fluid_sums(const PairTerms<K, D, V, P>& t, const physics::Prepared& pr
 // sums the velocity gradient (the lagged SPS stress), else the first four (half a line: the
 // sums are read and written back once per evaluation, so at 1e5-1e6 particles every byte of
 // them is a byte from memory). What a particle receives from its own pairs alone (the
-// viscous bound, the wall part of the acceleration) its task writes to the rates at once.
+// viscous bound, the wall part of the acceleration) its task writes to the rates at once
+// (it went to a third array before). Both against the engine before (A/B, 6 rounds,
+// 2026-12-24, benchmarks/results/bench_step_ab_sums_width.md): 1.06 at 1e5 and 1.03 at 1e6
+// particles on one thread, 1.06 at 1e5 on two, 1.03 on the flume set (the third array
+// alone), the small cases within the noise.
 // The viscous time-step bound of a pair,
 // max |u_ab . r_ab| / (r^2 + eta^2), is kept by the lower index alone: the time step takes
 // the maximum over all particles, which is the maximum over all pairs either way, so a
