@@ -280,37 +280,71 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
 TEST_CASE("determinism: the wavefront's walls (run in their blocks' tasks) equal the gather loop's") {
   // The DBC bed's continuity is a gather over each wall's fluid neighbours, the same code in
   // both loops; the wavefront runs each block's walls inside its task (pair_loop.hpp,
-  // symmetric_rates), on two threads in whatever order the waits allow. Every wall's density
-  // rate must be the gather loop's bit for bit, and the bed must have a rate at all.
-  Config cfg = make_config(true, sphflume::IntegratorKind::symplectic, 160, 12);
-  cfg.depth = 12 * kDp;
-  const sphflume::ParticleInit init = make_block(true, 5, 160, 12);
-  auto rates = [&](bool symmetric) {
-    Config c = cfg;
-    c.symmetric_pairs = symmetric;
-    set_threads(2);
-    sphflume::Simulation sim(c, init);
-    sim.set_adaptive_threads(false);
-    sim.evaluate_rates_now();
-    set_threads(1);
-    const auto& f = sim.particles().fields;
-    std::vector<Real> wall_rate(init.kind.size(), 0);
-    const auto& id = f.integer("id").data;
-    const auto& kind = f.integer("kind").data;
-    const auto& drho = f.real("density_rate").data;
-    for (std::size_t i = 0; i < id.size(); ++i)
-      if (kind[i] != 0) wall_rate[static_cast<std::size_t>(id[i])] = drho[i];
-    return wall_rate;
-  };
-  const std::vector<Real> gather = rates(false), wavefront = rates(true);
-  std::size_t differ = 0, moving = 0;
-  for (std::size_t i = 0; i < gather.size(); ++i) {
-    if (init.kind[i] == 0) continue;
-    differ += gather[i] != wavefront[i] ? 1 : 0;
-    moving += gather[i] != 0 ? 1 : 0;
+  // symmetric_rates), on two threads in whatever order the waits allow (160 x 12 particles,
+  // 50 cell columns: 12 blocks of whole columns, two colours). Every wall's rates must be the
+  // gather loop's bit for bit, and the bed must have a rate at all. The fluid's wall part of
+  // the acceleration (wall_force), which the symmetric task writes itself, must be the gather
+  // loop's to round-off (the two sum a row's walls in another order). Without and with the
+  // lagged SPS stress: the symmetric loop's sums are four wide without the velocity gradient
+  // and eight wide with it.
+  for (bool lagged : {false, true}) {
+    CAPTURE(lagged);
+    Config cfg = make_config(true, sphflume::IntegratorKind::symplectic, 160, 12);
+    cfg.depth = 12 * kDp;
+    cfg.sps_lagged = lagged;
+    const sphflume::ParticleInit init = make_block(true, 5, 160, 12);
+    struct Rates {
+      std::vector<Real> drho, acc, visc, wall_acc;
+    };
+    auto rates = [&](bool symmetric) {
+      Config c = cfg;
+      c.symmetric_pairs = symmetric;
+      set_threads(2);
+      sphflume::Simulation sim(c, init);
+      sim.set_adaptive_threads(false);
+      sim.evaluate_rates_now();
+      set_threads(1);
+      const auto& f = sim.particles().fields;
+      const std::size_t n = init.kind.size();
+      Rates r{std::vector<Real>(n), std::vector<Real>(2 * n), std::vector<Real>(n),
+              std::vector<Real>(2 * n)};
+      const auto& id = f.integer("id").data;
+      for (std::size_t i = 0; i < id.size(); ++i) {
+        const auto k = static_cast<std::size_t>(id[i]);
+        r.drho[k] = f.real("density_rate").data[i];
+        r.visc[k] = f.real("visc_dt").data[i];
+        for (std::size_t d = 0; d < 2; ++d) {
+          r.acc[2 * k + d] = f.real("acceleration").data[2 * i + d];
+          r.wall_acc[2 * k + d] = f.real("wall_acceleration").data[2 * i + d];
+        }
+      }
+      return r;
+    };
+    const Rates gather = rates(false), wavefront = rates(true);
+    std::size_t differ = 0, moving = 0, walls = 0;
+    Real wall_acc_max = 0, wall_acc_diff = 0;
+    for (std::size_t i = 0; i < init.kind.size(); ++i) {
+      if (init.kind[i] == 0) {
+        for (std::size_t d = 0; d < 2; ++d) {
+          wall_acc_max = std::max(wall_acc_max, std::abs(gather.wall_acc[2 * i + d]));
+          wall_acc_diff = std::max(
+              wall_acc_diff, std::abs(gather.wall_acc[2 * i + d] - wavefront.wall_acc[2 * i + d]));
+        }
+        continue;
+      }
+      ++walls;
+      differ += gather.drho[i] != wavefront.drho[i] ? 1 : 0;
+      differ += gather.visc[i] != wavefront.visc[i] ? 1 : 0;
+      differ += gather.acc[2 * i] != wavefront.acc[2 * i] ? 1 : 0;
+      differ += gather.acc[2 * i + 1] != wavefront.acc[2 * i + 1] ? 1 : 0;
+      moving += gather.drho[i] != 0 ? 1 : 0;
+    }
+    CHECK(walls == 480);
+    CHECK(differ == 0);
+    CHECK(moving > 100);  // the top bed layer (160 walls) sees the fluid
+    CHECK(wall_acc_max > 1);  // the bed's pressure holds the lowest fluid up: order g
+    CHECK(wall_acc_diff <= 1e-12 * wall_acc_max);
   }
-  CHECK(differ == 0);
-  CHECK(moving > 100);  // the top bed layer (160 walls) sees the fluid
 }
 
 TEST_CASE("determinism: a long block with its list rebuilt over the old order at every half step") {

@@ -339,16 +339,27 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
   }
   CHECK(listed == fluid);
   CHECK(std::count(seen.begin(), seen.end(), 1) == static_cast<std::ptrdiff_t>(fluid));
-  // The tasks' walls: every wall in exactly one task, the task of its cell (a cell's fluid
-  // and walls never in two tasks): the wavefront runs a block's walls with its fluid rows.
+  // The tasks' walls: every wall in exactly one task, the task of its cell's block (the
+  // blocks' layout as NeighbourList::build_tasks documents it, rebuilt here: bx x by blocks,
+  // colour = column parity (+ 2 row parity), tasks colour by colour, rows of blocks, then
+  // columns): the wavefront runs a block's walls with its fluid rows.
+  const Index gnx = grid.nx(), gny = grid.ny();
+  Index gbx = std::max<Index>(1, gnx / 4);
+  if (spec.periodic_x && gbx > 1 && gbx % 2 == 1) --gbx;
+  const bool by_columns = gbx >= 8;
+  const Index gby = by_columns ? 1 : std::max<Index>(1, gny / 2);
+  std::vector<Index> cell_task(static_cast<std::size_t>(gnx * gny), -1);
+  for (Index colour = 0, task = 0; colour < (by_columns ? 2 : 4); ++colour)
+    for (Index J = colour / 2; J < gby; J += 2)
+      for (Index I = colour % 2; I < gbx; I += 2, ++task)
+        for (Index x = I * gnx / gbx; x < (I + 1) * gnx / gbx; ++x)
+          for (Index y = J * gny / gby; y < (J + 1) * gny / gby; ++y)
+            cell_task[static_cast<std::size_t>(x * gny + y)] = task;
   std::vector<int> wall_seen(n, 0);
-  std::vector<Index> cell_task(static_cast<std::size_t>(grid.nx() * grid.ny()), -1);
   std::size_t walls = 0, split_cells = 0;
   auto cell_of = [&](Index a) { return indirect ? grid.cell_of_input(a) : grid.cell_of(a); };
   auto claim = [&](Index a, Index t) {
-    Index& owner = cell_task[static_cast<std::size_t>(cell_of(a))];
-    if (owner >= 0 && owner != t) ++split_cells;
-    owner = t;
+    if (cell_task[static_cast<std::size_t>(cell_of(a))] != t) ++split_cells;
   };
   const Index ntasks = sym.colour_end(sym.colours() - 1);
   for (Index t = 0; t < ntasks; ++t) {
