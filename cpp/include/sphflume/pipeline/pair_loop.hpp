@@ -660,6 +660,8 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
     // benchmarks/results/bench_step_ab_walls_in_tasks.md): 1.04 at 1e5 particles and 1.02
     // at 1e6 on one thread, 1.02 on the comparable case on one thread; on two threads
     // 0.99-1.03 (the loop after the tasks also filled the wavefront's tail).
+    // Running the walls while other tasks run is safe because wall_rates reads only the
+    // packed rows and the wall's own state and writes only the wall's rates: it must stay so.
     const Index* tw = nl.task_walls();
     auto walls_of = [&](Index task) {
       Index np = 0;
