@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -28,6 +27,7 @@ from run_bench_step import (
     FULL_EFFECTS,
     SIZES,
     bench_cmd,
+    engine_env,
     for_exe,
     known_flags,
 )
@@ -40,8 +40,7 @@ CASES = [("DualSPHysics-comparable (dp = 4 mm)", 14_000, DUAL_EFFECTS, 1.414, DU
 def rate(exe: Path, n: int, threads: int, timing, effects, hdp) -> float:
     eff = for_exe(known_flags(exe), effects)
     # The engine's default wait (bench_step sets it when the caller sets none).
-    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
-    out = subprocess.run(bench_cmd(exe, n, threads, timing, eff, hdp), env=env, check=True,
+    out = subprocess.run(bench_cmd(exe, n, threads, timing, eff, hdp), env=engine_env(), check=True,
                          capture_output=True, text=True).stdout
     line = [ln for ln in out.splitlines() if ln.startswith("{")][-1]
     return float(json.loads(line)["particle_steps_per_second"])

@@ -209,16 +209,29 @@ def run_one(exe: Path, suite: str, label: str, particles: int, threads: int,
     return best
 
 
-def _run_cmd(cmd: list[str], wait: bool = True) -> dict:
+WAIT_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
+
+
+def engine_env(policy: str | None = None) -> dict[str, str]:
+    """The environment for a bench_step run: the caller's, but with the OpenMP wait left to
+    bench_step (which sets the engine's default, OMP_WAIT_POLICY = PASSIVE after
+    GOMP_SPINCOUNT = 3000 spins, as the package does), or with OMP_WAIT_POLICY = `policy`."""
+    env = {k: v for k, v in os.environ.items() if k not in WAIT_VARS}
+    if policy is not None:
+        env["OMP_WAIT_POLICY"] = policy
+    return env
+
+
+def _run_cmd(cmd: list[str], wait: bool = True, env: dict[str, str] | None = None) -> dict:
     idle_before = WAITER.wait() if wait else None
     load = loadavg()
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     c0 = cpu_ticks()
     t0 = time.monotonic()
-    # No wait policy set here: bench_step sets the engine's default itself (OMP_WAIT_POLICY =
-    # PASSIVE after GOMP_SPINCOUNT = 3000 spins, as the package does) unless the caller set one.
-    env = dict(os.environ)
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    # No wait policy set here unless `env` sets one: bench_step sets the engine's default
+    # itself unless the caller set either variable.
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900,
+                          env=dict(os.environ) if env is None else env)
     wall = time.monotonic() - t0
     c1 = cpu_ticks()
     ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -515,7 +528,6 @@ def list_reuse(exe: Path, rounds: int, timing) -> list[dict]:
 
 def busy_core(exe: Path, timing) -> list[dict]:
     """1 and 2 threads while a second process keeps one core busy."""
-    saved = {var: os.environ.get(var) for var in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     out = []
     try:
@@ -526,13 +538,10 @@ def busy_core(exe: Path, timing) -> list[dict]:
             # fixed thread count: the default wait, purely passive and spinning, for comparison.
             for policy, adaptive in (("default", "on"), ("default", "off"), ("PASSIVE", "off"),
                                      ("ACTIVE", "off")):
-                for var in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT"):
-                    os.environ.pop(var, None)
-                if policy != "default":  # else bench_step sets the engine's default itself
-                    os.environ["OMP_WAIT_POLICY"] = policy
+                env = engine_env(None if policy == "default" else policy)
                 e = dict(eff, **{"adaptive-threads": adaptive})
-                one = _run_cmd(bench_cmd(exe, n, 1, timing(t), e, hdp), wait=False)
-                two = _run_cmd(bench_cmd(exe, n, 2, timing(t), e, hdp), wait=False)
+                one = _run_cmd(bench_cmd(exe, n, 1, timing(t), e, hdp), wait=False, env=env)
+                two = _run_cmd(bench_cmd(exe, n, 2, timing(t), e, hdp), wait=False, env=env)
                 at = two.get("steps_at_threads", [])
                 out.append({"label": label, "policy": policy, "adaptive": adaptive,
                             "one": one["particle_steps_per_second"],
@@ -542,10 +551,6 @@ def busy_core(exe: Path, timing) -> list[dict]:
                     f"{out[-1]['one'] / 1e6:.3f}, 2 threads {out[-1]['two'] / 1e6:.3f} M/s "
                     f"(steps at 1 / 2 threads: {at})")
     finally:
-        for var, value in saved.items():  # the caller's settings back, for section (f)
-            os.environ.pop(var, None)
-            if value is not None:
-                os.environ[var] = value
         spin.kill()
         spin.wait()
     return out

@@ -67,15 +67,21 @@ def cost(rec: dict, metric: str) -> float:
     return rec["ns_per_particle_step"]
 
 
-def ratios(records: list[dict], metric: str = "median") -> dict:
-    """Per-round speed-ups and cost growths, keyed by name, in round order."""
-    by_round: dict[int, dict[tuple[int, int], dict]] = {}
+def by_round(records: list[dict]) -> dict[int, dict[tuple[int, int], dict]]:
+    """The runs of each round by (nominal size, threads); the scene's N is near the size."""
+    out: dict[int, dict[tuple[int, int], dict]] = {}
     for r in records:
         n = min(SIZES, key=lambda s: abs(s - r["particles"]))
-        by_round.setdefault(r["round"], {})[(n, r["threads"])] = r
+        out.setdefault(r["round"], {})[(n, r["threads"])] = r
+    return out
+
+
+def ratios(records: list[dict], metric: str = "median") -> dict:
+    """Per-round speed-ups and cost growths, keyed by name, in round order."""
+    rounds = by_round(records)
     out: dict[str, list[float]] = {}
-    for k in sorted(by_round):
-        runs = by_round[k]
+    for k in sorted(rounds):
+        runs = rounds[k]
         if len(runs) != len(PAIRS):
             continue  # an unfinished round
         ns = {key: cost(rec, metric) for key, rec in runs.items()}
@@ -139,13 +145,11 @@ def markdown(records: list[dict], engine: str, seconds: float) -> str:
     lines += ["## Runs (ns per particle-step; median of each run's timed blocks)\n",
               "| round | " + " | ".join(f"{n:.0e} × {t}" for n, t in PAIRS) + " |",
               "|---:|" + "---:|" * len(PAIRS)]
-    by_round: dict[int, dict[tuple[int, int], float]] = {}
-    for x in records:
-        n = min(SIZES, key=lambda s: abs(s - x["particles"]))
-        by_round.setdefault(x["round"], {})[(n, x["threads"])] = x["ns_per_particle_step"]
-    for k in sorted(by_round):
+    runs = by_round(records)
+    for k in sorted(runs):
         lines.append(f"| {k} | " + " | ".join(
-            f"{by_round[k][p]:.0f}" if p in by_round[k] else "–" for p in PAIRS) + " |")
+            f"{runs[k][p]['ns_per_particle_step']:.0f}" if p in runs[k] else "–"
+            for p in PAIRS) + " |")
     lines.append("")
     return "\n".join(lines)
 
