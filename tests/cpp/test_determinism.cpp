@@ -241,7 +241,7 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
   // 160 x 12 fluid particles: 53-55 cell columns, so the symmetric loop's tasks are blocks of
   // whole columns (NeighbourList::build_tasks: 12 blocks periodic, 13 with walls), which run
   // in a wavefront, each block finished as soon as its sums are complete (pair_loop.hpp,
-  // symmetric_rates): on one thread in a fixed order, on two in whatever order the waits
+  // symmetric_rates): on one thread in a fixed order, on more in whatever order the waits
   // allow. The sums must be those of colour after colour (bitwise: checked against the
   // engine before the wavefront on a flume through the Python API), whatever the order.
   for (bool periodic : {true, false}) {
@@ -260,13 +260,19 @@ TEST_CASE("determinism: a long block (tasks of whole columns) steps bitwise the 
       set_threads(1);
       sphflume::Simulation one(cfg, init);
       one.advance(1e9, 20);
-      set_threads(2);
-      sphflume::Simulation two(cfg, init);
-      two.set_adaptive_threads(false);  // two threads throughout, also on a loaded host
-      two.advance(1e9, 20);
-      set_threads(1);
       const auto& f1 = one.particles().fields;
-      check_fields_bitwise(f1, two.particles().fields);
+      // Two threads, and three and five (more threads than cores here): each runs its share
+      // of the blocks and takes the others' remaining tasks when its own are done
+      // (wavefront_shares), also a share's first task when a thread waits for it.
+      for (int team : {2, 3, 5}) {
+        CAPTURE(team);
+        set_threads(team);
+        sphflume::Simulation two(cfg, init);
+        two.set_adaptive_threads(false);  // the team throughout, also on a loaded host
+        two.advance(1e9, 20);
+        set_threads(1);
+        check_fields_bitwise(f1, two.particles().fields);
+      }
       const auto& pos = f1.real("position").data;
       const auto& id = f1.integer("id").data;
       Real moved = 0;

@@ -6,6 +6,7 @@
 #include <sphflume/kernels/wendland_c2.hpp>
 #include <sphflume/neighbours/cell_grid.hpp>
 #include <sphflume/neighbours/neighbour_list.hpp>
+#include <sphflume/pipeline/pair_loop.hpp>
 
 #include <Eigen/Dense>
 
@@ -182,6 +183,68 @@ TEST_CASE("neighbours: CellGrid equals brute force, periodic in x (minimum image
 }
 
 namespace {
+
+// The wavefront's shares (pair_loop.hpp, wavefront_shares) for 1 to 5 threads: every task in
+// exactly one share; an odd block after the even blocks beside it in its share, or else
+// waiting for a share's first task (which the waiting thread runs itself if no one has: the
+// pair loop's proof that no thread waits for ever); each share's particles within two blocks'
+// of n / shares, where a schedule(static) loop puts its thread's; on one thread the order
+// e0, e1, o0, e2, o1, ... (blocks 0, 2, 1, 4, 3, ...).
+void check_wavefront_shares(const sphflume::NeighbourList& sym, const std::vector<std::int64_t>& kind,
+                            Index blocks, Index ne) {
+  auto block = [&](Index t) { return t < ne ? 2 * t : 2 * (t - ne) + 1; };
+  auto task_of = [&](Index c) { return c % 2 == 0 ? c / 2 : ne + c / 2; };
+  Index n = 0, widest = 0;
+  for (Index t = 0; t < blocks; ++t) {
+    const Index size = (sym.task_end(t) - sym.task_begin(t)) + (sym.task_wall_end(t) - sym.task_wall_begin(t));
+    n += size;
+    widest = std::max(widest, size);
+  }
+  CHECK(n == static_cast<Index>(kind.size()));
+  for (Index team = 1; team <= 5; ++team) {
+    CAPTURE(team);
+    const sphflume::pipeline::WavefrontShares w = sphflume::pipeline::wavefront_shares(sym, team);
+    CHECK(w.shares() == std::min(team, (blocks + 1) / 2));
+    std::vector<int> seen(static_cast<std::size_t>(blocks), 0);
+    std::size_t bad_order = 0, bad_lead = 0;
+    for (Index k = 0; k < w.shares(); ++k) {
+      const auto b0 = w.begin[static_cast<std::size_t>(k)], b1 = w.begin[static_cast<std::size_t>(k + 1)];
+      CHECK(b1 > b0);  // no empty share
+      Index particles = 0;
+      std::vector<Index> pos(static_cast<std::size_t>(blocks), -1);  // position in this share
+      for (Index p = b0; p < b1; ++p) {
+        const Index task = w.tasks[static_cast<std::size_t>(p)];
+        ++seen[static_cast<std::size_t>(task)];
+        pos[static_cast<std::size_t>(task)] = p - b0;
+        particles += (sym.task_end(task) - sym.task_begin(task)) +
+                     (sym.task_wall_end(task) - sym.task_wall_begin(task));
+        bad_lead += (w.share_of[static_cast<std::size_t>(task)] == (p == b0 ? k : -1)) ? 0 : 1;
+        const Index c = block(task);
+        if (c % 2 == 0) continue;
+        for (Index d : {c - 1, c + 1 < blocks ? c + 1 : Index(0)}) {
+          const Index dep = task_of(d);
+          const Index at = pos[static_cast<std::size_t>(dep)];
+          const bool earlier = at >= 0 && at < p - b0;
+          const bool lead = w.share_of[static_cast<std::size_t>(dep)] >= 0 && at < 0;
+          if (!earlier && !lead) ++bad_order;
+        }
+      }
+      CHECK(std::abs(particles * w.shares() - n) <= 2 * widest * w.shares());
+    }
+    CHECK(bad_order == 0);
+    CHECK(bad_lead == 0);
+    CHECK(std::count(seen.begin(), seen.end(), 1) == static_cast<std::ptrdiff_t>(blocks));
+    if (team == 1) {
+      std::vector<Index> want{task_of(0)};
+      for (Index c = 2; c < blocks; c += 2) {
+        want.push_back(task_of(c));
+        want.push_back(task_of(c - 1));
+      }
+      if (blocks % 2 == 0) want.push_back(task_of(blocks - 1));
+      CHECK(w.tasks == want);
+    }
+  }
+}
 
 // The neighbour list (neighbour_list.hpp) against brute force, in original indices: every
 // pair within the radius and no other, each entry's image offset giving the minimum-image
@@ -405,6 +468,7 @@ void check_symmetric_layout(const GridSpec& spec, const std::vector<Real>& pos0,
     }
     CHECK(outside == 0);
     CHECK(next > 0);  // pairs across block edges exist, so the check means something
+    check_wavefront_shares(sym, kind, blocks, ne);
   }
   CHECK(overlaps == 0);
   CHECK(tasks > 1);
@@ -427,6 +491,19 @@ TEST_CASE("neighbours: the symmetric layout (rows split at a, tasks of one colou
       CAPTURE(half);
       check_symmetric_layout(open, pos, cell, indirect, half);
     }
+  // Not periodic, 1.35 m (45 cells): 11 block columns, an odd number (the wavefront's last
+  // block even; its shares' last one block long when the team is large).
+  {
+    GridSpec spec;
+    spec.cell_min = cell;
+    spec.x_min = -0.1;
+    spec.x_max = 1.25;
+    const std::vector<Real> pp = random_points(77, spec.x_min, spec.x_max, 0.0, 0.2, cell);
+    for (bool half : {false, true}) {
+      CAPTURE(half);
+      check_symmetric_layout(spec, pp, cell, false, half);
+    }
+  }
   // Periodic: an even number of block columns (0.45 m: 15 cells, 3 blocks -> 2), a single one
   // (0.0905 m: 3 cells), and 0.36 m (12 cells, 3 blocks -> 2).
   // 1.05 and 1.2 m (35 and 40 cells): 8 and 10 block columns, whole-height blocks and two

@@ -37,7 +37,7 @@ struct CubicSpline {
     const Real outer = alpha * Real(0.25) * t * t * t;
     return q < 1 ? inner : outer;
   }
-  Real fac(Real r) const {
+  SPHFLUME_INLINE Real fac(Real r) const {
     const Real q = r * inv_h;
     const Real t = std::max(Real(0), 2 - q);
     const Real inner = alpha * inv_h * inv_h * (-3 + Real(2.25) * q);

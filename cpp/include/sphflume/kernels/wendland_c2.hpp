@@ -38,7 +38,7 @@ struct WendlandC2 {
     const Real t2 = t * t;
     return alpha * t2 * t2 * (4 * r * half_inv_h + 1);
   }
-  Real fac(Real r) const {
+  SPHFLUME_INLINE Real fac(Real r) const {
     const Real t = std::max(Real(0), 1 - r * half_inv_h);
     return -grad_pref * t * t * t;
   }

@@ -32,9 +32,9 @@ struct None {
   explicit None(const Config&) {}
   int form() const { return 0; }
   template <int Form = 0>
-  Real term(const physics::Pair&) const { return 0; }
+  SPHFLUME_INLINE Real term(const physics::Pair&) const { return 0; }
   template <int Form = 0>
-  void both(const physics::Pair&, Real& da, Real& db) const { da = db = 0; }
+  SPHFLUME_INLINE void both(const physics::Pair&, Real& da, Real& db) const { da = db = 0; }
 };
 
 struct Molteni2009 {
@@ -46,13 +46,13 @@ struct Molteni2009 {
   explicit Molteni2009(const Config& c) : coef(2 * c.delta * c.h * c.c0) {}
   int form() const { return 0; }
   template <int Form = 0>
-  Real term(const physics::Pair& q) const {
+  SPHFLUME_INLINE Real term(const physics::Pair& q) const {
     return coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
   // The pair's terms for both particles per unit volume of the other one (the symmetric pair
   // loop): D_a = da V_b, D_b = db V_a (r_ba . grad_b W = r_ab . grad_a W).
   template <int Form = 0>
-  void both(const physics::Pair& q, Real& da, Real& db) const {
+  SPHFLUME_INLINE void both(const physics::Pair& q, Real& da, Real& db) const {
     da = coef * (q.rho_a - q.rho_b) * q.rdotgrad * q.inv_r2eta;
     db = -da;
   }
@@ -107,7 +107,7 @@ struct Fourtakas2019 {
   //   H(+-x) = +-x sum_j C(a, 2j+1) x^2j + x^2 sum_j C(a, 2j+2) x^2j,
   // two Horner chains half as long as the whole series', and both signs from them.
   template <int Form>
-  void hydrostatic_pm(Real x, Real& hp, Real& hm) const {
+  SPHFLUME_INLINE void hydrostatic_pm(Real x, Real& hp, Real& hm) const {
     if constexpr (Form == kPow) {
       hp = std::pow(1 + x, inv_gamma) - 1;
       hm = std::pow(1 - x, inv_gamma) - 1;
@@ -128,7 +128,7 @@ struct Fourtakas2019 {
   }
 
   template <int Form>
-  Real hydrostatic(Real x) const {
+  SPHFLUME_INLINE Real hydrostatic(Real x) const {
     if constexpr (Form == kPow) {
       return std::pow(1 + x, inv_gamma) - 1;
     } else {
@@ -139,14 +139,14 @@ struct Fourtakas2019 {
   }
 
   template <int Form = 0>
-  Real term(const physics::Pair& q) const {
+  SPHFLUME_INLINE Real term(const physics::Pair& q) const {
     const Real rho_h_ba = rho0 * hydrostatic<Form>(g_over_b * q.ry);
     return q.fluid_b * coef * ((q.rho_a - q.rho_b) + rho_h_ba) * q.rdotgrad * q.inv_r2eta * q.vol_b;
   }
   // As Molteni2009::both, for a fluid pair; the hydrostatic part of b's term is taken at
   // y_b - y_a (the series is not odd: H(-x) from the same two parts).
   template <int Form = 0>
-  void both(const physics::Pair& q, Real& da, Real& db) const {
+  SPHFLUME_INLINE void both(const physics::Pair& q, Real& da, Real& db) const {
     const Real x = g_over_b * q.ry;
     const Real c = coef * q.rdotgrad * q.inv_r2eta;
     Real hp, hm;

@@ -16,7 +16,7 @@ struct OverRhoSquared {
   OverRhoSquared() = default;
   explicit OverRhoSquared(const Config&) {}
   // Scalar s with acc = s grad_a W_ab.
-  Real coef(const physics::Pair& q) const { return -q.m_b * (q.p_rho2_a + q.p_rho2_b); }
+  SPHFLUME_INLINE Real coef(const physics::Pair& q) const { return -q.m_b * (q.p_rho2_a + q.p_rho2_b); }
 };
 
 struct OverRhoProduct {
@@ -24,7 +24,7 @@ struct OverRhoProduct {
   static constexpr PressureForm kind = PressureForm::over_rho_product;
   OverRhoProduct() = default;
   explicit OverRhoProduct(const Config&) {}
-  Real coef(const physics::Pair& q) const { return -(q.p_a + q.p_b) * q.inv_rho_a * q.vol_b; }
+  SPHFLUME_INLINE Real coef(const physics::Pair& q) const { return -(q.p_a + q.p_b) * q.inv_rho_a * q.vol_b; }
 };
 
 }  // namespace sphflume::pressure_gradient

@@ -72,7 +72,7 @@ struct None {
   static constexpr bool laminar = false, artificial = false, sps = false;
   None() = default;
   explicit None(const Config&) {}
-  void add(const physics::Pair&, Real&, Real&) const {}
+  SPHFLUME_INLINE void add(const physics::Pair&, Real&, Real&) const {}
 };
 
 struct Laminar {
@@ -83,7 +83,7 @@ struct Laminar {
   Real coef = 0;  // 4 nu0 / kappa
   Laminar() = default;
   explicit Laminar(const Config& c) : coef(4 * c.nu0 / lattice_second_moment(c)) {}
-  void add(const physics::Pair& q, Real& ax, Real& ay) const {
+  SPHFLUME_INLINE void add(const physics::Pair& q, Real& ax, Real& ay) const {
     const Real fac = q.r2 > 0 ? q.fac : Real(0);  // W'(r)/r; 0 for coincident pairs
     const Real s = q.ms_b * coef * fac * q.inv_rho_sum;
     ax += s * q.usx;
@@ -99,7 +99,7 @@ struct Artificial {
   Real alpha_c0_h = 0;  // alpha c0 h
   Artificial() = default;
   explicit Artificial(const Config& c) : alpha_c0_h(c.alpha * c.c0 * c.h) {}
-  void add(const physics::Pair& q, Real& ax, Real& ay) const {
+  SPHFLUME_INLINE void add(const physics::Pair& q, Real& ax, Real& ay) const {
     // -m_b Pi_ab grad, Pi_ab = -alpha c0 h vr / ((r^2 + eta^2) (rho_a + rho_b)/2), vr < 0 only
     const Real vr = std::min(Real(0), q.usx * q.rx + q.usy * q.ry);
     const Real s = 2 * q.ms_b * alpha_c0_h * vr * q.inv_r2eta * q.inv_rho_sum;
@@ -116,7 +116,7 @@ struct LaminarSps {
   Laminar lam;
   LaminarSps() = default;
   explicit LaminarSps(const Config& c) : lam(c) {}
-  void add(const physics::Pair& q, Real& ax, Real& ay) const {
+  SPHFLUME_INLINE void add(const physics::Pair& q, Real& ax, Real& ay) const {
     lam.add(q, ax, ay);
     const Real txx = q.txx_a + q.txx_b, txy = q.txy_a + q.txy_b, tyy = q.tyy_a + q.tyy_b;
     ax += q.ms_b * (txx * q.gx + txy * q.gy);
@@ -152,7 +152,7 @@ struct LaminarEddy {
   LaminarEddy() = default;
   explicit LaminarEddy(const Config& c)
       : lam(c), coef_per_nu(2 / lattice_second_moment(c)) {}
-  void add(const physics::Pair& q, Real& ax, Real& ay) const {
+  SPHFLUME_INLINE void add(const physics::Pair& q, Real& ax, Real& ay) const {
     const Real fac = q.r2 > 0 ? q.fac : Real(0);
     // laminar and eddy parts together: (4 nu0 + 2 (nu_t,a + nu_t,b)) / kappa
     const Real s = q.ms_b * (lam.coef + coef_per_nu * (q.txy_a + q.txy_b)) * fac * q.inv_rho_sum;

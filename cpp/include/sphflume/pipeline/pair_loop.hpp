@@ -112,7 +112,7 @@ inline Target target_of(const physics::Prepared& pr, Index a) {
 // kUnit (the symmetric loop): the pair per unit mass of b, m_b = 1 and V_b = 1 / rho_b, so
 // that the same terms serve a (times m_b) and b (times -m_a); b is fluid.
 template <class V, class K, bool kUnit = false>
-inline void fill_pair(physics::Pair& q, const K& kernel, Real eta2, Real wall_shear,
+SPHFLUME_INLINE void fill_pair(physics::Pair& q, const K& kernel, Real eta2, Real wall_shear,
                       const Target& a, const Real* base, Index ib, Real rx, Real ry) {
   // rb[c] written as base[ib + c], an offset from one base pointer, which the vectoriser turns
   // into gathers (through a row pointer it does not).
@@ -544,6 +544,80 @@ inline void wait_done(const std::atomic<int>& flag) {
   }
 }
 
+// The wavefront's tasks cut into one share per thread (symmetric_rates). Blocks are numbered
+// along x, c = 0 .. B - 1 (B = ne + no; even block 2j is task j, odd block 2j + 1 task ne + j),
+// and share k holds blocks [c_k, c_{k+1}) with c_k even, in the order
+//   c_k, c_k + 2, c_k + 1, c_k + 4, c_k + 3, ..., and the odd block c_{k+1} - 1 last,
+// so that each odd block follows the even blocks beside it within its share, but for the
+// share's last odd block, which needs block c_{k+1} (the next share's first task; for the last
+// share block 0, across the seam). The cuts put each share's particles where a
+// schedule(static) loop over all n puts its thread's (indices in cell order run along x): the
+// equation of state, the integrator and the list build then give each thread the particles
+// whose rows, sums and rates it writes in the pair loop, and they stay in its core's caches.
+// On this host a cache line written by the other core is read at 5.5-6 ns against 2 ns for
+// the core's own, slower than from memory (benchmarks/core_to_core.cpp, 2026-12-24).
+// Measured against one shared counter over the whole domain (A/B, 8 rounds, 2026-12-24,
+// benchmarks/results/bench_step_ab_shares.md): 1.07 at 1e4 particles on two threads, 1.05
+// at 1e5, 1.00 at 1e6, 1.03 on the comparable case and 1.06 on the flume set; one thread the
+// same (the same order).
+struct WavefrontShares {
+  std::vector<Index> tasks;    // share after share, each in its order
+  std::vector<Index> begin;    // share k: tasks[begin[k] .. begin[k + 1])
+  std::vector<Index> share_of; // share_of[task]: its share if it is the share's first, else -1
+  Index shares() const { return static_cast<Index>(begin.size()) - 1; }
+};
+
+inline WavefrontShares wavefront_shares(const NeighbourList& nl, Index shares) {
+  const Index e0 = nl.colour_begin(0), ne = nl.colour_end(0) - e0;
+  const Index o0 = nl.colour_begin(1), no = nl.colour_end(1) - o0;
+  const Index B = ne + no;
+  const auto task_of = [&](Index c) { return c % 2 == 0 ? e0 + c / 2 : o0 + c / 2; };
+  // first[c]: the particles (fluid and walls) of the blocks before c, which in cell order is
+  // the index of c's first particle.
+  std::vector<Index> first(static_cast<std::size_t>(B + 1), 0);
+  for (Index c = 0; c < B; ++c) {
+    const Index task = task_of(c);
+    first[static_cast<std::size_t>(c + 1)] =
+        first[static_cast<std::size_t>(c)] + (nl.task_end(task) - nl.task_begin(task)) +
+        (nl.task_wall_end(task) - nl.task_wall_begin(task));
+  }
+  const Index n = first[static_cast<std::size_t>(B)];
+  shares = std::max<Index>(1, std::min(shares, (B + 1) / 2));
+  const auto off = [&](Index c, Index k) {  // |first[c] - k n / shares|, times shares
+    const Index d = first[static_cast<std::size_t>(c)] * shares - k * n;
+    return d < 0 ? -d : d;
+  };
+  std::vector<Index> cut(static_cast<std::size_t>(shares + 1), B);
+  cut[0] = 0;
+  for (Index k = 1; k < shares; ++k) {
+    // The even block whose first particle is nearest to k n / shares, after the cut before
+    // and leaving each share after it two blocks (the last one, with B odd, one).
+    const Index last = B - 2 * (shares - k) + B % 2;
+    Index best = cut[static_cast<std::size_t>(k - 1)] + 2;
+    for (Index c = best + 2; c <= last; c += 2)
+      if (off(c, k) < off(best, k)) best = c;
+    cut[static_cast<std::size_t>(k)] = best;
+  }
+  WavefrontShares w;
+  w.tasks.reserve(static_cast<std::size_t>(B));
+  w.begin.assign(1, 0);
+  w.share_of.assign(static_cast<std::size_t>(B), -1);
+  for (Index k = 0; k < shares; ++k) {
+    const Index c0 = cut[static_cast<std::size_t>(k)], c1 = cut[static_cast<std::size_t>(k + 1)];
+    if (c1 > c0) {
+      w.share_of[static_cast<std::size_t>(task_of(c0))] = k;
+      w.tasks.push_back(task_of(c0));
+      for (Index c = c0 + 2; c < c1; c += 2) {
+        w.tasks.push_back(task_of(c));
+        w.tasks.push_back(task_of(c - 1));
+      }
+      if ((c1 - c0) % 2 == 0) w.tasks.push_back(task_of(c1 - 1));
+    }
+    w.begin.push_back(static_cast<Index>(w.tasks.size()));
+  }
+  return w;
+}
+
 // The symmetric loop (NeighbourList::symmetric): each fluid pair once, by its lower index, its
 // terms added to both particles, in tasks (NeighbourList::task_particles) that run either in a
 // wavefront (blocks of whole columns, below) or colour after colour (blocks of cells), so that
@@ -575,15 +649,18 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   // an odd block runs once the even blocks beside it are done, so every particle still
   // receives its terms in the order of colour after colour (each sum bitwise the same for
   // any thread count, tested), and two blocks that write the same particle never run at once.
-  // The tasks are handed out in the order e0 .. e(L-1), then e(j+L), o(j) for j = 0, 1, ...
-  // (e: even blocks, o: odd ones, L the team size), so that an odd block's even neighbours
-  // are mostly done when a thread takes it, and each block's particles are finished as soon
-  // as their sums are complete, while they are in the caches: one sweep over the domain per
-  // evaluation instead of three, and no barrier between the colours or before the finish
-  // (four barriers fewer per step). Measured against colour after colour (A/B, 2026-12-23,
-  // benchmarks/results/bench_step_ab_wavefront.md, 15-22 rounds pooled on a noisy host):
-  // 1.03-1.07 times on two threads (the comparable case 1.05, the flume set 1.03), one thread
-  // within the noise (0.97-1.02).
+  // Each thread runs a share of the blocks (wavefront_shares), the one whose particles its
+  // schedule(static) loops handle, taking the share's tasks in order from the share's own
+  // counter; a thread whose share is done goes on with the next shares' remaining tasks, so
+  // that a thread the OS deschedules (a busy second core) holds up one task, not its share.
+  // Every task an odd block waits for is earlier in its share, hence taken already by a thread
+  // that runs it, or the first task of a share, which the waiting thread takes and runs itself
+  // if no one has (an even block, which waits for nothing): no thread waits for ever, on any
+  // team size. Each block's particles are finished as soon as their sums are complete, while
+  // they are in the caches: one sweep over the domain per evaluation, and no barrier between
+  // the colours or before the finish (four barriers fewer per step than colour after colour,
+  // against which the wavefront measured 1.03-1.07 times on two threads and within the noise
+  // on one: A/B, 2026-12-23, benchmarks/results/bench_step_ab_wavefront.md).
   // Task ids are 0 .. ne + no - 1 (e0 = 0, o0 = ne), which index `done`.
   // Only on a list whose indices follow the cell order (NeighbourList::in_cell_order): on a
   // list built over an older order a block's pairs also reach the block before it, so an even
@@ -592,21 +669,18 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
   const bool wavefront = nl.colours() == 2 && nl.in_cell_order();
   const Index e0 = nl.colour_begin(0), ne = nl.colour_end(0) - e0;
   const Index o0 = nl.colour_begin(1), no = nl.colour_end(1) - o0;
-  std::vector<Index> order;
+  WavefrontShares shares;
   std::unique_ptr<std::atomic<int>[]> done;
-  std::atomic<Index> next{0};
+  std::unique_ptr<std::atomic<Index>[]> front;  // per share: the position of its next task
   if (wavefront) {
-    Index lead = 1;
+    Index team = 1;
 #if defined(SPHFLUME_HAVE_OPENMP)
-    if (parallel) lead = std::max(1, omp_get_max_threads());
+    if (parallel) team = std::max(1, omp_get_max_threads());
 #endif
-    order.reserve(static_cast<std::size_t>(ne + no));
-    for (Index j = 0; j < std::min(lead, ne); ++j) order.push_back(e0 + j);
-    for (Index j = 0; j < no; ++j) {
-      if (j + lead < ne) order.push_back(e0 + j + lead);
-      order.push_back(o0 + j);
-    }
-    for (Index j = no + lead; j < ne; ++j) order.push_back(e0 + j);
+    shares = wavefront_shares(nl, team);
+    front.reset(new std::atomic<Index>[static_cast<std::size_t>(shares.shares())]);
+    for (Index k = 0; k < shares.shares(); ++k)
+      front[static_cast<std::size_t>(k)].store(0, std::memory_order_relaxed);
     done.reset(new std::atomic<int>[static_cast<std::size_t>(ne + no)]);
     for (Index k = 0; k < ne + no; ++k)
       done[static_cast<std::size_t>(k)].store(0, std::memory_order_relaxed);
@@ -670,30 +744,54 @@ RatesResult symmetric_rates(const PairTerms<K, D, V, P>& t, const ParticleView& 
       return t.wall_continuity ? np : Index(0);
     };
     if (wavefront) {
-      // The tasks are taken in the order's sequence from one shared counter (not an OpenMP
-      // schedule, whose hand-out order the standard leaves open): every task an odd block
-      // waits for lies earlier in the sequence, so it has been taken by a thread that runs
-      // it, and even blocks never wait: no thread waits for ever, on any team size.
       Index mine_pairs = 0, mine_walls = 0;
-      for (;;) {
-        const Index q = next.fetch_add(1, std::memory_order_relaxed);
-        if (q >= Index(order.size())) break;
-        const Index task = order[static_cast<std::size_t>(q)];
-        if (task >= o0) {  // odd block j (column of blocks 2j + 1)
-          const Index j = task - o0;
-          wait_done(done[static_cast<std::size_t>(e0 + j)]);
-          if (j + 1 < ne) wait_done(done[static_cast<std::size_t>(e0 + j + 1)]);
-          if (j + 1 == no) wait_done(done[static_cast<std::size_t>(e0)]);  // the seam
-          mine_pairs += run(task);
-          mine_walls += walls_of(task);
-          finish_task(task);
-          if (j + 1 < ne) finish_task(e0 + j + 1);
-        } else {
-          mine_pairs += run(task);
-          mine_walls += walls_of(task);
-          if (task == e0) finish_task(e0);
-        }
+      const Index S = shares.shares();
+      // Share k's next task, taken (-1: the share is done).
+      auto take = [&](Index k) -> Index {
+        const auto b0 = shares.begin[static_cast<std::size_t>(k)];
+        const Index len = shares.begin[static_cast<std::size_t>(k + 1)] - b0;
+        std::atomic<Index>& f = front[static_cast<std::size_t>(k)];
+        for (Index p = f.load(std::memory_order_relaxed); p < len;)
+          if (f.compare_exchange_weak(p, p + 1, std::memory_order_relaxed))
+            return shares.tasks[static_cast<std::size_t>(b0 + p)];
+        return Index(-1);
+      };
+      auto even = [&](Index task) {
+        mine_pairs += run(task);
+        mine_walls += walls_of(task);
+        if (task == e0) finish_task(e0);
         done[static_cast<std::size_t>(task)].store(1, std::memory_order_release);
+      };
+      // Waits for an even block; first takes and runs it if it leads a share no one has begun.
+      auto await = [&](Index task) {
+        const Index k = shares.share_of[static_cast<std::size_t>(task)];
+        if (k >= 0) {
+          Index p = 0;
+          if (front[static_cast<std::size_t>(k)].compare_exchange_strong(
+                  p, 1, std::memory_order_relaxed))
+            even(task);
+        }
+        wait_done(done[static_cast<std::size_t>(task)]);
+      };
+      auto execute = [&](Index task) {
+        if (task < o0) return even(task);
+        const Index j = task - o0;  // odd block j (column of blocks 2j + 1)
+        await(e0 + j);
+        if (j + 1 < ne) await(e0 + j + 1);
+        if (j + 1 == no) await(e0);  // the seam
+        mine_pairs += run(task);
+        mine_walls += walls_of(task);
+        finish_task(task);
+        if (j + 1 < ne) finish_task(e0 + j + 1);
+        done[static_cast<std::size_t>(task)].store(1, std::memory_order_release);
+      };
+      Index home = 0;
+#if defined(SPHFLUME_HAVE_OPENMP)
+      home = omp_get_thread_num();
+#endif
+      for (Index i = 0; i < S; ++i) {
+        const Index k = (home + i) % S;
+        for (Index task = take(k); task >= 0; task = take(k)) execute(task);
       }
 #if defined(SPHFLUME_HAVE_OPENMP)
 #pragma omp atomic
