@@ -87,4 +87,8 @@ endif()
 if(SPHFLUME_BUILD_BENCHMARKS)
   add_executable(bench_step benchmarks/bench_step.cpp)
   target_link_libraries(bench_step PRIVATE sphflume_physics)
+  # Whether the two cores share a cache at the moment (benchmarks/core_to_core.cpp).
+  find_package(Threads REQUIRED)
+  add_executable(core_to_core benchmarks/core_to_core.cpp)
+  target_link_libraries(core_to_core PRIVATE Threads::Threads)
 endif()

@@ -255,6 +255,31 @@ def _run_cmd(cmd: list[str], wait: bool = True, env: dict[str, str] | None = Non
     return rec
 
 
+SHARED_BELOW = 1.5  # core_to_core's read ratio below which the two cores share a cache
+
+
+def placement(probe: Path | None) -> dict | None:
+    """Where the two cores sit at this moment (a virtual machine's host moves them):
+    `core_to_core --json` (benchmarks/core_to_core.cpp), the flag round trip between them and
+    the ratio of reading 768 KB the other core wrote to reading the core's own; None without
+    the probe. Seen on this host: a ratio of 0.96-1.17 with a round trip of 97-133 ns (a
+    shared cache), or 2.0-2.6 with 429-507 ns (none); a sample between the two straddles a
+    move."""
+    if probe is None or not probe.exists():
+        return None
+    proc = subprocess.run([str(probe), "--json"], capture_output=True, text=True, timeout=120)
+    if proc.returncode != 0:
+        log(f"placement probe failed ({proc.returncode}): {proc.stderr.strip()}")
+        return None
+    rec: dict = json.loads(proc.stdout.strip().splitlines()[-1])
+    return rec
+
+
+def shared_cache(where: dict) -> bool:
+    """Whether a placement record (placement()) shows the two cores sharing a cache."""
+    return float(where["read_ratio"]) < SHARED_BELOW
+
+
 def cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

@@ -21,6 +21,10 @@ Usage:
       [--out benchmarks/results/scaling_rounds] [--label TEXT] [--resume]
       [--add OTHER.jsonl ...]   (pool another sitting's rounds of the same engine;
                                  --rounds 0 with --add writes the report alone)
+      [--probe build/cpp/core_to_core | --probe none]
+                                (before each round: whether the two cores share a cache,
+                                 which a virtual machine's host changes; the report splits
+                                 the rounds by it when both kinds occur)
 
 Writes OUT.jsonl after every round (a run that dies keeps its finished rounds; --resume goes
 on from them) and OUT.md at the end. Standard library only.
@@ -44,13 +48,19 @@ SIZES = list(rb.SIZES)  # 1e4, 1e5, 1e6
 PAIRS = [(n, t) for n in SIZES for t in (1, 2)]
 
 
-def run_round(exe: Path, k: int) -> list[dict]:
-    """All (size, threads) pairs once, the order rotated by k."""
+def run_round(exe: Path, k: int, probe: Path | None = None) -> list[dict]:
+    """All (size, threads) pairs once, the order rotated by k; with a probe, the cores'
+    placement recorded first (run_bench_step.placement)."""
     order = PAIRS[k % len(PAIRS):] + PAIRS[:k % len(PAIRS)]
     recs = []
+    where = rb.placement(probe)
+    if where is not None:
+        rb.log(f"  round {k + 1}: cores {'share' if rb.shared_cache(where) else 'do not share'} "
+               f"a cache (round trip {where['round_trip_ns']:.0f} ns, read ratio {where['read_ratio']:.2f})")
     for n, threads in order:
         rec = rb._run_cmd(rb.bench_cmd(exe, n, threads, rb.SIZES[n], rb.DEFAULT_EFFECTS))
         rec["round"] = k + 1
+        rec["placement"] = where
         rec["utc"] = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M")
         rb.log(f"  round {k + 1}: N={rec['particles']:>8d} T={threads} "
                f"{rec['ns_per_particle_step']:6.0f} ns per particle-step, "
@@ -142,14 +152,26 @@ def markdown(records: list[dict], engine: str, seconds: float) -> str:
     lines += ["## Each run's median block (the suite's figure)\n", *tables(records, "median")]
     lines += ["## Each run's fastest block (the least disturbed by the host)\n",
               *tables(records, "fastest")]
+    # The rounds by the cores' placement (a virtual machine's host moves them; the probe,
+    # benchmarks/core_to_core.cpp, tells whether they shared a cache when the round began).
+    shared = {x["round"]: rb.shared_cache(x["placement"]) for x in records if x.get("placement")}
+    if len(set(shared.values())) == 2:
+        for kind, name in ((True, "sharing"), (False, "not sharing")):
+            keep = [x for x in records if shared.get(x["round"]) is kind]
+            lines += [f"## Rounds with the cores {name} a cache (median blocks; rounds "
+                      + ", ".join(str(k) for k in sorted(shared) if shared[k] is kind) + ")\n",
+                      *tables(keep, "median")]
     lines += ["## Runs (ns per particle-step; median of each run's timed blocks)\n",
-              "| round | " + " | ".join(f"{n:.0e} × {t}" for n, t in PAIRS) + " |",
-              "|---:|" + "---:|" * len(PAIRS)]
+              "| round | " + " | ".join(f"{n:.0e} × {t}" for n, t in PAIRS)
+              + " | cores' round trip, read ratio |",
+              "|---:|" + "---:|" * (len(PAIRS) + 1)]
     runs = by_round(records)
     for k in sorted(runs):
+        where = next((x["placement"] for x in runs[k].values() if x.get("placement")), None)
         lines.append(f"| {k} | " + " | ".join(
             f"{runs[k][p]['ns_per_particle_step']:.0f}" if p in runs[k] else "–"
-            for p in PAIRS) + " |")
+            for p in PAIRS) + (f" | {where['round_trip_ns']:.0f} ns, {where['read_ratio']:.2f} |"
+                             if where else " | – |"))
     lines.append("")
     return "\n".join(lines)
 
@@ -165,6 +187,9 @@ def main() -> int:
                     help="output stem: OUT.jsonl and OUT.md")
     ap.add_argument("--resume", action="store_true",
                     help="keep the finished rounds of OUT.jsonl and run the rest")
+    ap.add_argument("--probe", default=str(ROOT / "build" / "cpp" / "core_to_core"),
+                    help="core_to_core (benchmarks/core_to_core.cpp), run before each round to "
+                         "record whether the cores share a cache ('none': no probe)")
     ap.add_argument("--add", type=Path, action="append", default=[],
                     help="pool the rounds of another run's JSONL (the same engine) before "
                          "these, renumbered; may be given more than once")
@@ -176,6 +201,11 @@ def main() -> int:
         sys.exit("scaling_rounds: --rounds must be at least 1 (0 only with --add: a report "
                  "of the pooled rounds)")
     rb.WAITER = rb.QuietWaiter(0.25, 20.0, 300.0)
+    probe = None if args.probe == "none" else Path(args.probe)
+    if probe is not None and not probe.is_file():
+        rb.log(f"scaling_rounds: no probe at {probe} (build the core_to_core target): rounds "
+               "without the cores' placement")
+        probe = None
     jsonl = args.out.with_suffix(".jsonl")
     records: list[dict] = []
     if args.resume and jsonl.exists():
@@ -194,7 +224,7 @@ def main() -> int:
     start = 1 + max((x["round"] for x in records), default=0)
     target = args.rounds if args.resume else start - 1 + args.rounds
     for k in range(start - 1, target):
-        records += run_round(exe, k)
+        records += run_round(exe, k, probe)
         jsonl.write_text("".join(json.dumps(x) + "\n" for x in records))
     jsonl.write_text("".join(json.dumps(x) + "\n" for x in records))
     md = args.out.with_suffix(".md")

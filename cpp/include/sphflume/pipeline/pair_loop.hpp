@@ -556,10 +556,13 @@ inline void wait_done(const std::atomic<int>& flag) {
 // whose rows, sums and rates it writes in the pair loop, and they stay in its core's caches.
 // On this host a cache line written by the other core is read at 5.5-6 ns against 2 ns for
 // the core's own, slower than from memory (benchmarks/core_to_core.cpp, 2026-12-24).
-// Measured against one shared counter over the whole domain (A/B, 8 rounds, 2026-12-24,
-// benchmarks/results/bench_step_ab_shares.md): 1.07 at 1e4 particles on two threads, 1.05
-// at 1e5, 1.00 at 1e6, 1.03 on the comparable case and 1.06 on the flume set; one thread the
-// same (the same order).
+// The host moves the two cores: at some moments they share a cache, at others they do not
+// (benchmarks/results/core_to_core.md). Measured against one shared counter over the whole
+// domain (A/B, 28 rounds in three sittings, 2026-12-24, benchmarks/results/
+// bench_step_ab_shares.md), the sittings' medians on two threads: 0.97-1.07 at 1e4 particles,
+// 0.99-1.05 at 1e5, 0.99-1.00 at 1e6, 0.99-1.10 on the comparable case, 1.01-1.06 on the
+// flume set: a few per cent at most, no loss beyond the noise; one thread unchanged (the
+// same order).
 struct WavefrontShares {
   std::vector<Index> tasks;    // share after share, each in its order
   std::vector<Index> begin;    // share k: tasks[begin[k] .. begin[k + 1])
