@@ -120,8 +120,7 @@ def report(recs: list[dict], cases: list[str], metric: str, title: str, labels: 
     if bgs:
         lines.append(f"- other jobs' share of the CPUs during the runs (bg CPU): median "
                      f"{100 * statistics.median(bgs):.0f} %, at most {100 * max(bgs):.0f} %")
-    shared = {k: rb.shared_cache(where) for r in recs
-              if (where := r.get("placement")) is not None for k in [r["round"]]}
+    shared = {r["round"]: rb.shared_cache(r["placement"]) for r in recs if r.get("placement")}
     if shared:
         lines.append("- the cores shared a cache (probe: benchmarks/core_to_core.cpp) in rounds "
                      + (", ".join(str(k) for k in rounds if shared.get(k)) or "none")
@@ -146,8 +145,7 @@ def report(recs: list[dict], cases: list[str], metric: str, title: str, labels: 
         return out
 
     lines += table(set(rounds))
-    kinds = {v for v in shared.values()}
-    if len(kinds) == 2:
+    if len(set(shared.values())) == 2:
         for kind, name in ((True, "sharing a cache"), (False, "not sharing a cache")):
             lines += ["", f"Rounds with the cores {name}:", *table(
                 {k for k, v in shared.items() if v == kind})]
