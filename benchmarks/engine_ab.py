@@ -76,11 +76,7 @@ def ns(rec: dict, metric: str) -> float:
 def run_round(exes: dict[str, Path], usage: dict[str, str], cases: list[str],
               k: int, probe: Path | None) -> list[dict]:
     recs = []
-    where = rb.placement(probe)
-    if where is not None:
-        rb.log(f"  round {k + 1}: cores {'share' if rb.shared_cache(where) else 'do not share'} "
-               f"a cache (read ratio {where['read_ratio']:.2f}, round trip "
-               f"{where['round_trip_ns']:.0f} ns)")
+    where = rb.placement(probe, k + 1)
     for case in cases:
         _label, n, threads, effects, hdp, timing = CASES[case]
         for side in ("A", "B") if k % 2 == 0 else ("B", "A"):
@@ -178,22 +174,17 @@ def main() -> int:
         if not exe.is_file():
             ap.error(f"engine {side}: no such file {exe}")
     usage = {side: rb.known_flags(exe) for side, exe in exes.items()}
-    probe = None if args.probe == "none" else Path(args.probe)
-    if probe is not None and not probe.is_file():
-        rb.log(f"engine_ab: no probe at {probe} (build the core_to_core target): rounds "
-               "without the cores' placement")
-        probe = None
+    probe = rb.probe_path(args.probe, "engine_ab")
     jsonl = args.out.with_suffix(".jsonl")
     recs: list[dict] = []
     if args.resume and jsonl.exists():
         recs = [json.loads(x) for x in jsonl.read_text().splitlines() if x.strip()]
     done = max((r["round"] for r in recs), default=0)
-    rb.log(f"engine_ab: {args.rounds} rounds of {', '.join(cases)}, metric {args.metric}; "
-           f"{done} rounds kept from {jsonl}" if done else
-           f"engine_ab: {args.rounds} rounds of {', '.join(cases)}, metric {args.metric}")
+    rb.log(f"engine_ab: {args.rounds} rounds of {', '.join(cases)}, metric {args.metric}"
+           + (f"; {done} rounds kept from {jsonl}" if done else ""))
     jsonl.parent.mkdir(parents=True, exist_ok=True)
     for k in range(done, args.rounds):
-        recs = [r for r in recs if r["round"] != k + 1] + run_round(exes, usage, cases, k, probe)
+        recs += run_round(exes, usage, cases, k, probe)  # the JSONL holds whole rounds only
         jsonl.write_text("".join(json.dumps(r) + "\n" for r in recs))
     if not recs:
         ap.error("no rounds to report")

@@ -258,7 +258,20 @@ def _run_cmd(cmd: list[str], wait: bool = True, env: dict[str, str] | None = Non
 SHARED_BELOW = 1.5  # core_to_core's read ratio below which the two cores share a cache
 
 
-def placement(probe: Path | None) -> dict | None:
+def probe_path(arg: str, who: str) -> Path | None:
+    """The placement probe of a script's --probe argument: None for 'none' or a missing
+    file (said once: the rounds then go without the cores' placement)."""
+    if arg == "none":
+        return None
+    probe = Path(arg)
+    if not probe.is_file():
+        log(f"{who}: no probe at {probe} (build the core_to_core target): rounds without the "
+            "cores' placement")
+        return None
+    return probe
+
+
+def placement(probe: Path | None, round_no: int | None = None) -> dict | None:
     """Where the two cores sit at this moment (a virtual machine's host moves them):
     `core_to_core --json` (benchmarks/core_to_core.cpp), the flag round trip between them and
     the ratio of reading 768 KB the other core wrote to reading the core's own; None without
@@ -272,6 +285,10 @@ def placement(probe: Path | None) -> dict | None:
         log(f"placement probe failed ({proc.returncode}): {proc.stderr.strip()}")
         return None
     rec: dict = json.loads(proc.stdout.strip().splitlines()[-1])
+    if round_no is not None:
+        log(f"  round {round_no}: cores {'share' if shared_cache(rec) else 'do not share'} a "
+            f"cache (read ratio {rec['read_ratio']:.2f}, round trip "
+            f"{rec['round_trip_ns']:.0f} ns)")
     return rec
 
 

@@ -53,10 +53,7 @@ def run_round(exe: Path, k: int, probe: Path | None = None) -> list[dict]:
     placement recorded first (run_bench_step.placement)."""
     order = PAIRS[k % len(PAIRS):] + PAIRS[:k % len(PAIRS)]
     recs = []
-    where = rb.placement(probe)
-    if where is not None:
-        rb.log(f"  round {k + 1}: cores {'share' if rb.shared_cache(where) else 'do not share'} "
-               f"a cache (round trip {where['round_trip_ns']:.0f} ns, read ratio {where['read_ratio']:.2f})")
+    where = rb.placement(probe, k + 1)
     for n, threads in order:
         rec = rb._run_cmd(rb.bench_cmd(exe, n, threads, rb.SIZES[n], rb.DEFAULT_EFFECTS))
         rec["round"] = k + 1
@@ -201,11 +198,7 @@ def main() -> int:
         sys.exit("scaling_rounds: --rounds must be at least 1 (0 only with --add: a report "
                  "of the pooled rounds)")
     rb.WAITER = rb.QuietWaiter(0.25, 20.0, 300.0)
-    probe = None if args.probe == "none" else Path(args.probe)
-    if probe is not None and not probe.is_file():
-        rb.log(f"scaling_rounds: no probe at {probe} (build the core_to_core target): rounds "
-               "without the cores' placement")
-        probe = None
+    probe = rb.probe_path(args.probe, "scaling_rounds")
     jsonl = args.out.with_suffix(".jsonl")
     records: list[dict] = []
     if args.resume and jsonl.exists():
