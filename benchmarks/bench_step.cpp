@@ -308,6 +308,9 @@ int run(const Options& o) {
   sim.set_adaptive_threads(o.adaptive_threads);
   const Index n = sim.particles().size();
 
+  // The run as a user sees it: warm-up included (a run's first steps carry the thread
+  // governor's first windows, on a busy core at the OpenMP maximum).
+  const auto tr0 = std::chrono::steady_clock::now();
   for (Index k = 0; k < o.warmup; ++k) sim.step();
   sim.reset_counters();
   const Index builds_before = sim.list_builds();
@@ -322,7 +325,11 @@ int run(const Options& o) {
     total_seconds += sec;
     per_step.push_back(sec / static_cast<double>(o.steps));
   }
+  const double run_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - tr0).count();
   const double med = median(per_step);
+  std::ostringstream blocks;  // seconds per step of each timed block, in order
+  for (std::size_t k = 0; k < per_step.size(); ++k) blocks << (k ? ", " : "") << num(per_step[k]);
   const auto& gov = sim.thread_governor();
   std::ostringstream team_steps;  // steps at each team size, warm-up included
   for (std::size_t t = 1; t < gov.steps_at().size(); ++t)
@@ -378,6 +385,8 @@ int run(const Options& o) {
     << ", \"median_seconds_per_step\": " << num(med)
     << ", \"min_seconds_per_step\": " << num(*std::min_element(per_step.begin(), per_step.end()))
     << ", \"max_seconds_per_step\": " << num(*std::max_element(per_step.begin(), per_step.end()))
+    << ", \"block_seconds_per_step\": [" << blocks.str() << "]"
+    << ", \"run_seconds\": " << num(run_seconds)
     << ", \"repeats\": " << o.repeats << ", \"steps\": " << o.steps
     << ", \"warmup\": " << o.warmup << ", \"dp\": " << num(c.dp)
     << ", \"depth\": " << num(c.depth) << ", \"length\": " << num(scene.length)
