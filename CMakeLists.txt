@@ -78,6 +78,7 @@ if(SPHFLUME_BUILD_TESTS)
     tests/cpp/test_wall_function.cpp
     tests/cpp/test_thread_governor.cpp
     tests/cpp/test_list_reuse.cpp
+    tests/cpp/test_huge_pages.cpp
   )
   target_include_directories(sphflume_cpp_tests PRIVATE ${DOCTEST_INCLUDE_DIR} tests/cpp)
   target_link_libraries(sphflume_cpp_tests PRIVATE sphflume_physics)

@@ -91,7 +91,8 @@ void set_threads(int n) {
 #endif
 }
 
-bool bitwise_equal(const std::vector<Real>& a, const std::vector<Real>& b) {
+template <class A, class B>  // std::vector<Real> or a field's BigVector<Real>
+bool bitwise_equal(const A& a, const B& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Real)) == 0;
 }
 

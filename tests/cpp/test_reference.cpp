@@ -111,7 +111,8 @@ Parsed parse_combination(const std::string& name, Config c) {
   return p;
 }
 
-Real max_abs(const std::vector<Real>& v) {
+template <class V>  // std::vector<Real> or a field's BigVector<Real>
+Real max_abs(const V& v) {
   Real m = 0;
   for (Real x : v) m = std::max(m, std::abs(x));
   return m;

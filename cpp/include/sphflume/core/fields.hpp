@@ -8,6 +8,7 @@
 // never moves, and views handed to Python stay valid for the lifetime of the simulation.
 #pragma once
 
+#include <sphflume/core/huge_pages.hpp>
 #include <sphflume/core/real.hpp>
 
 #include <string>
@@ -21,14 +22,14 @@ struct RealField {
   int components = 1;
   bool output = true;
   bool state = true;  // carried from step to step (permuted by the sort)
-  std::vector<Real> data;
+  BigVector<Real> data;  // on huge pages when large (huge_pages.hpp)
 };
 
 struct IntField {
   std::string name;
   std::string units;
   bool output = true;
-  std::vector<std::int64_t> data;
+  BigVector<std::int64_t> data;
 };
 
 class FieldRegistry {
@@ -61,8 +62,8 @@ class FieldRegistry {
   // but moving a std::vector keeps its heap buffer, so data pointers stay valid.
   std::vector<RealField> reals_;
   std::vector<IntField> ints_;
-  std::vector<Real> scratch_real_;
-  std::vector<std::int64_t> scratch_int_;
+  BigVector<Real> scratch_real_;
+  BigVector<std::int64_t> scratch_int_;
 };
 
 }  // namespace sphflume

@@ -20,6 +20,7 @@
 // copies; it needs at least 3 cells across the period so that a pair is never visited twice.
 #pragma once
 
+#include <sphflume/core/huge_pages.hpp>
 #include <sphflume/core/real.hpp>
 
 #include <vector>
@@ -98,8 +99,8 @@ class CellGrid {
   GridSpec spec_;
   Index nx_ = 0, ny_ = 0;
   Real x0_ = 0, y0_ = 0, cell_x_ = 1, cell_y_ = 1;
-  std::vector<Index> cell_of_;      // cell of each particle in input order
-  std::vector<Index> cell_sorted_;  // cell of each particle in sorted order
+  BigVector<Index> cell_of_;      // cell of each particle in input order (huge_pages.hpp)
+  BigVector<Index> cell_sorted_;  // cell of each particle in sorted order
   std::vector<Index> cell_start_;
   std::vector<Index> thread_counts_;  // the sort's counts per thread and cell (scratch)
 };

@@ -533,9 +533,9 @@ class NeighbourList {
   Index stride_ = 48;
   Real radius_ = 0;
   Real offsets_[3] = {0, 0, 0};
-  std::vector<Index> count_;
-  std::vector<Entry> entries_;
-  std::vector<Index> up_, walls_;  // symmetric: parts of each fluid row
+  BigVector<Index> count_;  // the large arrays on huge pages (huge_pages.hpp)
+  BigVector<Entry> entries_;
+  BigVector<Index> up_, walls_;  // symmetric: parts of each fluid row
   std::vector<char> wall_cell_;    // half, sorted builds: cells of the grid that hold walls
   std::vector<Index> task_particles_, task_start_, colour_start_;
   std::vector<Index> task_walls_, task_wall_start_;

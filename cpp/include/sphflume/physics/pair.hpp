@@ -7,6 +7,7 @@
 // 22 % of all samples of the DualSPHysics-comparable case).
 #pragma once
 
+#include <sphflume/core/huge_pages.hpp>
 #include <sphflume/core/real.hpp>
 
 #include <cstdint>
@@ -73,15 +74,15 @@ struct Prepared {
 
  private:
   // `size` zeroed reals in `storage`, the first on a kAlign-byte boundary.
-  static Real* aligned(std::vector<Real>& storage, std::size_t size) {
+  static Real* aligned(BigVector<Real>& storage, std::size_t size) {
     storage.assign(size + kAlign / sizeof(Real), Real(0));
     const auto addr = reinterpret_cast<std::uintptr_t>(storage.data());
     return storage.data() + ((kAlign - addr % kAlign) % kAlign) / sizeof(Real);
   }
 
-  std::vector<Real> storage_;
+  BigVector<Real> storage_;  // rows and sums on huge pages when large (huge_pages.hpp)
   Real* base_ = nullptr;
-  std::vector<Real> sums_storage_;
+  BigVector<Real> sums_storage_;
   Real* sums_ = nullptr;
   std::size_t sums_size_ = 0;
 };
