@@ -3,17 +3,18 @@
 // At 1e6 particles a run holds some 700 MB of fields, packed rows, sums and neighbour entries
 // (bench_step's resident size), most of it read or written at every step. With 4 KiB pages
 // that is 170,000 pages, far beyond the TLB, and in a virtual machine a TLB miss walks two
-// page tables (the guest's and the host's). Linux gives a
-// process 2 MiB pages where the region is advised MADV_HUGEPAGE (or everywhere, when
-// /sys/kernel/mm/transparent_hugepage/enabled is `always`; on this project's machines it is
-// `madvise`, so nothing is given unasked). The advice must come before the pages are first
+// page tables (the guest's and the host's). Linux gives a process 2 MiB pages where the
+// region is advised MADV_HUGEPAGE (or everywhere, when /sys/kernel/mm/transparent_hugepage/
+// enabled is `always`; on this project's machines it is `madvise`, so nothing is given
+// unasked). The advice must come before the pages are first
 // touched: a std::vector zero-fills its storage at once, so it is given here, in the
 // allocator, before the vector's constructor writes.
 //
 // Only allocations of at least kHugeFrom bytes are advised, on 2 MiB boundaries; smaller
-// ones (every array of a small case) come from operator new as before. The values stored do
-// not depend on the allocator: results are bitwise the same. Where the kernel has no
-// transparent huge pages the advice is refused and ignored.
+// ones (most arrays of a small case: at 14,000 particles only the neighbour entries reach
+// it) come from operator new as before. The values stored do not depend on the allocator:
+// results are bitwise the same. Where the kernel has no transparent huge pages the advice is
+// refused and ignored.
 //
 // Measured against 4 KiB pages (benchmarks/results/bench_step_ab_huge_pages.md, 10 rounds,
 // fastest blocks): 1.02 at 1e5 particles on 1 and on 2 threads (1.01-1.08 per round on one),
