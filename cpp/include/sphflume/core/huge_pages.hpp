@@ -6,9 +6,9 @@
 // page tables (the guest's and the host's). Linux gives a process 2 MiB pages where the
 // region is advised MADV_HUGEPAGE (or everywhere, when /sys/kernel/mm/transparent_hugepage/
 // enabled is `always`; on this project's machines it is `madvise`, so nothing is given
-// unasked). The advice must come before the pages are first
-// touched: a std::vector zero-fills its storage at once, so it is given here, in the
-// allocator, before the vector's constructor writes.
+// unasked). The advice must come before the pages are first touched: a std::vector
+// zero-fills its storage at once, so it is given here, in the allocator, before the
+// vector's constructor writes.
 //
 // Only allocations of at least kHugeFrom bytes are advised, on 2 MiB boundaries; smaller
 // ones (most arrays of a small case: at 14,000 particles only the neighbour entries reach
