@@ -42,6 +42,7 @@ int ThreadGovernor::team(int max_threads) {
     max_ = cur_ = max_threads;
     best_cost_.assign(static_cast<std::size_t>(max_threads) + 1, 0);
     opened_ = probing_ = contended_ = signaled_ = false;
+    first_ = true;
     wait_ = set_.first_wait;
     next_probe_ = 0;
   }
@@ -78,6 +79,8 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
                                       (now.own_cpu - t0_.own_cpu)) / span)
                      : -1;
   auto& best = best_cost_[static_cast<std::size_t>(probing_ ? probe_team_ : cur_)];
+  const bool first = first_;
+  first_ = false;
   best = best > 0 ? std::min(best * (1 + set_.forget), cost) : cost;
   if (probing_) {
     const bool fewer = probe_fewer_;
@@ -105,8 +108,10 @@ void ThreadGovernor::close_window(const GovernorClocks& now) {
     const bool signal = !measured || others_ > set_.busy_cores ||
                         cost > set_.slow * best_cost_[static_cast<std::size_t>(cur_)];
     // Two windows in a row, so that one disturbance (the run's first window, a short job)
-    // does not cost a probe.
-    const bool contended = signal && (signaled_ || !measured);
+    // does not cost a probe; but a first window in which /proc/stat measured most of a core
+    // taken by others is a run started beside a busy job, and goes at once.
+    const bool contended =
+        signal && (signaled_ || !measured || (first && others_ >= set_.start_busy_cores));
     signaled_ = signal;
     if (contended != contended_) {  // the machine changed: look at once, against this window
       wait_ = set_.first_wait;

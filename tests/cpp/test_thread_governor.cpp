@@ -118,6 +118,43 @@ TEST_CASE("thread governor: a busy core on which two threads are no faster goes 
   CHECK(g.probes() <= 8);
 }
 
+TEST_CASE("thread governor: a run started beside a busy job leaves two threads after one window") {
+  // The comparable case (busy_core_rounds.md): 2 threads at 0.82 of one with a busy core.
+  // The first step opens the first window; a window is 0.25 s (31 steps of 8.3 ms). With a
+  // whole core taken the first window starts the probe; with half a core (above busy_cores,
+  // below start_busy_cores) the second does, as for contention that comes later in a run.
+  auto steps_on_two = [](double others) {
+    ThreadGovernor g;
+    Machine m;
+    m.others = [=](double) { return others; };
+    m.cost = [](int team, double) { return team == 2 ? 6.8e-3 / 0.82 : 6.8e-3; };
+    const auto at = m.run(g, 2, 2.0);
+    CHECK(g.switches() == 1);
+    return at[2];
+  };
+  const Index busy = steps_on_two(1.0);
+  const Index half = steps_on_two(0.5);
+  CAPTURE(busy);
+  CAPTURE(half);
+  CHECK(busy == 1 + 31);
+  CHECK(half == 1 + 2 * 31);
+}
+
+TEST_CASE("thread governor: a busy first window alone costs one probe, not the run") {
+  // Another job busy during the run's first window only (the launcher finishing, say): one
+  // probe to one thread, not kept (one thread is 1.7 times slower on the quiet machine),
+  // then the maximum for the rest of the run.
+  ThreadGovernor g;
+  Machine m;
+  m.others = [](double t) { return t < 0.2 ? 1.0 : 0.0; };
+  m.cost = [](int team, double) { return team == 2 ? 4e-3 : 6.8e-3; };
+  const auto at = m.run(g, 2, 60.0);
+  CHECK(g.probes() == 1);
+  CHECK(g.switches() == 0);
+  CHECK(at[1] <= 2 * 37);  // the probe's two windows of 0.25 s at 6.8 ms
+  CHECK(share(at, 2) > 0.99);
+}
+
 TEST_CASE("thread governor: a probe to fewer threads is judged on the faster of two windows") {
   // A busy core, one thread 4 % faster than two, but the first window after each switch to
   // one thread 12 % slower (the host's swings, or the scheduler settling): judged on that

@@ -19,7 +19,10 @@
 // faster one's time is more than `keep_fewer` above that mean: a tie goes to fewer threads,
 // whose speed the other processes cannot take, and which leave a core to them. The tie and the
 // second window need contention that /proc/stat measured; without it every window counts as
-// contended, and a probe to fewer threads is kept only when `gain` faster, on one window. A
+// contended, and a probe to fewer threads is kept only when `gain` faster, on one window. The
+// run's first window needs no second one when /proc/stat shows most of a core taken
+// (`start_busy_cores`): a run started beside a busy job leaves two threads half a window
+// sooner. A
 // window `slow` times slower than the best recent one on the same count starts the probes too:
 // on a virtual machine the host's other guests can slow both threads without showing in
 // /proc/stat (measured here: 2-thread steps at 4.1 ms, then 8.1 ms, with this process alone
@@ -60,6 +63,11 @@ class ThreadGovernor {
                                 // busy 1e5-particle run was noise enough to keep a probe
                                 // that did not pay)
     double busy_cores = 0.3;    // other processes' load that starts the probes [cores]
+    double start_busy_cores = 0.7;  // in the first window of a run (or of a new maximum)
+                                // this much other load starts them at once, without the
+                                // second window: a busy core is 1.0, and the second window
+                                // kept the comparable case on two threads for another 40
+                                // steps, 1 % of a 10 s busy run (busy_core_rounds.md)
     double gain = 0.03;         // a probe to more threads is kept when this much faster
                                 // per step (so is any probe without /proc/stat)
     double keep_fewer = 0.03;   // under measured contention a probe to fewer threads is kept
@@ -118,6 +126,7 @@ class ThreadGovernor {
   double last_cost_ = 0;  // of the last window at cur_ [s]; 0 after a switch
   bool contended_ = false;
   bool signaled_ = false;  // the last window showed contention
+  bool first_ = true;      // the next closed window is the first of the run (or maximum)
   double wait_ = 0, next_probe_ = 0;
   double others_ = -1;
   std::vector<double> best_cost_;  // per team size [s per step]
