@@ -207,17 +207,10 @@ def main() -> int:
         ap.error("--on must be at least 0 and below --off")
     if not args.exe.is_file():
         ap.error(f"no bench_step at {args.exe} (build the benchmarks)")
-    jsonl = args.out.with_suffix(".jsonl")
-    recs: list[dict] = []
-    if args.resume and jsonl.exists():
-        recs = [json.loads(x) for x in jsonl.read_text().splitlines() if x.strip()]
-    done = max((r["round"] for r in recs), default=0)
-    rb.log(f"busy_core_rounds: {args.rounds} rounds of {', '.join(scenes)}"
-           + (f"; {done} rounds kept from {jsonl}" if done else ""))
-    jsonl.parent.mkdir(parents=True, exist_ok=True)
-    for k in range(done, args.rounds):
-        recs += run_round(args.exe, scenes, k, args)
-        jsonl.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    recs = rb.resumable_rounds(
+        args.out.with_suffix(".jsonl"), args.rounds, args.resume,
+        lambda k: run_round(args.exe, scenes, k, args),
+        f"busy_core_rounds: {args.rounds} rounds of {', '.join(scenes)}")
     if not recs:
         ap.error("no rounds to report")
     md = report(recs, args)

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import statistics
 import sys
 from pathlib import Path
@@ -175,17 +174,10 @@ def main() -> int:
             ap.error(f"engine {side}: no such file {exe}")
     usage = {side: rb.known_flags(exe) for side, exe in exes.items()}
     probe = rb.probe_path(args.probe, "engine_ab")
-    jsonl = args.out.with_suffix(".jsonl")
-    recs: list[dict] = []
-    if args.resume and jsonl.exists():
-        recs = [json.loads(x) for x in jsonl.read_text().splitlines() if x.strip()]
-    done = max((r["round"] for r in recs), default=0)
-    rb.log(f"engine_ab: {args.rounds} rounds of {', '.join(cases)}, metric {args.metric}"
-           + (f"; {done} rounds kept from {jsonl}" if done else ""))
-    jsonl.parent.mkdir(parents=True, exist_ok=True)
-    for k in range(done, args.rounds):
-        recs += run_round(exes, usage, cases, k, probe)  # the JSONL holds whole rounds only
-        jsonl.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    recs = rb.resumable_rounds(
+        args.out.with_suffix(".jsonl"), args.rounds, args.resume,
+        lambda k: run_round(exes, usage, cases, k, probe),
+        f"engine_ab: {args.rounds} rounds of {', '.join(cases)}, metric {args.metric}")
     if not recs:
         ap.error("no rounds to report")
     md = report(recs, cases, args.metric, args.title,

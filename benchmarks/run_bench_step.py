@@ -39,6 +39,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -253,6 +254,23 @@ def _run_cmd(cmd: list[str], wait: bool = True, env: dict[str, str] | None = Non
     rec["background_cpu_fraction"] = None if background is None else round(background, 3)
     rec["run_wall_seconds"] = round(wall, 3)
     return rec
+
+
+def resumable_rounds(jsonl: Path, rounds: int, resume: bool,
+                     run_round: Callable[[int], list[dict]], what: str) -> list[dict]:
+    """Rounds 1 .. `rounds` of records (each with its "round"), round k + 1 made by
+    run_round(k), `jsonl` rewritten after every round, so that it holds whole rounds only; with
+    `resume` the rounds already in `jsonl` are kept and not run again. `what` opens the log."""
+    recs: list[dict] = []
+    if resume and jsonl.exists():
+        recs = [json.loads(x) for x in jsonl.read_text().splitlines() if x.strip()]
+    done = max((r["round"] for r in recs), default=0)
+    log(what + (f"; {done} rounds kept from {jsonl}" if done else ""))
+    jsonl.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(done, rounds):
+        recs += run_round(k)
+        jsonl.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    return recs
 
 
 SHARED_BELOW = 1.5  # core_to_core's read ratio below which the two cores share a cache
